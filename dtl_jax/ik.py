@@ -1,0 +1,228 @@
+"""The IK map lam -> q = f(lam) along a conveyor line, differentiable by the implicit function theorem.
+
+``solve_ik`` runs damped Newton on the MJX site Jacobian; its ``custom_jvp`` gives
+``dq = J(q)^-1 dt`` at the converged q (eq. (12)), so ``jax.jacfwd`` yields exact f_lam and, applied
+twice, f_lamlam, never by differentiating the iterations. ``ik_along_line`` follows one branch along
+a line by continuation (a ``lax.scan`` outward from the point nearest the seed).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dtl_jax import robot as _robot
+from dtl_jax.robot import Robot
+
+#: A configuration is singular when sigma_min(J) / sigma_max(J) of the task Jacobian is below this.
+SINGULAR_RCOND = {np.dtype("float64"): 1e-6, np.dtype("float32"): 1e-4}
+
+#: Newton iterations for one continuation step, for the first point (per homotopy step), and in root refinement.
+STEP_ITERS = 8
+HOMOTOPY_STEPS = 16
+HOMOTOPY_ITERS = 4
+
+#: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
+MAX_STEP = 0.3
+
+
+def converge_tol(robot: Robot) -> float:
+    """Residual [m] below which Newton has converged: 1e-2 sqrt(eps) (1 + reach)."""
+    eps = float(jnp.finfo(robot.dtype).eps)
+    return 1e-2 * np.sqrt(eps) * (1.0 + robot.reach)
+
+
+def singular_rcond(robot: Robot) -> float:
+    return SINGULAR_RCOND[np.dtype(robot.dtype)]
+
+
+class Line(NamedTuple):
+    """A conveyor line p(lam) = foot + lam * direction with fixed tool orientation (a pytree).
+
+    Attributes:
+        foot: (3,) p(0) [m].
+        direction: (3,) unit vector b.
+        rot: (3, 3) fixed tool orientation (world from site), used by rotation task coordinates.
+    """
+
+    foot: jax.Array
+    direction: jax.Array
+    rot: jax.Array
+
+    def point(self, lam: jax.Array) -> jax.Array:
+        """(3,) p(lam) [m]."""
+        return self.foot + lam * self.direction
+
+
+def residual(robot: Robot, pos: jax.Array, rot: jax.Array, target: jax.Array, target_rot: jax.Array) -> jax.Array:
+    """Task residual (n,): the held coordinates of [pos - target; rotation error]."""
+    del rot, target_rot  # rotation coordinates: not yet supported (layout validation refuses them)
+    full = pos - target
+    return full[jnp.array(robot.task_rows)]
+
+
+def task_jacobian(robot: Robot, jac6: jax.Array) -> jax.Array:
+    """(n, n) task Jacobian: the held rows of the stacked site Jacobian (6, n)."""
+    return jac6[jnp.array(robot.task_rows)]
+
+
+def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array, iters: int) -> jax.Array:
+    n = robot.n
+    if iters == 0:
+        return q
+
+    def step(q, _):
+        pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
+        r = residual(robot, pos, rot, target, target_rot)
+        J = task_jacobian(robot, jac6)
+        JtJ = J.T @ J
+        # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
+        mu = 1e-9 * (jnp.trace(JtJ) / n + 1e-12)
+        dq = jnp.linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), J.T @ r)
+        norm = jnp.linalg.norm(dq)
+        dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
+        dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0)
+        return q - dq, None
+
+    q, _ = jax.lax.scan(step, q, None, length=iters)
+    return q
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 4))
+def solve_ik(robot: Robot, target: jax.Array, target_rot: jax.Array, q0: jax.Array, iters: int) -> jax.Array:
+    """q with task(FK(q)) = target, by ``iters`` damped Newton steps from q0.
+
+    Derivatives with respect to ``target`` and ``target_rot`` follow the implicit function theorem
+    at the returned q (exact when it has converged); q0 carries no derivative. With ``iters=0`` the
+    value is q0 itself: the way to get exact f_lam, f_lamlam at an already converged q.
+
+    Args:
+        robot: the arm (static).
+        target: (3,) site position [m].
+        target_rot: (3, 3) site orientation, for rotation task coordinates.
+        q0: (n,) start configuration.
+        iters: Newton iterations (static).
+
+    Returns:
+        (n,) joint configuration.
+    """
+    return _newton(robot, target, target_rot, q0, iters)
+
+
+@solve_ik.defjvp
+def _solve_ik_jvp(robot, iters, primals, tangents):
+    target, target_rot, q0 = primals
+    dtarget, dtarget_rot, _ = tangents
+    q = solve_ik(robot, target, target_rot, q0, iters)
+    pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
+    J = task_jacobian(robot, jac6)
+    # d residual / d (target, target_rot) at fixed q; then dq = -J^-1 of it (implicit function theorem).
+    _, dr = jax.jvp(lambda t, tr: residual(robot, pos, rot, t, tr), (target, target_rot), (dtarget, dtarget_rot))
+    return q, -jnp.linalg.solve(J, dr)
+
+
+class PointState(NamedTuple):
+    """IK state at one point: the configuration and whether the point is in the GTL."""
+
+    q: jax.Array  # (n,) continuation solution (hinge angles wrapped into the joint range when possible)
+    converged: jax.Array  # bool: Newton residual below tolerance
+    in_range: jax.Array  # bool: within the MJCF joint ranges
+    regular: jax.Array  # bool: sigma_min/sigma_max of the task Jacobian above SINGULAR_RCOND
+
+    @property
+    def valid(self) -> jax.Array:
+        """In the geometric tracking line: reached, within the ranges, not singular."""
+        return self.converged & self.in_range & self.regular
+
+
+def wrap_to_range(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Hinge angles shifted by multiples of 2 pi into the joint range where possible.
+
+    Returns:
+        q: (n,) wrapped configuration; in_range: bool, all joints within their ranges.
+    """
+    lo = jnp.asarray(robot.q_lower, q.dtype)
+    hi = jnp.asarray(robot.q_upper, q.dtype)
+    two_pi = 2 * jnp.pi
+    lo_fin = jnp.where(jnp.isfinite(lo), lo, 0.0)
+    wrapped = lo_fin + jnp.mod(q - lo_fin, two_pi)
+    hinge = jnp.asarray(robot.hinge) & jnp.isfinite(lo)
+    q = jnp.where(hinge & (q < lo) | hinge & (q > hi), wrapped, q)
+    return q, jnp.all((q >= lo) & (q <= hi))
+
+
+def point_state(robot: Robot, line: Line, lam: jax.Array, q: jax.Array) -> PointState:
+    """Classify a Newton result q at p(lam): converged, within ranges, regular."""
+    pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
+    r = residual(robot, pos, rot, line.point(lam), line.rot)
+    converged = jnp.linalg.norm(r) < converge_tol(robot)
+    s = jnp.linalg.svd(task_jacobian(robot, jac6), compute_uv=False)
+    regular = s[-1] > singular_rcond(robot) * s[0]
+    qw, in_range = wrap_to_range(robot, q)
+    ok = jnp.all(jnp.isfinite(q))
+    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok)
+
+
+def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS) -> PointState:
+    """Newton from q_start to p(lam), classified."""
+    q = solve_ik(robot, line.point(lam), line.rot, q_start, iters)
+    return point_state(robot, line, lam, q)
+
+
+def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.Array:
+    """Solve p(lam) from the seed by homotopy: targets moved in steps from FK(seed) to p(lam)."""
+    start, _ = _robot.site_pose(robot, seed)
+    goal = line.point(lam)
+
+    def step(q, s):
+        return solve_ik(robot, start + s * (goal - start), line.rot, q, HOMOTOPY_ITERS), None
+
+    fracs = jnp.linspace(0.0, 1.0, HOMOTOPY_STEPS + 1, dtype=seed.dtype)[1:]
+    q, _ = jax.lax.scan(step, seed, fracs)
+    return solve_ik(robot, goal, line.rot, q, STEP_ITERS)
+
+
+def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> PointState:
+    """IK at every lam of an ascending grid, on one branch, by continuation.
+
+    Starts at the grid point nearest the seed's projection on the line (solved from the seed by
+    homotopy) and walks outward in both directions, each point starting from its neighbour's
+    solution. A point where Newton does not converge is left out of the GTL and the walk carries the
+    last converged configuration.
+
+    Args:
+        robot: the arm (static).
+        line: the conveyor line.
+        lam: (N,) ascending positions along the line [m].
+        seed: (n,) configuration on the wanted branch.
+
+    Returns:
+        PointState with (N, ...) leaves.
+    """
+    N = lam.shape[0]
+    seed_pos, _ = _robot.site_pose(robot, seed)
+    i0 = jnp.argmin(jnp.abs(lam - jnp.dot(seed_pos - line.foot, line.direction)))
+    q_first = home(robot, line, lam[i0], seed)
+    k = jnp.arange(N)
+    n_fwd = N - i0
+    # Visit i0, i0+1, ..., N-1, then i0-1, ..., 0; restart from the first solution at the turn.
+    order = jnp.where(k < n_fwd, i0 + k, i0 - 1 - (k - n_fwd))
+    restart = k == n_fwd
+
+    def step(carry, inp):
+        q_prev, q_center = carry
+        idx, rs = inp
+        q_from = jnp.where(rs, q_center, q_prev)
+        q_raw = solve_ik(robot, line.point(lam[idx]), line.rot, q_from, STEP_ITERS)
+        st = point_state(robot, line, lam[idx], q_raw)
+        # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
+        q_next = jnp.where(st.converged, q_raw, q_from)
+        return (q_next, q_center), st
+
+    _, states = jax.lax.scan(step, (q_first, q_first), (order, restart))
+    inv = jnp.zeros(N, dtype=order.dtype).at[order].set(k)
+    return jax.tree_util.tree_map(lambda x: x[inv], states)

@@ -1,0 +1,268 @@
+"""Workcell layouts: parse and validate TOML files into immutable :class:`Layout` values.
+
+A layout names an MJCF robot, the end-effector site and task coordinates, the joint limits, and
+the conveyor line ``p(lam) = origin + offset * normal + lam * direction``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dtl_jax import robot as _robot
+
+__all__ = ["Conveyor", "Layout", "LayoutError", "load_layout"]
+
+#: Tolerance on |b| = 1, |n| = 1 and b . n = 0 for conveyor vectors given in a layout.
+UNIT_TOL = 1e-6
+
+_KEYS: dict[str, set[str] | None] = {
+    "": {"name", "description", "robot", "limits", "conveyor", "ik"},
+    "robot": {"mjcf", "site", "task"},
+    "limits": {"velocity", "acceleration", "torque"},
+    "conveyor": {"origin", "direction", "normal", "offset", "speed"},
+    "ik": {"seed"},
+}
+
+
+class LayoutError(ValueError):
+    """A layout is invalid; the message names the file, the key and what is allowed."""
+
+    def __init__(self, source: str | os.PathLike | None, key: str, problem: str):
+        self.source = str(source) if source is not None else "<layout>"
+        self.key = key
+        self.problem = problem
+        super().__init__(f"{self.source}: {key}: {problem}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Conveyor:
+    """The conveyor line and its speed.
+
+    Attributes:
+        origin: (3,) a point of the workcell [m]; offsets are measured from it.
+        direction: (3,) unit vector b along the belt.
+        normal: (3,) unit vector perpendicular to b; ``offset`` moves the line along it.
+        offset: d [m], distance of the line from ``origin`` along ``normal``.
+        speed: target line speed v [m/s].
+    """
+
+    origin: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    offset: float
+    speed: float
+
+    @property
+    def foot(self) -> np.ndarray:
+        """(3,) the line's point at lam = 0 [m]: origin + offset * normal."""
+        return np.asarray(self.origin) + self.offset * np.asarray(self.normal)
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """An immutable workcell layout (hashable; equal layouts compare equal).
+
+    Attributes:
+        name: layout name.
+        source: the TOML file it was read from (None when built in code).
+        mjcf: absolute path of the robot's MJCF.
+        site: the end-effector site (MJCF site name).
+        task: task coordinates held on the line, one per joint, of x y z rx ry rz.
+        velocity: (n,) joint velocity limits [rad/s or m/s], MJCF joint order.
+        acceleration: (n,) joint acceleration limits [rad/s^2 or m/s^2].
+        torque: (n,) joint torque limits [N m or N].
+        conveyor: the conveyor line and speed.
+        seed: (n,) joint configuration on the wanted IK branch near the line's foot point, or
+            None for the middle of the joint ranges (0 for unlimited joints).
+        description: free text.
+    """
+
+    name: str
+    source: Path | None
+    mjcf: Path
+    site: str
+    task: tuple[str, ...]
+    velocity: tuple[float, ...]
+    acceleration: tuple[float, ...]
+    torque: tuple[float, ...]
+    conveyor: Conveyor
+    seed: tuple[float, ...] | None = None
+    description: str = ""
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.task)
+
+    @property
+    def robot(self) -> _robot.Robot:
+        """The MJX robot model (cached per MJCF file, site, task and JAX float dtype)."""
+        return _robot.get_robot(self.mjcf, self.site, self.task)
+
+    def with_conveyor(self, **changes: Any) -> "Layout":
+        """A copy with conveyor fields replaced (``origin``, ``direction``, ``normal``, ``offset``,
+        ``speed``), validated as in a file.
+
+        Raises:
+            LayoutError: unknown field or invalid value.
+        """
+        fields = {f.name for f in dataclasses.fields(Conveyor)}
+        for key in changes:
+            if key not in fields:
+                raise LayoutError(self.source, f"conveyor.{key}", f"unknown field; allowed: {sorted(fields)}")
+        raw = dataclasses.asdict(self.conveyor) | {k: _plain(v) for k, v in changes.items()}
+        return dataclasses.replace(self, conveyor=_conveyor(raw, self.source))
+
+    def with_speed(self, speed: float) -> "Layout":
+        """A copy with another target line speed [m/s]."""
+        return self.with_conveyor(speed=speed)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray) or hasattr(value, "__array__"):
+        arr = np.asarray(value, dtype=float)
+        return arr.tolist() if arr.ndim else float(arr)
+    return value
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _number(section: dict, key: str, source, *, positive: bool = False, where: str) -> float:
+    if key not in section:
+        raise LayoutError(source, f"{where}.{key}", "missing key" + (" (a positive number)" if positive else " (a number)"))
+    x = section[key]
+    if not _is_number(x) or (positive and x <= 0):
+        raise LayoutError(source, f"{where}.{key}", f"expected a {'positive ' if positive else ''}finite number, got {x!r}")
+    return float(x)
+
+
+def _vector(section: dict, key: str, source, length: int, *, where: str, what: str, positive: bool = False) -> tuple[float, ...]:
+    full = f"{where}.{key}"
+    if key not in section:
+        raise LayoutError(source, full, f"missing key ({what})")
+    x = section[key]
+    if not isinstance(x, list) or len(x) != length or not all(_is_number(v) for v in x):
+        raise LayoutError(source, full, f"expected a list of {length} finite numbers ({what}), got {x!r}")
+    if positive and not all(v > 0 for v in x):
+        raise LayoutError(source, full, f"every value must be positive ({what}), got {x!r}")
+    return tuple(float(v) for v in x)
+
+
+def _conveyor(c: dict, source) -> Conveyor:
+    origin = _vector(c, "origin", source, 3, where="conveyor", what="a point in m")
+    b = _vector(c, "direction", source, 3, where="conveyor", what="unit vector b along the belt")
+    nrm = _vector(c, "normal", source, 3, where="conveyor", what="unit vector perpendicular to direction")
+    for key, v in (("direction", b), ("normal", nrm)):
+        if abs(np.linalg.norm(v) - 1.0) > UNIT_TOL:
+            raise LayoutError(source, f"conveyor.{key}", f"must be a unit vector (|v| = 1 within {UNIT_TOL}), got |v| = {np.linalg.norm(v):.9g}")
+    if abs(float(np.dot(b, nrm))) > UNIT_TOL:
+        raise LayoutError(source, "conveyor.normal", f"must be perpendicular to conveyor.direction (|b . n| <= {UNIT_TOL}), got b . n = {np.dot(b, nrm):.9g}")
+    offset = _number(c, "offset", source, where="conveyor")
+    speed = _number(c, "speed", source, positive=True, where="conveyor")
+    return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed)
+
+
+def _check_keys(data: dict, source) -> None:
+    for section, allowed in _KEYS.items():
+        table = data if section == "" else data.get(section, {})
+        if not isinstance(table, dict):
+            raise LayoutError(source, section, f"expected a table [{section}]")
+        for key in table:
+            if key not in allowed:
+                where = f"{section}.{key}" if section else key
+                raise LayoutError(source, where, f"unknown key; allowed in {'[' + section + ']' if section else 'the top level'}: {sorted(allowed)}")
+
+
+def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: str | os.PathLike | None = None) -> Layout:
+    """Validate a layout given as a dict (as read from TOML).
+
+    Args:
+        data: the TOML document.
+        source: where it came from, for messages.
+        base_dir: directory that ``robot.mjcf`` is relative to (default: the source's directory).
+
+    Raises:
+        LayoutError: any invalid or missing key.
+    """
+    _check_keys(data, source)
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise LayoutError(source, "name", f"missing key or not a non-empty string, got {name!r}")
+    for section in ("robot", "limits", "conveyor"):
+        if section not in data:
+            raise LayoutError(source, section, f"missing table [{section}]")
+    r = data["robot"]
+    if not isinstance(r.get("mjcf"), str):
+        raise LayoutError(source, "robot.mjcf", "missing key (path of the MJCF file, relative to the layout file)")
+    if not isinstance(r.get("site"), str):
+        raise LayoutError(source, "robot.site", "missing key (name of the end-effector site in the MJCF)")
+    task = r.get("task")
+    if not isinstance(task, list) or not task or not all(t in _robot.TASK_COORDS for t in task) or len(set(task)) != len(task):
+        raise LayoutError(source, "robot.task", f"expected a list of distinct task coordinates from {list(_robot.TASK_COORDS)}, got {task!r}")
+    base = Path(base_dir) if base_dir is not None else (Path(source).parent if source is not None else Path.cwd())
+    mjcf = (base / r["mjcf"]).resolve()
+    if not mjcf.is_file():
+        raise LayoutError(source, "robot.mjcf", f"file not found: {mjcf}")
+    try:
+        rob = _robot.get_robot(mjcf, r["site"], tuple(task))
+    except _robot.RobotLoadError as exc:
+        key = "robot.site" if "site" in str(exc) else "robot.task" if "task" in str(exc) else "robot.mjcf"
+        raise LayoutError(source, key, f"{mjcf.name}: {exc}") from None
+    n = rob.n
+    lim = data["limits"]
+    per_joint = f"one positive value per joint, {n} joints {list(rob.joint_names)} in MJCF order"
+    velocity = _vector(lim, "velocity", source, n, where="limits", what=per_joint + ", rad/s or m/s", positive=True)
+    acceleration = _vector(lim, "acceleration", source, n, where="limits", what=per_joint + ", rad/s^2 or m/s^2", positive=True)
+    torque = _vector(lim, "torque", source, n, where="limits", what=per_joint + ", N m or N", positive=True)
+    conveyor = _conveyor(data["conveyor"], source)
+    seed = None
+    if "seed" in data.get("ik", {}):
+        seed = _vector(data["ik"], "seed", source, n, where="ik", what=f"a joint configuration, {n} values in rad or m")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise LayoutError(source, "description", f"expected a string, got {desc!r}")
+    return Layout(
+        name=name,
+        source=Path(source) if source is not None else None,
+        mjcf=mjcf,
+        site=r["site"],
+        task=tuple(task),
+        velocity=velocity,
+        acceleration=acceleration,
+        torque=torque,
+        conveyor=conveyor,
+        seed=seed,
+        description=desc,
+    )
+
+
+def load_layout(path: str | os.PathLike) -> Layout:
+    """Read and validate a TOML layout.
+
+    Args:
+        path: the layout file; ``robot.mjcf`` in it is relative to this file.
+
+    Raises:
+        LayoutError: the file is missing, is not TOML, or any key is invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise LayoutError(path, "file", f"cannot be read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise LayoutError(path, "file", "not UTF-8 text (a TOML layout is expected)") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise LayoutError(path, "file", f"not valid TOML: {exc}") from None
+    return parse_layout(data, source=path)

@@ -1,0 +1,236 @@
+"""MJCF robot -> MJX model: forward kinematics, site Jacobian and rigid-body dynamics.
+
+Everything here is written for one configuration; callers ``vmap`` at the edge. The
+:class:`Robot` is static structure (hashed by identity): jitted functions take it as a static
+argument, so a new conveyor or joint value never recompiles, a new robot does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from dtl_jax._mjx import mjx
+
+#: Task coordinate names, in the order of the stacked site Jacobian ``[jacp; jacr]``.
+TASK_COORDS = ("x", "y", "z", "rx", "ry", "rz")
+
+_SUPPORTED_JOINTS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """A non-redundant serial arm loaded from MJCF (static structure; hashed by identity).
+
+    Attributes:
+        mjcf: path of the MJCF file.
+        mj_model: the MuJoCo C model (float64, for reference computations).
+        model: the MJX model, in the float dtype that was the JAX default when it was built.
+        site: name of the end-effector site.
+        site_id: MuJoCo id of that site.
+        site_body: id of the body the site is attached to.
+        task_rows: rows of ``[jacp; jacr]`` (0..5 for x y z rx ry rz) held on the line.
+        joint_names: MJCF joint names, in joint order.
+        hinge: (n,) bool, True for hinge joints (angles wrap by 2 pi).
+        q_lower: (n,) lower joint range [rad or m]; -inf where the joint is unlimited.
+        q_upper: (n,) upper joint range; +inf where unlimited.
+        reach: upper bound [m] on the distance between the first joint anchor and the site.
+        base: (3,) world position [m] of the first joint's anchor at qpos0.
+    """
+
+    mjcf: Path
+    mj_model: mujoco.MjModel
+    model: mjx.Model
+    site: str
+    site_id: int
+    site_body: int
+    task_rows: tuple[int, ...]
+    joint_names: tuple[str, ...]
+    hinge: np.ndarray
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    reach: float
+    base: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of joints (= number of task coordinates)."""
+        return len(self.joint_names)
+
+    @property
+    def has_rotation(self) -> bool:
+        """Whether any rotation coordinate (rx, ry, rz) is held on the line."""
+        return any(r >= 3 for r in self.task_rows)
+
+    @property
+    def dtype(self):
+        return self.model.body_mass.dtype
+
+
+class RobotLoadError(ValueError):
+    """The MJCF cannot be used as a non-redundant arm (message says why)."""
+
+
+def load_mj_model(mjcf: str | os.PathLike) -> mujoco.MjModel:
+    """Load an MJCF file with MuJoCo's compiler (raises ``ValueError`` with MuJoCo's message)."""
+    return mujoco.MjModel.from_xml_path(str(mjcf))
+
+
+def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
+    """Sum of the body offsets along the chain from the first joint to the site (a reach bound)."""
+    body = int(m.site_bodyid[site_id])
+    total = float(np.linalg.norm(m.site_pos[site_id]))
+    chain = []
+    while body > 0:
+        chain.append(body)
+        body = int(m.body_parentid[body])
+    first = chain[-1]
+    for b in chain[:-1]:  # offsets of every body below the first moving one
+        total += float(np.linalg.norm(m.body_pos[b]))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    jnt = int(m.body_jntadr[first])
+    base = d.xanchor[jnt].copy() if jnt >= 0 else d.xpos[first].copy()
+    # Joints may sit off the body origin; slide joints add their travel.
+    for j in range(m.njnt):
+        total += float(np.linalg.norm(m.jnt_pos[j]))
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+            lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf)
+            total += float(max(abs(lo), abs(hi)))
+    return total, base
+
+
+def build_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...]) -> Robot:
+    """Build a :class:`Robot` (uncached; use :func:`get_robot`).
+
+    Raises:
+        RobotLoadError: the MJCF does not load, the site is unknown, a joint is not a hinge or
+            slide, or the task does not have one coordinate per joint.
+    """
+    try:
+        m = load_mj_model(mjcf)
+    except Exception as exc:  # MuJoCo raises ValueError with its compiler message
+        raise RobotLoadError(f"MuJoCo could not load it: {exc}") from None
+    site_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
+    if site_id < 0:
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
+        raise RobotLoadError(f"unknown site {site!r}; the MJCF has sites {names}")
+    bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]
+    if bad or m.nq != m.nv:
+        raise RobotLoadError("every joint must be a hinge or a slide (no free or ball joints)")
+    if len(task) != m.njnt:
+        raise RobotLoadError(f"task has {len(task)} coordinates but the MJCF has {m.njnt} joints")
+    names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt))
+    limited = m.jnt_limited.astype(bool)
+    lower = np.where(limited, m.jnt_range[:, 0], -np.inf)
+    upper = np.where(limited, m.jnt_range[:, 1], np.inf)
+    reach, base = _reach(m, site_id)
+    return Robot(
+        mjcf=Path(mjcf),
+        mj_model=m,
+        model=mjx.put_model(m),
+        site=site,
+        site_id=int(site_id),
+        site_body=int(m.site_bodyid[site_id]),
+        task_rows=tuple(TASK_COORDS.index(t) for t in task),
+        joint_names=names,
+        hinge=np.array([m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE for j in range(m.njnt)]),
+        q_lower=lower,
+        q_upper=upper,
+        reach=reach,
+        base=base,
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_robot(mjcf: str, mtime: float, site: str, task: tuple[str, ...], x64: bool) -> Robot:
+    del mtime, x64  # cache keys only: a changed file or dtype gives a new model
+    return build_robot(mjcf, site, task)
+
+
+def get_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...]) -> Robot:
+    """The cached :class:`Robot` for this MJCF, site and task, in the current JAX float dtype."""
+    path = Path(mjcf).resolve()
+    return _cached_robot(str(path), path.stat().st_mtime, site, tuple(task), bool(jax.config.jax_enable_x64))
+
+
+# ----------------------------------------------------------------------------------------------
+# One configuration at a time.
+
+
+def _data(robot: Robot, q: jax.Array, qd: jax.Array | None = None) -> mjx.Data:
+    d = mjx.make_data(robot.model)
+    d = d.replace(qpos=q.astype(robot.dtype))
+    if qd is not None:
+        d = d.replace(qvel=qd.astype(robot.dtype))
+    return d
+
+
+def kinematics(robot: Robot, q: jax.Array) -> mjx.Data:
+    """MJX forward kinematics at q ((n,) in rad or m), with ``com_pos`` (cdof, which ``mjx.jac`` reads)."""
+    d = mjx.kinematics(robot.model, _data(robot, q))
+    return mjx.com_pos(robot.model, d)
+
+
+def site_pose(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Site position ((3,) in m) and rotation matrix ((3, 3), world from site) at q."""
+    d = kinematics(robot, q)
+    return d.site_xpos[robot.site_id], d.site_xmat[robot.site_id].reshape(3, 3)
+
+
+def _site_jacobian(robot: Robot, d: mjx.Data) -> jax.Array:
+    jacp, jacr = mjx.jac(robot.model, d, d.site_xpos[robot.site_id], robot.site_body)
+    return jnp.concatenate([jacp.T, jacr.T], axis=0)  # mjx.jac is (nv, 3): transpose to C layout
+
+
+def site_jacobian(robot: Robot, q: jax.Array) -> jax.Array:
+    """Stacked site Jacobian ``[jacp; jacr]``, (6, n): world-frame linear [m/rad] and angular rows."""
+    return _site_jacobian(robot, kinematics(robot, q))
+
+
+def site_pose_and_jacobian(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Site position (3,), rotation (3, 3) and Jacobian (6, n) from one kinematics pass."""
+    d = kinematics(robot, q)
+    return d.site_xpos[robot.site_id], d.site_xmat[robot.site_id].reshape(3, 3), _site_jacobian(robot, d)
+
+
+def _bias(robot: Robot, d: mjx.Data, qd: jax.Array) -> jax.Array:
+    d = d.replace(qvel=qd.astype(robot.dtype))
+    d = mjx.com_vel(robot.model, d)
+    return mjx.rne(robot.model, d).qfrc_bias
+
+
+def dynamics(robot: Robot, q: jax.Array, qd: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Joint-space dynamics at (q, qd) from one kinematics / CRB pass.
+
+    Args:
+        robot: the arm.
+        q: (n,) joint positions [rad or m].
+        qd: (n,) joint velocities [rad/s or m/s].
+
+    Returns:
+        M: (n, n) joint-space inertia [kg m^2], armature included (``mjx.full_m``).
+        bias: (n,) bias forces at (q, qd) [N m]: Coriolis, centrifugal and gravity (``qfrc_bias``).
+        gravity: (n,) bias forces at (q, 0) [N m], i.e. g(q).
+    """
+    m = robot.model
+    d = mjx.crb(m, kinematics(robot, q))
+    M = mjx.full_m(m, d)
+    return M, _bias(robot, d, qd), _bias(robot, d, jnp.zeros_like(qd))
+
+
+def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:
+    """Joint-space inertia M(q), (n, n) [kg m^2]."""
+    return dynamics(robot, q, jnp.zeros_like(q))[0]
+
+
+def bias_forces(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
+    """Bias forces C(q, qd) qd + g(q), (n,) [N m]."""
+    return dynamics(robot, q, qd)[1]

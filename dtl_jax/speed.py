@@ -1,0 +1,260 @@
+"""Maximum permissible line-speed: eps(lam) and its parts (Theorems 1-2, Corollary 1), exactly with gravity.
+
+For one point on the line, with q = f(lam), f_lam, f_lamlam from ``jax.jacfwd`` of the IK map:
+
+- velocity:      eps_v = || V^-1 f_lam ||_inf                                   (20)
+- acceleration:  eps_a = || A^-1 f_lamlam ||_inf^(1/2)                           (21)
+- torque:        tau = v^2 h + g with h = M f_lamlam + f_lam^T C f_lam (15), and
+                 eps_t = || T^-1 h ||_inf^(1/2) with T of Theorem 2                (25)
+- eps = max(eps_v, eps_a, eps_t), vbar = 1 / eps                                 (31)-(33)
+
+Beyond the paper, the torque bound is solved exactly for u = v^2: joint i needs
+-tau_i <= u h_i + g_i <= tau_i, an interval of u. Where |g_i| <= tau_i (the paper's case) it is
+[0, |tau_i -+ g_i| / |h_i|], i.e. Theorem 2. Where |g_i| > tau_i the arm cannot hold the pose at rest
+and a band [v_min, vbar] can still be feasible; ``vmin`` reports it (0 in the paper's case, inf where
+no speed is feasible).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dtl_jax import ik as _ik
+from dtl_jax import robot as _robot
+from dtl_jax.layout import Layout
+from dtl_jax.robot import Robot
+
+__all__ = ["BINDING_NAMES", "SpeedProfile", "speed_profile"]
+
+#: Codes of ``SpeedProfile.binding``; -1 is outside the GTL (or no feasible speed).
+BINDING_NAMES = ("velocity", "acceleration", "torque")
+
+
+class Limits(NamedTuple):
+    """Joint limits as arrays (a pytree). Each (n,): [rad/s], [rad/s^2], [N m] (or m, N for slides)."""
+
+    velocity: jax.Array
+    acceleration: jax.Array
+    torque: jax.Array
+
+
+class PointSpeed(NamedTuple):
+    """Speed quantities at one point (see module docstring). Scalars unless noted."""
+
+    eps: jax.Array  # [s/m]; inf outside the GTL or where no speed is feasible
+    eps_velocity: jax.Array
+    eps_acceleration: jax.Array
+    eps_torque: jax.Array
+    vbar: jax.Array  # [m/s]; 0 outside the GTL
+    vmin: jax.Array  # [m/s]; 0 in the paper's case, inf where nothing is feasible
+    binding: jax.Array  # int: index into BINDING_NAMES, -1 when infeasible
+    binding_joint: jax.Array  # int: joint index, -1 when infeasible
+    f_lam: jax.Array  # (n,) [rad/m]
+    f_lamlam: jax.Array  # (n,) [rad/m^2]
+    h: jax.Array  # (n,) [N m s^2/m^2]
+    g: jax.Array  # (n,) [N m]
+
+
+def limits_of(layout: Layout, dtype) -> Limits:
+    return Limits(*(jnp.asarray(getattr(layout, k), dtype) for k in Limits._fields))
+
+
+def line_of(layout: Layout, dtype) -> _ik.Line:
+    c = layout.conveyor
+    return _ik.Line(foot=jnp.asarray(c.foot, dtype), direction=jnp.asarray(c.direction, dtype), rot=jnp.eye(3, dtype=dtype))
+
+
+def seed_of(layout: Layout, robot: Robot) -> np.ndarray:
+    """The layout's IK seed, or the middle of the joint ranges (0 where unlimited)."""
+    if layout.seed is not None:
+        return np.asarray(layout.seed, float)
+    lo, hi = robot.q_lower, robot.q_upper
+    return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+
+
+def _safe_div(a, b):
+    """a / b where b != 0, else +inf (a >= 0); finite gradients on both branches (double where)."""
+    ok = b > 0
+    return jnp.where(ok, a / jnp.where(ok, b, 1.0), jnp.inf)
+
+
+def _safe_sqrt(x):
+    ok = (x > 0) & jnp.isfinite(x)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), jnp.where(x > 0, jnp.inf, 0.0))
+
+
+def derivatives(robot: Robot, line: _ik.Line, lam: jax.Array, q: jax.Array):
+    """f, f_lam, f_lamlam at a converged q of p(lam), by ``jax.jacfwd`` of the IK map.
+
+    The IK map is ``solve_ik`` with zero iterations started at q: its value is q and its
+    derivatives come from the implicit function theorem (eq. (12)).
+    """
+    q = jax.lax.stop_gradient(q)  # the continuation has no derivative; the IFT rule supplies it
+
+    def f(l):
+        qq = _ik.solve_ik(robot, line.point(l), line.rot, q, 0)
+        return qq, qq
+
+    def f_lam(l):
+        fl, qq = jax.jacfwd(f, has_aux=True)(l)
+        return fl, (qq, fl)
+
+    fll, (qq, fl) = jax.jacfwd(f_lam, has_aux=True)(lam)
+    return qq, fl, fll
+
+
+def point_speed(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, state: _ik.PointState, q_safe: jax.Array) -> PointSpeed:
+    """eps, vbar, vmin and their parts at one point.
+
+    Args:
+        robot: the arm (static).
+        limits: joint limits.
+        line: the conveyor line.
+        lam: scalar position on the line [m].
+        state: the IK result at lam.
+        q_safe: (n,) a regular configuration used in place of q outside the GTL (double-where: the
+            results there are masked, and their gradients stay finite).
+    """
+    valid = state.valid
+    q_eval = jnp.where(valid, state.q, q_safe)
+    q, fl, fll = derivatives(robot, line, lam, q_eval)
+    M, bias, g = _robot.dynamics(robot, q, fl)
+    h = M @ fll + bias - g
+    V, A, tau = limits
+    e_v = jnp.abs(fl) / V
+    e_a = jnp.sqrt(jnp.abs(fll) / A)
+    # Torque, exactly: u = v^2 must satisfy -tau <= u h + g <= tau for each joint.
+    abs_h = jnp.abs(h)
+    nonzero = abs_h > 0
+    hold = jnp.abs(g) <= tau  # the pose can be held at rest: the paper's case
+    room = jnp.where(h >= 0, tau - g, tau + g)  # Theorem 2's |tau_i,max -+ g_i|, on the side h pushes to
+    e_t = jnp.where(room > 0, _safe_sqrt(_safe_div(abs_h, room)), jnp.where(nonzero | ~hold, jnp.inf, 0.0))
+    u_lo = jnp.where(nonzero, jnp.maximum(jnp.abs(g) - tau, 0.0) / jnp.where(nonzero, abs_h, 1.0), jnp.where(hold, 0.0, jnp.inf))
+    e = jnp.concatenate([e_v, e_a, e_t])
+    eps_raw = jnp.max(e)
+    u_min = jnp.max(u_lo)
+    feasible = valid & jnp.isfinite(u_min) & jnp.isfinite(eps_raw) & (u_min * eps_raw**2 <= 1.0)
+    k = jnp.argmax(e)
+    n = robot.n
+    inf = jnp.asarray(jnp.inf, eps_raw.dtype)
+    eps = jnp.where(feasible, eps_raw, inf)
+    vbar = jnp.where(feasible, _safe_div(jnp.ones_like(eps_raw), eps_raw), 0.0)
+    vbar = jnp.where(feasible & (eps_raw == 0), inf, vbar)
+    return PointSpeed(
+        eps=eps,
+        eps_velocity=jnp.where(valid, jnp.max(e_v), inf),
+        eps_acceleration=jnp.where(valid, jnp.max(e_a), inf),
+        eps_torque=jnp.where(valid, jnp.max(e_t), inf),
+        vbar=vbar,
+        vmin=jnp.where(feasible, _safe_sqrt(u_min), inf),
+        binding=jnp.where(feasible, k // n, -1),
+        binding_joint=jnp.where(feasible, k % n, -1),
+        f_lam=fl,
+        f_lamlam=fll,
+        h=h,
+        g=g,
+    )
+
+
+def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array):
+    """IK by continuation and speed quantities on an ascending grid (N,). Returns (states, speeds)."""
+    states = _ik.ik_along_line(robot, line, lam, seed)
+    speeds = jax.vmap(lambda l, s: point_speed(robot, limits, line, l, s, seed))(lam, states)
+    return states, speeds
+
+
+evaluate_line_jit = jax.jit(evaluate_line, static_argnums=0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SpeedProfile:
+    """Speed along a conveyor line; every array has a leading axis (N,) matching ``lam``.
+
+    Attributes:
+        lam: (N,) positions along the line [m].
+        q: (N, n) joint configurations [rad or m].
+        in_gtl: (N,) True inside the geometric tracking line.
+        vbar: (N,) maximum permissible line-speed [m/s]; 0 outside the GTL.
+        vmin: (N,) minimum feasible line-speed [m/s]; 0 where the arm can hold the pose at rest,
+            inf where no speed is feasible (and outside the GTL).
+        eps: (N,) eps = 1 / vbar [s/m]; inf outside the GTL.
+        eps_velocity, eps_acceleration, eps_torque: (N,) the three parts [s/m]; inf outside the GTL.
+        binding: (N,) int, the constraint that sets vbar: index into ``BINDING_NAMES``; -1 outside.
+        binding_joint: (N,) int, the joint that sets vbar; -1 outside.
+        f_lam, f_lamlam: (N, n) dq/dlam [rad/m] and d2q/dlam2 [rad/m^2].
+        h, g: (N, n) the parametric dynamics of eq. (15): tau = v^2 h + g [N m].
+    """
+
+    lam: np.ndarray
+    q: np.ndarray
+    in_gtl: np.ndarray
+    vbar: np.ndarray
+    vmin: np.ndarray
+    eps: np.ndarray
+    eps_velocity: np.ndarray
+    eps_acceleration: np.ndarray
+    eps_torque: np.ndarray
+    binding: np.ndarray
+    binding_joint: np.ndarray
+    f_lam: np.ndarray
+    f_lamlam: np.ndarray
+    h: np.ndarray
+    g: np.ndarray
+
+    @property
+    def binding_names(self) -> list[str]:
+        """Name of the binding constraint at each point ("" outside the GTL)."""
+        return [BINDING_NAMES[b] if b >= 0 else "" for b in self.binding]
+
+
+#: Smallest padded grid size (the tracking-line grid), so profiles share its compiled code.
+BUCKET = 2048
+
+
+def _dtype():
+    return jnp.result_type(float)
+
+
+def speed_profile(layout: Layout, lam) -> SpeedProfile:
+    """The speed profile along the layout's conveyor line.
+
+    Args:
+        layout: the workcell.
+        lam: (N,) positions along the line [m], any order (IK follows one branch through them in
+            ascending order, starting next to the seed).
+
+    Returns:
+        SpeedProfile in the JAX default float dtype (float64 when the caller enabled x64).
+    """
+    dtype = _dtype()
+    robot = layout.robot
+    lam = np.asarray(lam, dtype=float).reshape(-1)
+    if lam.size == 0:
+        raise ValueError("lam is empty")
+    if not np.all(np.isfinite(lam)):
+        raise ValueError("lam must be finite")
+    order = np.argsort(lam, kind="stable")
+    # Pad to a bucket size (repeating the last point) so that few shapes are ever compiled.
+    size = max(BUCKET, 1 << int(np.ceil(np.log2(lam.size))))
+    padded = np.concatenate([lam[order], np.full(size - lam.size, lam[order[-1]])])
+    states, speeds = evaluate_line_jit(
+        robot,
+        limits_of(layout, dtype),
+        line_of(layout, dtype),
+        jnp.asarray(padded, dtype),
+        jnp.asarray(seed_of(layout, robot), dtype),
+    )
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    pick = lambda x: np.asarray(x)[: lam.size][inv]  # noqa: E731
+    return SpeedProfile(
+        lam=lam.astype(dtype),
+        q=pick(states.q),
+        in_gtl=pick(states.valid),
+        **{f: pick(getattr(speeds, f)) for f in ("vbar", "vmin", "eps", "eps_velocity", "eps_acceleration", "eps_torque", "binding", "binding_joint", "f_lam", "f_lamlam", "h", "g")},
+    )

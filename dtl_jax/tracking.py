@@ -1,0 +1,163 @@
+"""Geometric and dynamic tracking lines: the lam intervals of Definitions 1 and 3.
+
+Both are sets {lam : P(lam)} for a predicate evaluated with the IK map: P = "in the GTL" (reached,
+within the joint ranges, not singular: eq. (34)) or P = "in the GTL and v_min <= v <= vbar" (eq. (35),
+with the exact gravity band). The predicate is evaluated on a grid along the line (IK by
+continuation); every change of P between neighbours is refined by bisection to ``ROOT_TOL``. Where P
+changes because eps crosses 1/v this is the root of eps(lam) = 1/v of problem (36); where it
+changes at a joint-range end or the workspace edge it is that end. Intervals narrower than the grid
+spacing can be missed (``grid`` sets the spacing).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dtl_jax import ik as _ik
+from dtl_jax import speed as _speed
+from dtl_jax.layout import Layout
+from dtl_jax.robot import Robot
+
+__all__ = ["geometric_tracking_line", "dynamic_tracking_line", "search_range"]
+
+#: Bisection steps: the grid spacing is halved this often (1e-3 m spacing -> 1e-18 m, i.e. to
+#: float64 resolution, well under the 1e-9 m asked for).
+BISECT_STEPS = 52
+#: Default number of grid points along the search range.
+GRID = 2048
+#: Most intervals returned per line (a predicate changing more often is reported as an error).
+MAX_INTERVALS = 32
+
+
+class Intervals(NamedTuple):
+    """Fixed-size interval arrays (a pytree; vmappable over lines)."""
+
+    start: jax.Array  # (MAX_INTERVALS,) [m]; padding is nan-free: 0
+    end: jax.Array  # (MAX_INTERVALS,) [m]
+    count: jax.Array  # int, number of real intervals
+    overflow: jax.Array  # bool, more than MAX_INTERVALS changes on the grid
+
+    def length(self) -> jax.Array:
+        """Total length [m] of the real intervals."""
+        k = jnp.arange(self.start.shape[0])
+        return jnp.sum(jnp.where(k < self.count, self.end - self.start, 0.0))
+
+    def as_list(self) -> list[tuple[float, float]]:
+        c = int(self.count)
+        if bool(self.overflow):
+            raise RuntimeError(f"more than {MAX_INTERVALS} intervals on one line")
+        return [(float(a), float(b)) for a, b in zip(np.asarray(self.start)[:c], np.asarray(self.end)[:c])]
+
+
+def search_range(layout: Layout) -> tuple[float, float]:
+    """The lam range [m] that holds every reachable point of the line.
+
+    The workspace lies in the ball of radius ``robot.reach`` about the first joint's anchor, so the
+    line can only meet it within that distance of the anchor's projection on the line.
+    """
+    rob = layout.robot
+    c = layout.conveyor
+    center = float(np.dot(rob.base - c.foot, c.direction))
+    r = rob.reach * 1.0001 + 1e-6
+    return center - r, center + r
+
+
+def _predicate(state: _ik.PointState, sp: _speed.PointSpeed, speed: jax.Array) -> jax.Array:
+    """In the GTL, and for speed > 0 also v_min <= speed <= vbar (speed <= 0 selects the GTL)."""
+    return state.valid & ((speed <= 0) | ((sp.vbar >= speed) & (sp.vmin <= speed)))
+
+
+def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array) -> Intervals:
+    """Intervals of P on one line (see module docstring) from its grid evaluation.
+
+    Args:
+        robot: the arm (static).
+        limits: joint limits.
+        line: the line.
+        lam: (N,) ascending grid [m] covering the search range.
+        seed: (n,) IK seed.
+        states, speeds: ``speed.evaluate_line`` on that grid.
+        speed: line speed v [m/s] for the DTL; 0 for the GTL.
+    """
+    p = _predicate(states, speeds, speed)
+    N = lam.shape[0]
+    pe = jnp.concatenate([jnp.array([False]), p, jnp.array([False])])
+    change = pe[1:] != pe[:-1]  # (N+1,): change between grid points k-1 and k (padded ends)
+    n_change = jnp.sum(change)
+    (idx,) = jnp.nonzero(change, size=2 * MAX_INTERVALS, fill_value=0)
+    rising = jnp.arange(2 * MAX_INTERVALS) % 2 == 0  # changes alternate: start, end, start, ...
+    lo_i = jnp.clip(idx - 1, 0, N - 1)
+    hi_i = jnp.clip(idx, 0, N - 1)
+    true_i = jnp.where(rising, hi_i, lo_i)  # the grid point where P holds
+    at_edge = (idx == 0) | (idx == N)  # P holds at the grid's end: the interval ends there
+
+    def bisect(a_true, b_false, q_true):
+        def step(_, c):
+            a, b, q = c
+            mid = 0.5 * (a + b)
+            st = _ik.solve_point(robot, line, mid, q)
+            sp = _speed.point_speed(robot, limits, line, mid, st, seed)
+            ok = _predicate(st, sp, speed)
+            return jnp.where(ok, mid, a), jnp.where(ok, b, mid), jnp.where(ok & st.converged, st.q, q)
+
+        a, b, _ = jax.lax.fori_loop(0, BISECT_STEPS, step, (a_true, b_false, q_true))
+        return 0.5 * (a + b)
+
+    a = lam[true_i]
+    b = jnp.where(rising, lam[lo_i], lam[hi_i])
+    root = jax.vmap(bisect)(a, b, states.q[true_i])
+    root = jnp.where(at_edge, lam[true_i], root)
+    start = root[0::2]
+    end = root[1::2]
+    count = n_change // 2
+    k = jnp.arange(MAX_INTERVALS)
+    return Intervals(
+        start=jnp.where(k < count, start, 0.0),
+        end=jnp.where(k < count, end, 0.0),
+        count=count,
+        overflow=n_change > 2 * MAX_INTERVALS,
+    )
+
+
+_refine_jit = jax.jit(refine_intervals, static_argnums=0)
+
+
+def _line_intervals(layout: Layout, speed: float, grid: int) -> list[tuple[float, float]]:
+    dtype = jnp.result_type(float)
+    rob = layout.robot
+    lo, hi = search_range(layout)
+    args = (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
+    states, speeds = _speed.evaluate_line_jit(rob, *args)
+    return _refine_jit(rob, *args, states, speeds, jnp.asarray(speed, dtype)).as_list()
+
+
+def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[float, float]]:
+    """The geometric tracking line (Definition 1): sorted, disjoint (lam_o, lam_f) intervals [m].
+
+    Points are in it when IK reaches them within the MJCF joint ranges and the task Jacobian is
+    regular (sigma_min / sigma_max above ``ik.SINGULAR_RCOND``). A line that misses the workspace
+    gives [].
+    """
+    return _line_intervals(layout, 0.0, grid)
+
+
+def dynamic_tracking_line(layout: Layout, speed: float | None = None, *, grid: int = GRID) -> list[tuple[float, float]]:
+    """The dynamic tracking line DTL(v) (Definition 3, problem (36)): sorted, disjoint intervals [m].
+
+    Args:
+        layout: the workcell.
+        speed: line speed v [m/s]; default the layout's ``conveyor.speed``.
+        grid: grid points along the search range used to bracket the roots.
+
+    Returns:
+        [(lam_1, lam_2), (lam_3, lam_4), ...] where v_min(lam) <= v <= vbar(lam); [] if none.
+    """
+    v = layout.conveyor.speed if speed is None else speed
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
+        raise ValueError(f"speed must be a positive finite number [m/s], got {speed!r}")
+    return _line_intervals(layout, float(v), grid)
