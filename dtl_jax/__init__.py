@@ -1,7 +1,36 @@
-"""dtl_jax: dynamic tracking lines of robot arms on conveyors, in JAX on MuJoCo MJX."""
-from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout
-from dtl_jax.speed import BINDING_NAMES, SpeedProfile, speed_profile
+"""dtl_jax: dynamic tracking lines of robot arms on conveyors, in JAX on MuJoCo MJX.
 
-__all__ = ["BINDING_NAMES", "Conveyor", "Layout", "LayoutError", "SpeedProfile", "load_layout", "speed_profile"]
-from dtl_jax.tracking import dynamic_tracking_line, geometric_tracking_line  # noqa: E402
-__all__ += ["dynamic_tracking_line", "geometric_tracking_line"]
+The public API is re-exported here. Nothing in it changes global JAX settings: enable float64 with
+``jax.config.update("jax_enable_x64", True)`` before calling, if you want it.
+"""
+
+from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout
+from dtl_jax.paper import reproduce_paper
+from dtl_jax.plots import plot_contour, plot_profile, plot_regions, save_figure
+from dtl_jax.speed import BINDING_NAMES, SpeedProfile, speed_profile
+from dtl_jax.sweep import ContourMap, TrackingRegion, contour_map, tracking_region
+from dtl_jax.tracking import dynamic_tracking_line, geometric_tracking_line, search_range
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BINDING_NAMES",
+    "ContourMap",
+    "Conveyor",
+    "Layout",
+    "LayoutError",
+    "SpeedProfile",
+    "TrackingRegion",
+    "contour_map",
+    "dynamic_tracking_line",
+    "geometric_tracking_line",
+    "load_layout",
+    "plot_contour",
+    "plot_profile",
+    "plot_regions",
+    "reproduce_paper",
+    "save_figure",
+    "search_range",
+    "speed_profile",
+    "tracking_region",
+]

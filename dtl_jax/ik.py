@@ -15,10 +15,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dtl_jax import linalg
 from dtl_jax import robot as _robot
 from dtl_jax.robot import Robot
 
-#: A configuration is singular when sigma_min(J) / sigma_max(J) of the task Jacobian is below this.
+#: A configuration is singular when the task Jacobian's reciprocal Frobenius condition number
+#: 1 / (||J||_F ||J^-1||_F) (within a factor n of sigma_min / sigma_max) is below this.
 SINGULAR_RCOND = {np.dtype("float64"): 1e-6, np.dtype("float32"): 1e-4}
 
 #: Newton iterations for one continuation step, for the first point (per homotopy step), and in root refinement.
@@ -82,7 +84,7 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         JtJ = J.T @ J
         # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
         mu = 1e-9 * (jnp.trace(JtJ) / n + 1e-12)
-        dq = jnp.linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), J.T @ r)
+        dq = linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), J.T @ r)
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
         dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0)
@@ -122,7 +124,7 @@ def _solve_ik_jvp(robot, iters, primals, tangents):
     J = task_jacobian(robot, jac6)
     # d residual / d (target, target_rot) at fixed q; then dq = -J^-1 of it (implicit function theorem).
     _, dr = jax.jvp(lambda t, tr: residual(robot, pos, rot, t, tr), (target, target_rot), (dtarget, dtarget_rot))
-    return q, -jnp.linalg.solve(J, dr)
+    return q, -linalg.solve(J, dr)
 
 
 class PointState(NamedTuple):
@@ -131,7 +133,7 @@ class PointState(NamedTuple):
     q: jax.Array  # (n,) continuation solution (hinge angles wrapped into the joint range when possible)
     converged: jax.Array  # bool: Newton residual below tolerance
     in_range: jax.Array  # bool: within the MJCF joint ranges
-    regular: jax.Array  # bool: sigma_min/sigma_max of the task Jacobian above SINGULAR_RCOND
+    regular: jax.Array  # bool: reciprocal condition number of the task Jacobian above SINGULAR_RCOND
 
     @property
     def valid(self) -> jax.Array:
@@ -160,8 +162,7 @@ def point_state(robot: Robot, line: Line, lam: jax.Array, q: jax.Array) -> Point
     pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
     r = residual(robot, pos, rot, line.point(lam), line.rot)
     converged = jnp.linalg.norm(r) < converge_tol(robot)
-    s = jnp.linalg.svd(task_jacobian(robot, jac6), compute_uv=False)
-    regular = s[-1] > singular_rcond(robot) * s[0]
+    regular = linalg.rcond(task_jacobian(robot, jac6)) > singular_rcond(robot)
     qw, in_range = wrap_to_range(robot, q)
     ok = jnp.all(jnp.isfinite(q))
     return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok)

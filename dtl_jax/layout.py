@@ -126,7 +126,7 @@ class Layout:
 
 
 def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray) or hasattr(value, "__array__"):
+    if isinstance(value, (np.ndarray, np.generic)) or hasattr(value, "__array__"):
         arr = np.asarray(value, dtype=float)
         return arr.tolist() if arr.ndim else float(arr)
     return value
@@ -150,6 +150,8 @@ def _vector(section: dict, key: str, source, length: int, *, where: str, what: s
     if key not in section:
         raise LayoutError(source, full, f"missing key ({what})")
     x = section[key]
+    if isinstance(x, tuple):
+        x = list(x)
     if not isinstance(x, list) or len(x) != length or not all(_is_number(v) for v in x):
         raise LayoutError(source, full, f"expected a list of {length} finite numbers ({what}), got {x!r}")
     if positive and not all(v > 0 for v in x):

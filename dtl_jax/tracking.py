@@ -140,7 +140,7 @@ def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[f
     """The geometric tracking line (Definition 1): sorted, disjoint (lam_o, lam_f) intervals [m].
 
     Points are in it when IK reaches them within the MJCF joint ranges and the task Jacobian is
-    regular (sigma_min / sigma_max above ``ik.SINGULAR_RCOND``). A line that misses the workspace
+    regular (reciprocal condition number above ``ik.SINGULAR_RCOND``). A line that misses the workspace
     gives [].
     """
     return _line_intervals(layout, 0.0, grid)

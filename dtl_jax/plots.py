@@ -1,0 +1,147 @@
+"""Figures: the lam-vbar profile (paper Fig. 2), feasible tracking regions (Fig. 3), contour maps (Fig. 4).
+
+Every function returns a matplotlib Figure (Agg backend; nothing is shown); ``save_figure`` writes
+it atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from dtl_jax import robot as _robot  # noqa: E402
+from dtl_jax._io import atomic_write  # noqa: E402
+from dtl_jax.layout import Layout  # noqa: E402
+from dtl_jax.speed import BINDING_NAMES, SpeedProfile  # noqa: E402
+from dtl_jax.sweep import ContourMap, TrackingRegion  # noqa: E402
+
+__all__ = ["plot_profile", "plot_regions", "plot_contour", "save_figure", "workspace_points"]
+
+_BINDING_COLOURS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
+    """Write a figure as PNG atomically (temporary file, then rename) and close it."""
+    path = Path(path)
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi, bbox_inches="tight"))
+    plt.close(fig)
+    return path
+
+
+def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str = "") -> Figure:
+    """lam-vbar plot (paper Fig. 2): vbar coloured by binding constraint, v_min, GTL and DTLs marked.
+
+    Args:
+        profile: the speed profile.
+        gtl: GTL intervals [(lo, hi), ...] [m].
+        dtls: {speed v [m/s]: DTL(v) intervals}.
+        title: figure title.
+    """
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    lam, vbar = profile.lam, np.where(profile.in_gtl, profile.vbar, 0.0)
+    ax.plot(lam, vbar, color="0.25", lw=1.0, zorder=2, label=r"$\bar v(\lambda)$")
+    for code, name in enumerate(BINDING_NAMES):
+        sel = profile.binding == code
+        if np.any(sel):
+            ax.scatter(lam[sel], vbar[sel], s=4, color=_BINDING_COLOURS[code], zorder=3, label=f"binding: {name}")
+    vmin = np.where(profile.in_gtl & np.isfinite(profile.vmin), profile.vmin, np.nan)
+    if np.any(vmin > 0):
+        ax.plot(lam, vmin, color="tab:red", lw=1.0, ls="--", label=r"$v_{min}(\lambda)$")
+    top = float(np.nanmax(vbar)) if np.any(vbar > 0) else 1.0
+    for lo, hi in gtl:
+        ax.annotate("", xy=(lo, -0.04 * top), xytext=(hi, -0.04 * top), arrowprops=dict(arrowstyle="<->", color="k"))
+        ax.text(0.5 * (lo + hi), -0.09 * top, f"GTL ({lo:.2f}, {hi:.2f})", ha="center", va="top", fontsize=8)
+    for v, ivs in sorted(dtls.items()):
+        ax.axhline(v, color="0.6", lw=0.6, ls=":")
+        for lo, hi in ivs:
+            ax.plot([lo, hi], [v, v], color="tab:purple", lw=2.5, solid_capstyle="butt")
+            ax.plot([lo, lo], [0, v], color="tab:purple", lw=0.6, ls="--")
+            ax.plot([hi, hi], [0, v], color="tab:purple", lw=0.6, ls="--")
+            ax.text(0.5 * (lo + hi), v + 0.015 * top, f"DTL({v:g}) [{lo:.2f}, {hi:.2f}]", ha="center", va="bottom", fontsize=8, color="tab:purple")
+    ax.set_xlabel(r"$\lambda$ [m]")
+    ax.set_ylabel(r"$\bar v$ [m/s]")
+    ax.set_ylim(-0.16 * top, 1.15 * top)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=7, markerscale=3)
+    ax.set_title(title)
+    return fig
+
+
+def workspace_points(layout: Layout, samples: int = 200_000, seed: int = 0) -> np.ndarray:
+    """Site positions over random joint configurations within the ranges, in the conveyor plane.
+
+    Returns:
+        (samples, 2) coordinates [m]: along ``direction`` and along ``normal``, from ``origin``.
+    """
+    rob = layout.robot
+    rng = np.random.default_rng(seed)
+    lo = np.where(np.isfinite(rob.q_lower), rob.q_lower, -np.pi)
+    hi = np.where(np.isfinite(rob.q_upper), rob.q_upper, np.pi)
+    q = rng.uniform(lo, hi, size=(samples, rob.n))
+    pos = np.asarray(_site_positions(rob, jnp.asarray(q, jnp.result_type(float))))
+    c = layout.conveyor
+    rel = pos - np.asarray(c.origin)
+    return np.stack([rel @ np.asarray(c.direction), rel @ np.asarray(c.normal)], axis=1)
+
+
+def _site_positions(rob: _robot.Robot, q: jax.Array) -> jax.Array:
+    return jax.vmap(lambda x: _robot.site_pose(rob, x)[0])(q)
+
+
+_site_positions = jax.jit(_site_positions, static_argnums=0)
+
+
+def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion], title: str = "") -> Figure:
+    """Feasible tracking regions (paper Fig. 3): {(lam, d) : v_min <= v <= vbar} shaded in the workspace.
+
+    Args:
+        layout: the workcell (for the workspace).
+        cmap: a contour map over (offset, lam) covering the region.
+        regions: one TrackingRegion per speed (its speed and area are shown).
+    """
+    ws = workspace_points(layout)
+    fig, axes = plt.subplots(1, len(regions), figsize=(5.2 * len(regions), 4.6), squeeze=False)
+    c = layout.conveyor
+    for ax, reg, tag in zip(axes[0], regions, "abcdefgh"):
+        ax.hexbin(ws[:, 0], ws[:, 1], gridsize=120, cmap="Greys", bins="log", mincnt=1, alpha=0.35, linewidths=0)
+        ok = cmap.in_gtl & (cmap.vbar >= reg.speed) & (cmap.vmin <= reg.speed)
+        # The normal is perpendicular to b, so a point's coordinate along b (from origin) is lam itself.
+        X, Y = np.meshgrid(cmap.lam, cmap.offsets)
+        ax.contourf(X, Y, ok.astype(float), levels=[0.5, 1.5], colors=["tab:blue"], alpha=0.75)
+        ax.contour(X, Y, ok.astype(float), levels=[0.5], colors=["navy"], linewidths=0.8)
+        ax.plot([0], [0], "k+", ms=10)
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"along conveyor {tuple(round(x, 3) for x in c.direction)} [m]")
+        ax.set_ylabel(f"offset along {tuple(round(x, 3) for x in c.normal)} [m]")
+        ax.set_title(f"({tag}) v = {reg.speed:g} m/s, area {reg.area:.3f} m$^2$", fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    return fig
+
+
+def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
+    """Contour map of vbar over (offset d, lam) (paper Fig. 4), labelled in m/s."""
+    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    vb = np.where(cmap.in_gtl, cmap.vbar, 0.0).T
+    top = float(np.max(vb)) if np.any(vb > 0) else 1.0
+    if levels is None:
+        step = 0.1 if top <= 1.5 else float(np.round(top / 10, 1)) or 0.1
+        levels = np.arange(step, top + 1e-9, step)
+    D, Lm = np.meshgrid(cmap.offsets, cmap.lam)
+    cf = ax.contourf(D, Lm, vb, levels=np.concatenate([[0.0], levels, [max(top, levels[-1]) * 1.001]]), cmap="viridis", alpha=0.35)
+    cs = ax.contour(D, Lm, vb, levels=levels, colors="k", linewidths=0.7)
+    ax.clabel(cs, fmt="%.1f", fontsize=7)
+    fig.colorbar(cf, ax=ax, label=r"$\bar v$ [m/s]")
+    ax.set_xlabel("offset d [m]")
+    ax.set_ylabel(r"$\lambda$ [m]")
+    ax.set_title(title)
+    return fig
