@@ -1,0 +1,24 @@
+"""Test configuration: float64 everywhere (the caller's choice, made here), fast CPU compilation."""
+
+import os
+
+# MJX on CPU compiles and runs far faster without the fusion emitters; set before JAX starts.
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+import dtl_jax  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+LAYOUTS = ROOT / "layouts"
+
+
+@pytest.fixture(scope="session")
+def paper_layout() -> dtl_jax.Layout:
+    return dtl_jax.load_layout(LAYOUTS / "paper_2link.toml")

@@ -1,0 +1,112 @@
+"""The IK map: branch, continuation, f_lam and f_lamlam (eq. (12)) against closed forms and differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dtl_jax import ik, linalg, speed
+from twolink_reference import TwoLink
+
+REF = TwoLink()
+
+#: Newton converges to rounding; closed-form IK agrees to a few ulps of pi.
+Q_TOL = 1e-12
+#: Central differences with step H, Richardson-extrapolated (H, H/2): truncation O(H^4) ~ 1e-12 times
+#: the 5th/6th derivatives (large near the workspace edge), rounding ~1e-16 / H^2 = 1e-10 for f_lamlam.
+H = 1e-3
+FD_TOL = 1e-7
+
+
+def _fd(f, x):
+    """Richardson-extrapolated central first and second differences of f at x."""
+
+    def d(h):
+        fp, f0, fm = f(x + h), f(x), f(x - h)
+        return (fp - fm) / (2 * h), (fp - 2 * f0 + fm) / h**2
+
+    (a1, a2), (b1, b2) = d(H), d(H / 2)
+    return (4 * b1 - a1) / 3, (4 * b2 - a2) / 3
+
+
+def _line(layout, offset=1.3):
+    return speed.line_of(layout.with_conveyor(offset=offset), jnp.float64)
+
+
+def test_continuation_follows_the_closed_form_branch(paper_layout):
+    rob = paper_layout.robot
+    lam = jnp.linspace(-1.5, 1.5, 301)
+    st = jax.jit(ik.ik_along_line, static_argnums=0)(rob, _line(paper_layout), lam, jnp.asarray(paper_layout.seed))
+    assert bool(jnp.all(st.valid))
+    for x, q in zip(np.asarray(lam), np.asarray(st.q)):
+        np.testing.assert_allclose(q, REF.ik(np.array([x, 1.3])), atol=Q_TOL)
+
+
+def test_derivatives_match_eq12_closed_form_and_differences(paper_layout):
+    rob = paper_layout.robot
+    line = _line(paper_layout)
+    deriv = jax.jit(lambda lam, q: speed.derivatives(rob, line, lam, q))
+    b = np.array([1.0, 0.0])
+    for x in (-1.4, -0.6, 0.0, 0.5, 1.45):
+        q0 = REF.ik(np.array([x, 1.3]))
+        q, fl, fll = map(np.asarray, deriv(jnp.asarray(x), jnp.asarray(q0)))
+        # eq. (12): f_lam = J^-1 b, f_lamlam = -J^-1 (dJ/dlam) f_lam, from the closed-form Jacobian.
+        _, fl_ref, fll_ref, _, _ = REF.point(np.array([x, 1.3]), b)
+        np.testing.assert_allclose(fl, fl_ref, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(fll, fll_ref, rtol=1e-10, atol=1e-11)
+        # Central differences of the closed-form IK (independent of JAX).
+        d1, d2 = _fd(lambda y: REF.ik(np.array([y, 1.3])), x)
+        np.testing.assert_allclose(fl, d1, atol=FD_TOL)
+        np.testing.assert_allclose(fll, d2, atol=FD_TOL)
+
+
+def test_derivatives_match_differences_of_newton_solutions(paper_layout):
+    """f_lam, f_lamlam from jacfwd of the IK map vs central differences of converged Newton solves."""
+    rob = paper_layout.robot
+    line = _line(paper_layout, 1.1)
+    solve = jax.jit(lambda lam, q0: ik.solve_ik(rob, line.point(lam), line.rot, q0, 20))
+    deriv = jax.jit(lambda lam, q: speed.derivatives(rob, line, lam, q))
+    for x in (-1.0, 0.3, 1.2):
+        q0 = solve(x, jnp.asarray(REF.ik(np.array([x, 1.1])) + 0.05))
+        _, fl, fll = deriv(x, q0)
+        d1, d2 = _fd(lambda y: np.asarray(solve(y, q0)), x)
+        np.testing.assert_allclose(fl, d1, atol=FD_TOL)
+        np.testing.assert_allclose(fll, d2, atol=FD_TOL)
+
+
+def test_ik_is_differentiable_in_the_target(paper_layout):
+    """custom_jvp: dq/dtarget = J^-1 restricted to the task rows, also under jacrev."""
+    rob = paper_layout.robot
+    q0 = jnp.asarray(REF.ik(np.array([0.2, 1.3])))
+    f = lambda t: ik.solve_ik(rob, t, jnp.eye(3), q0, 0)  # noqa: E731
+    Jf = np.asarray(jax.jacfwd(f)(jnp.array([0.2, 1.3, 0.0])))
+    np.testing.assert_allclose(Jf[:, :2], np.linalg.inv(REF.jac(np.asarray(q0))), rtol=1e-12)
+    np.testing.assert_array_equal(Jf[:, 2], 0.0)
+
+
+def test_singular_and_unreachable_points_are_out_of_the_gtl(paper_layout):
+    rob = paper_layout.robot
+    line = _line(paper_layout)
+    pt = jax.jit(lambda lam, q: ik.solve_point(rob, line, lam, q))
+    far = pt(3.0, jnp.array([0.7, 1.7]))  # |p| > l1 + l2: unreachable
+    assert not bool(far.converged) and not bool(far.valid)
+    # Stretched arm (q2 = 0) is singular; q2 < 0 is out of range.
+    stretched = ik.point_state(rob, speed.line_of(paper_layout.with_conveyor(offset=2.0), jnp.float64), 0.0, jnp.array([np.pi / 2, 0.0]))
+    assert bool(stretched.converged) and not bool(stretched.regular)
+    assert bool(stretched.in_range)
+    wrong_branch = ik.point_state(rob, line, 0.0, jnp.asarray(REF.ik(np.array([0.0, 1.3])) * np.array([1, -1]) + np.array([2 * np.arctan2(np.sin(1.726), 1 + np.cos(1.726)), 0])))
+    assert not bool(wrong_branch.in_range)
+
+
+@pytest.mark.parametrize("n", [2, 3, 6])
+def test_small_solve_matches_numpy(n):
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n))
+    b = rng.normal(size=(n,))
+    B = rng.normal(size=(n, 3))
+    np.testing.assert_allclose(linalg.solve(jnp.asarray(A), jnp.asarray(b)), np.linalg.solve(A, b), rtol=1e-11)
+    np.testing.assert_allclose(linalg.solve(jnp.asarray(A), jnp.asarray(B)), np.linalg.solve(A, B), rtol=1e-11)
+    s = np.linalg.svd(A, compute_uv=False)
+    rc = float(linalg.rcond(jnp.asarray(A)))
+    assert s[-1] / s[0] / n <= rc <= s[-1] / s[0] * (1 + 1e-12)
+    assert float(linalg.rcond(jnp.zeros((n, n)))) == 0.0

@@ -1,0 +1,111 @@
+"""MJX dynamics and kinematics against closed forms and MuJoCo's C functions (float64)."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from dtl_jax import robot as R
+from twolink_reference import TwoLink
+
+# Two different arms: the asymmetric one has real link inertia and its joint axis along -y, so
+# that gravity (along -z) acts in the arm's plane and g(q) != 0.
+ARM_MJCF = """
+<mujoco>
+  <option gravity="0 0 -{g}"/>
+  <worldbody>
+    <body name="l1">
+      <joint name="a" type="hinge" axis="{axis}" range="-3 3"/>
+      <inertial pos="0.35 0 0" mass="1.3" diaginertia="0.05 0.05 0.05"/>
+      <body name="l2" pos="0.9 0 0">
+        <joint name="b" type="hinge" axis="{axis}" range="-3 3"/>
+        <inertial pos="0.25 0 0" mass="0.7" diaginertia="0.02 0.02 0.02"/>
+        <site name="tool" pos="0.6 0 0"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+# Horizontal: axis z, gravity along the axis -> g = 0. Vertical: axis -y, so x rotates towards +z.
+CASES = {"horizontal": dict(axis="0 0 1", g=9.81), "vertical": dict(axis="0 -1 0", g=9.81)}
+REF = dict(l=(0.9, 0.6), lc=(0.35, 0.25), m=(1.3, 0.7), I=(0.05, 0.02))
+
+#: MJX and the closed form / MuJoCo C agree to rounding: a few ulps of the largest entry.
+TOL = 1e-12
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def arm(request, tmp_path_factory):
+    case = CASES[request.param]
+    path = tmp_path_factory.mktemp("mjcf") / f"{request.param}.xml"
+    path.write_text(ARM_MJCF.format(**case))
+    robot = R.build_robot(path, "tool", ("x", "y") if request.param == "horizontal" else ("x", "z"))
+    ref = TwoLink(**REF, gravity=case["g"] if request.param == "vertical" else 0.0)
+    return request.param, robot, ref
+
+
+def _random_states(n=20, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-3, 3, size=(n, 2)), rng.uniform(-2, 2, size=(n, 2))
+
+
+def test_dynamics_matches_closed_form(arm):
+    name, robot, ref = arm
+    qs, qds = _random_states()
+    dyn = jax.jit(jax.vmap(lambda q, qd: R.dynamics(robot, q, qd)))
+    M, bias, grav = map(np.asarray, dyn(jnp.asarray(qs), jnp.asarray(qds)))
+    for i, (q, qd) in enumerate(zip(qs, qds)):
+        np.testing.assert_allclose(M[i], ref.mass(q), atol=TOL, rtol=0)
+        np.testing.assert_allclose(grav[i], ref.grav(q), atol=TOL * 10, rtol=0)  # g ~ 10: scale the ulps
+        np.testing.assert_allclose(bias[i], ref.coriolis(q, qd) + ref.grav(q), atol=TOL * 10, rtol=0)
+    if name == "horizontal":
+        assert np.all(grav == 0.0)
+
+
+def test_jacobian_and_fk_match_closed_form(arm):
+    name, robot, ref = arm
+    qs, _ = _random_states(seed=1)
+    pose = jax.jit(jax.vmap(lambda q: R.site_pose_and_jacobian(robot, q)))
+    pos, rot, jac = map(np.asarray, pose(jnp.asarray(qs)))
+    plane = [0, 1] if name == "horizontal" else [0, 2]
+    for i, q in enumerate(qs):
+        np.testing.assert_allclose(pos[i][plane], ref.fk(q), atol=TOL)
+        np.testing.assert_allclose(jac[i][plane], ref.jac(q), atol=TOL)
+
+
+def test_matches_mujoco_c(arm):
+    """mj_fullM, mj_rne (flg_acc=0: bias forces) and mj_jacSite at random q, qd."""
+    _, robot, _ = arm
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    qs, qds = _random_states(seed=2)
+    dyn = jax.jit(jax.vmap(lambda q, qd: R.dynamics(robot, q, qd)))
+    jac = jax.jit(jax.vmap(lambda q: R.site_jacobian(robot, q)))
+    M, bias, _ = map(np.asarray, dyn(jnp.asarray(qs), jnp.asarray(qds)))
+    J = np.asarray(jac(jnp.asarray(qs)))
+    for i, (q, qd) in enumerate(zip(qs, qds)):
+        d.qpos[:], d.qvel[:] = q, qd
+        mujoco.mj_forward(m, d)
+        Mc = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, Mc)
+        rne = np.zeros(m.nv)
+        mujoco.mj_rne(m, d, 0, rne)
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jp, jr, robot.site_id)
+        np.testing.assert_allclose(M[i], Mc, atol=TOL)
+        np.testing.assert_allclose(bias[i], rne, atol=TOL * 10)
+        np.testing.assert_allclose(J[i], np.vstack([jp, jr]), atol=TOL)
+
+
+def test_paper_robot_is_table_one(paper_layout):
+    """The bundled MJCF is Table I: l1 = l2 = 1, point masses 1 kg at mid-links, the joint ranges."""
+    rob = paper_layout.robot
+    ref = TwoLink()
+    q = jnp.array([0.4, 1.1])
+    M, _, g = R.dynamics(rob, q, jnp.zeros(2))
+    np.testing.assert_allclose(np.asarray(M), ref.mass(np.asarray(q)), atol=TOL)
+    np.testing.assert_array_equal(np.asarray(g), 0.0)
+    np.testing.assert_allclose(rob.q_lower, [-np.pi / 6, 0.0], atol=1e-15)
+    np.testing.assert_allclose(rob.q_upper, [7 * np.pi / 6, 4 * np.pi / 5], atol=1e-15)
+    assert rob.reach == pytest.approx(2.0)
