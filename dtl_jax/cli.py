@@ -14,7 +14,7 @@ from pathlib import Path
 EXAMPLES = {
     "reproduce-paper": "example: dtl-jax reproduce-paper --out results/",
     "profile": "example: dtl-jax profile layouts/paper_2link.toml --offset 1.3 --speed 0.4 --out profile.png --json profile.json",
-    "contour": "example: dtl-jax contour layouts/paper_2link.toml --offsets 0.62:2:81 --lam -2:2:201 --out contour.png --npz contour.npz",
+    "contour": "example: dtl-jax contour layouts/paper_2link.toml --offsets 0.62:2:81 --lam=-2:2:201 --out contour.png --npz contour.npz",
     "dtl": "example: dtl-jax dtl layouts/paper_2link.toml --speed 0.7",
 }
 
@@ -63,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     cp = add("contour", "Contour map of vbar over (offset, lam).")
     cp.add_argument("layout", type=Path)
     cp.add_argument("--offsets", help="A:B:N offsets [m] (default: 81 around the layout's offset, +- reach)")
-    cp.add_argument("--lam", help="A:B:N positions along the line [m] (default: the search range, 201 points)")
+    cp.add_argument("--lam", help="A:B:N positions along the line [m], e.g. --lam=-2:2:201 (write = before a negative start); default: the search range, 201 points")
     cp.add_argument("--out", required=True, type=Path, help="PNG file")
     cp.add_argument("--npz", type=Path, help="also write the arrays as NPZ")
 

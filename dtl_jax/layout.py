@@ -210,6 +210,9 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
     task = r.get("task")
     if not isinstance(task, list) or not task or not all(t in _robot.TASK_COORDS for t in task) or len(set(task)) != len(task):
         raise LayoutError(source, "robot.task", f"expected a list of distinct task coordinates from {list(_robot.TASK_COORDS)}, got {task!r}")
+    if any(t.startswith("r") for t in task):
+        # The IK map holds positions only so far; fixed orientation (A3) is not implemented yet.
+        raise LayoutError(source, "robot.task", f"rotation coordinates (rx, ry, rz) are not supported yet; allowed: x, y, z; got {task!r}")
     base = Path(base_dir) if base_dir is not None else (Path(source).parent if source is not None else Path.cwd())
     mjcf = (base / r["mjcf"]).resolve()
     if not mjcf.is_file():

@@ -1,0 +1,110 @@
+"""Layout parsing and validation: every kind of bad file gives a LayoutError naming file and key."""
+
+import dataclasses
+import shutil
+
+import pytest
+
+import dtl_jax
+from conftest import LAYOUTS
+
+GOOD = """
+name = "t"
+[robot]
+mjcf = "planar_2r.xml"
+site = "tool"
+task = ["x", "y"]
+[limits]
+velocity = [0.8, 1.0]
+acceleration = [1.8, 1.6]
+torque = [0.5, 0.2]
+[conveyor]
+origin = [0.0, 0.0, 0.0]
+direction = [1.0, 0.0, 0.0]
+normal = [0.0, 1.0, 0.0]
+offset = 1.3
+speed = 0.4
+"""
+
+
+@pytest.fixture
+def write(tmp_path):
+    shutil.copy(LAYOUTS / "robots" / "planar_2r.xml", tmp_path / "planar_2r.xml")
+    (tmp_path / "broken.xml").write_text("<mujoco><worldbody><body><joint type='hinge'/></body></worldbody>")
+
+    def _write(text, name="layout.toml"):
+        p = tmp_path / name
+        p.write_text(text)
+        return p
+
+    return _write
+
+
+def test_good_layout_loads(write):
+    lay = dtl_jax.load_layout(write(GOOD))
+    assert lay.name == "t" and lay.n == 2 and lay.task == ("x", "y")
+    assert lay.conveyor.offset == 1.3 and lay.conveyor.speed == 0.4
+    assert lay.velocity == (0.8, 1.0) and lay.seed is None
+    assert lay.mjcf.name == "planar_2r.xml" and lay.mjcf.is_absolute()
+
+
+def test_layout_is_immutable_and_with_conveyor_copies(paper_layout):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        paper_layout.name = "x"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        paper_layout.conveyor.offset = 2.0
+    moved = paper_layout.with_conveyor(offset=1.1, speed=0.6)
+    assert moved.conveyor.offset == 1.1 and moved.conveyor.speed == 0.6
+    assert paper_layout.conveyor.offset == 1.3 and paper_layout.conveyor.speed == 0.4
+    assert moved.with_conveyor(offset=1.3, speed=0.4) == paper_layout
+    assert hash(moved.with_conveyor(offset=1.3, speed=0.4)) == hash(paper_layout)
+    with pytest.raises(dtl_jax.LayoutError, match="conveyor.direction"):
+        paper_layout.with_conveyor(direction=[1.0, 1.0, 0.0])
+    with pytest.raises(dtl_jax.LayoutError, match="conveyor.height.*unknown"):
+        paper_layout.with_conveyor(height=1.0)
+
+
+BAD = [
+    # (what to change in GOOD, key named in the message, words of what is allowed)
+    (lambda t: t.replace('name = "t"\n', ""), "name", "missing"),
+    (lambda t: t.replace("torque = [0.5, 0.2]\n", ""), "limits.torque", "missing"),
+    (lambda t: t.replace("velocity = [0.8, 1.0]", "velocity = [0.8]"), "limits.velocity", "list of 2"),
+    (lambda t: t.replace("acceleration = [1.8, 1.6]", "acceleration = [1.8, 0.0]"), "limits.acceleration", "positive"),
+    (lambda t: t.replace("torque = [0.5, 0.2]", "torque = [-0.5, 0.2]"), "limits.torque", "positive"),
+    (lambda t: t.replace('site = "tool"', 'site = "gripper"'), "robot.site", "unknown site"),
+    (lambda t: t.replace("direction = [1.0, 0.0, 0.0]", "direction = [2.0, 0.0, 0.0]"), "conveyor.direction", "unit vector"),
+    (lambda t: t.replace("normal = [0.0, 1.0, 0.0]", "normal = [0.6, 0.8, 0.0]"), "conveyor.normal", "perpendicular"),
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "y", "z"]'), "robot.task", "3 coordinates but the MJCF has 2 joints"),
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "q"]'), "robot.task", "distinct task coordinates"),
+    (lambda t: t.replace('mjcf = "planar_2r.xml"', 'mjcf = "broken.xml"'), "robot.mjcf", "could not load"),
+    (lambda t: t.replace('mjcf = "planar_2r.xml"', 'mjcf = "nothere.xml"'), "robot.mjcf", "not found"),
+    (lambda t: t.replace("speed = 0.4", "speed = 0"), "conveyor.speed", "positive"),
+    (lambda t: t.replace("offset = 1.3", 'offset = "far"'), "conveyor.offset", "number"),
+    (lambda t: t + "\n[extra]\nx = 1\n", "extra", "unknown key"),
+    (lambda t: t.replace("offset = 1.3", "offest = 1.3"), "conveyor.offest", "unknown key"),
+    (lambda t: t + '\n[ik]\nseed = [0.1]\n', "ik.seed", "list of 2"),
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "rz"]'), "robot.task", "not supported yet"),
+    (lambda t: t.replace("[limits]", "[limits"), "file", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("change,key,allowed", BAD, ids=[b[1] + ":" + b[2] for b in BAD])
+def test_bad_layouts(write, change, key, allowed):
+    path = write(change(GOOD))
+    with pytest.raises(dtl_jax.LayoutError) as exc:
+        dtl_jax.load_layout(path)
+    msg = str(exc.value)
+    assert msg.startswith(str(path) + ": "), msg
+    assert exc.value.key == key, msg
+    assert allowed in msg, msg
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(dtl_jax.LayoutError, match="cannot be read"):
+        dtl_jax.load_layout(tmp_path / "none.toml")
+
+
+@pytest.mark.parametrize("path", sorted(LAYOUTS.glob("*.toml")), ids=lambda p: p.name)
+def test_shipped_layouts_load(path):
+    lay = dtl_jax.load_layout(path)
+    assert lay.source == path

@@ -1,0 +1,81 @@
+"""eps(lam), vbar, its parts and the binding constraint against an independent closed form."""
+
+import numpy as np
+import pytest
+
+import dtl_jax
+from dtl_jax import BINDING_NAMES
+from twolink_reference import TwoLink
+
+REF = TwoLink()
+#: eps agrees to rounding amplified by J^-1 near the workspace edge (cond(J) <= ~1e3 on these
+#: points), plus the MJCF's 1e-10 diaginertia that the reference also carries.
+EPS_RTOL = 1e-9
+
+
+def _ref_parts(lam, d=1.3):
+    b = np.array([1.0, 0.0])
+    return np.array([REF.eps(np.array([x, d]), b) for x in lam])
+
+
+@pytest.mark.parametrize("offset", [0.8, 1.3, 1.9])
+def test_eps_matches_closed_form(paper_layout, offset):
+    lam = np.linspace(-2.1, 2.1, 421)
+    prof = dtl_jax.speed_profile(paper_layout.with_conveyor(offset=offset), lam)
+    ref = _ref_parts(lam, offset)
+    inside = np.isfinite(ref[:, 0])
+    np.testing.assert_array_equal(prof.in_gtl, inside)
+    for k, name in enumerate(["eps", "eps_velocity", "eps_acceleration", "eps_torque"]):
+        got = getattr(prof, name)
+        np.testing.assert_allclose(got[inside], ref[inside, k], rtol=EPS_RTOL)
+        assert np.all(np.isinf(got[~inside]))
+    np.testing.assert_allclose(prof.vbar[inside], 1 / ref[inside, 0], rtol=EPS_RTOL)
+    np.testing.assert_array_equal(prof.vbar[~inside], 0.0)
+    np.testing.assert_array_equal(prof.vmin[inside], 0.0)  # g = 0: every speed up to vbar is feasible
+    # The binding constraint is the largest part (ties are measure-zero on this grid).
+    parts = ref[inside, 1:]
+    np.testing.assert_array_equal(prof.binding[inside], np.argmax(parts, axis=1))
+    assert np.all(prof.binding[~inside] == -1) and np.all(prof.binding_joint[~inside] == -1)
+
+
+def test_profile_is_never_nan_and_order_free(paper_layout):
+    lam = np.array([5.0, -0.3, 1.52, -1.5198684, 0.0, 1.0, -5.0])  # unsorted, edge, far outside
+    prof = dtl_jax.speed_profile(paper_layout, lam)
+    for name in ("vbar", "vmin", "eps", "eps_velocity", "eps_acceleration", "eps_torque", "q"):
+        assert not np.any(np.isnan(getattr(prof, name))), name
+    np.testing.assert_array_equal(prof.lam, lam)
+    sorted_prof = dtl_jax.speed_profile(paper_layout, np.sort(lam))
+    np.testing.assert_allclose(np.sort(lam), sorted_prof.lam)
+    order = np.argsort(lam)
+    np.testing.assert_allclose(prof.vbar[order], sorted_prof.vbar, rtol=1e-12)
+    assert prof.vbar[0] == 0 and prof.vbar[-1] == 0
+    assert prof.binding_names[1] in BINDING_NAMES and prof.binding_names[0] == ""
+
+
+def test_h_is_eq15(paper_layout):
+    """h = M f_lamlam + f_lam^T C f_lam from the closed-form M and C."""
+    lam = np.linspace(-1.4, 1.4, 15)
+    prof = dtl_jax.speed_profile(paper_layout, lam)
+    for i, x in enumerate(lam):
+        _, fl, fll, h, g = REF.point(np.array([x, 1.3]), np.array([1.0, 0.0]))
+        np.testing.assert_allclose(prof.f_lam[i], fl, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(prof.f_lamlam[i], fll, rtol=1e-10, atol=1e-11)
+        np.testing.assert_allclose(prof.h[i], h, rtol=1e-10, atol=1e-11)
+        np.testing.assert_array_equal(prof.g[i], 0.0)
+
+
+def test_paper_max_speed_about_one(paper_layout):
+    """Section IV: 'For the case of d = 1.3 m, the maximum value of vbar is about 1 m/s'."""
+    vmax, _ = dtl_jax.paper.max_vbar(paper_layout, -1.5, 1.5)
+    lam = np.linspace(-1.5, 1.5, 30001)
+    ref = 1 / _ref_parts(lam)[:, 0]
+    assert vmax == pytest.approx(ref.max(), abs=2e-4)  # the reference grid's resolution (1e-4 m x slope ~1)
+    assert vmax >= ref.max() - 1e-12  # our refined maximum is at least the dense grid's
+    assert abs(vmax - 1.0) < 0.02
+
+
+def test_bad_lam_is_rejected(paper_layout):
+    with pytest.raises(ValueError, match="empty"):
+        dtl_jax.speed_profile(paper_layout, [])
+    with pytest.raises(ValueError, match="finite"):
+        dtl_jax.speed_profile(paper_layout, [0.0, np.nan])
