@@ -13,6 +13,7 @@ from twolink_reference import TwoLink
 # that gravity (along -z) acts in the arm's plane and g(q) != 0.
 ARM_MJCF = """
 <mujoco>
+  <compiler angle="radian"/>
   <option gravity="0 0 -{g}"/>
   <worldbody>
     <body name="l1">

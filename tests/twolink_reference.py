@@ -123,3 +123,27 @@ def dtl_reference(arm: TwoLink, d: float, v: float, spacing: float = 1e-3):
     edges = np.nonzero(np.diff(ok.astype(int)))[0]
     roots = [bisect(f, lam[i], lam[i + 1]) for i in edges]
     return list(zip(roots[0::2], roots[1::2]))
+
+
+def speed_band(arm: TwoLink, p, b):
+    """(v_min, v_max) feasible at p under all bounds, solved directly for u = v^2; None if empty.
+
+    Joint i needs -tau_i <= u h_i + g_i <= tau_i: for h_i > 0, u in [(-tau-g)/h, (tau-g)/h]; for
+    h_i < 0 the bounds swap; for h_i = 0, all u if |g_i| <= tau_i else none. Velocity and
+    acceleration bounds cap u at 1/eps_v^2 and 1/eps_a^2.
+    """
+    q = arm.ik(p)
+    if not arm.in_gtl(q):
+        return None
+    _, fl, fll, h, g = arm.point(p, b)
+    tau = np.asarray(arm.tau)
+    lo, hi = 0.0, min(1 / np.max(np.abs(fl) / np.asarray(arm.vel)) ** 2, 1 / np.max(np.abs(fll) / np.asarray(arm.acc)))
+    for i in range(2):
+        if h[i] > 0:
+            a, c = (-tau[i] - g[i]) / h[i], (tau[i] - g[i]) / h[i]
+        elif h[i] < 0:
+            a, c = (tau[i] - g[i]) / h[i], (-tau[i] - g[i]) / h[i]
+        else:
+            a, c = (-np.inf, np.inf) if abs(g[i]) <= tau[i] else (np.inf, -np.inf)
+        lo, hi = max(lo, a), min(hi, c)
+    return (np.sqrt(lo), np.sqrt(hi)) if lo <= hi else None

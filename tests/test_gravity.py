@@ -1,0 +1,101 @@
+"""The exact gravity band (beyond Theorem 2): a vertical two-link arm whose gravity torque exceeds
+its limit on part of the line, against the closed form solved directly for u = v^2."""
+
+import numpy as np
+import pytest
+
+import dtl_jax
+from twolink_reference import TwoLink, speed_band
+
+# Paper-sized links, vertical: joint axes along -y so the arm moves in the x-z plane under gravity.
+MJCF = """
+<mujoco>
+  <compiler angle="radian"/>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="l1">
+      <joint name="a" type="hinge" axis="0 -1 0" range="-3.1 3.1"/>
+      <inertial pos="0.5 0 0" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
+      <body name="l2" pos="1 0 0">
+        <joint name="b" type="hinge" axis="0 -1 0" range="0.01 3.0"/>
+        <inertial pos="0.5 0 0" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
+        <site name="tool" pos="1 0 0"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+LAYOUT = """
+name = "vertical-2link"
+[robot]
+mjcf = "arm.xml"
+site = "tool"
+task = ["x", "z"]
+[limits]
+velocity = [3.0, 3.0]
+acceleration = [12.0, 12.0]
+torque = [12.0, 6.0]
+[conveyor]
+origin = [0.0, 0.0, 0.0]
+direction = [1.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+offset = {offset}
+speed = 0.5
+[ik]
+seed = [-0.9, 1.5]
+"""
+REF = TwoLink(q_lo=(-3.1, 0.01), q_hi=(3.1, 3.0), vel=(3.0, 3.0), acc=(12.0, 12.0), tau=(12.0, 6.0), gravity=9.81)
+#: Same formulas, different arrangement (ours divides the room by |h|): rounding only.
+RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def layouts(tmp_path_factory):
+    d = tmp_path_factory.mktemp("vertical")
+    (d / "arm.xml").write_text(MJCF)
+    out = {}
+    for off in (-0.6, -1.2):
+        p = d / f"l{off}.toml"
+        p.write_text(LAYOUT.format(offset=off))
+        out[off] = dtl_jax.load_layout(p)
+    return out
+
+
+@pytest.mark.parametrize("offset", [-0.6, -1.2])
+def test_band_matches_closed_form(layouts, offset):
+    lay = layouts[offset]
+    lam = np.linspace(-2.0, 2.0, 801)
+    prof = dtl_jax.speed_profile(lay, lam)
+    b = np.array([1.0, 0.0])
+    n_band = n_empty = 0
+    for i, x in enumerate(lam):
+        ref = speed_band(REF, np.array([x, offset]), b)
+        if not prof.in_gtl[i]:
+            assert REF.ik(np.array([x, offset])) is None or not REF.in_gtl(REF.ik(np.array([x, offset])))
+            continue
+        if ref is None:
+            n_empty += 1
+            assert prof.vbar[i] == 0 and np.isinf(prof.vmin[i]) and np.isinf(prof.eps[i])
+            continue
+        assert prof.vbar[i] == pytest.approx(ref[1], rel=RTOL)
+        assert prof.vmin[i] == pytest.approx(ref[0], rel=RTOL, abs=1e-12)
+        n_band += ref[0] > 0
+    # The case is not trivial: somewhere the arm cannot hold still yet can track (a band), and
+    # somewhere no speed works at all.
+    assert n_band > 10 and n_empty > 10
+    assert not np.any(np.isnan(prof.vmin)) and not np.any(np.isnan(prof.vbar))
+
+
+def test_dtl_uses_the_band(layouts):
+    """DTL(v) = {v_min <= v <= vbar}: slow speeds lose the stretch where only a band is feasible."""
+    lay = layouts[-0.6]
+    lam = np.linspace(-2.0, 2.0, 4001)
+    prof = dtl_jax.speed_profile(lay, lam)
+    for v in (0.3, 0.8):
+        got = dtl_jax.dynamic_tracking_line(lay, v)
+        inside = prof.in_gtl & (prof.vmin <= v) & (prof.vbar >= v)
+        # Every grid point inside is in an interval, and every point outside is not (up to the grid).
+        covered = np.zeros_like(inside)
+        for a, c in got:
+            covered |= (lam >= a - 1e-9) & (lam <= c + 1e-9)
+        assert np.array_equal(covered, inside), v
