@@ -60,10 +60,28 @@ class Line(NamedTuple):
         return self.foot + lam * self.direction
 
 
+def rotation_error(rot: jax.Array, target_rot: jax.Array) -> jax.Array:
+    """(3,) rotation vector phi = log(R R0^T) [rad], world frame; finite gradients at phi = 0.
+
+    Its time derivative at phi = 0 is the site's angular velocity, so the angular rows of the site
+    Jacobian are d phi / dq on the line (where the held orientation is reached).
+    """
+    E = rot @ target_rot.T
+    v = 0.5 * jnp.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])  # sin(theta) * axis
+    c = 0.5 * (jnp.trace(E) - 1.0)
+    s2 = v @ v
+    small = s2 < 1e-12
+    s = jnp.sqrt(jnp.where(small, 1.0, s2))  # double where: no NaN gradient from sqrt at 0
+    factor = jnp.where(small, 1.0 + s2 / 6.0, jnp.arctan2(s, c) / s)  # theta / sin(theta)
+    return factor * v
+
+
 def residual(robot: Robot, pos: jax.Array, rot: jax.Array, target: jax.Array, target_rot: jax.Array) -> jax.Array:
-    """Task residual (n,): the held coordinates of [pos - target; rotation error]."""
-    del rot, target_rot  # rotation coordinates: not yet supported (layout validation refuses them)
-    full = pos - target
+    """Task residual (n,): the held coordinates of [pos - target; log(R R0^T)]."""
+    if robot.has_rotation:
+        full = jnp.concatenate([pos - target, rotation_error(rot, target_rot)])
+    else:
+        full = pos - target
     return full[jnp.array(robot.task_rows)]
 
 

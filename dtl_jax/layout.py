@@ -26,7 +26,7 @@ _KEYS: dict[str, set[str] | None] = {
     "": {"name", "description", "robot", "limits", "conveyor", "ik"},
     "robot": {"mjcf", "site", "task"},
     "limits": {"velocity", "acceleration", "torque"},
-    "conveyor": {"origin", "direction", "normal", "offset", "speed"},
+    "conveyor": {"origin", "direction", "normal", "offset", "speed", "orientation"},
     "ik": {"seed"},
 }
 
@@ -51,6 +51,8 @@ class Conveyor:
         normal: (3,) unit vector perpendicular to b; ``offset`` moves the line along it.
         offset: d [m], distance of the line from ``origin`` along ``normal``.
         speed: target line speed v [m/s].
+        orientation: fixed tool orientation (assumption A3) as a unit quaternion (w, x, y, z),
+            world from site, held by rotation task coordinates; None: the site's at the IK seed.
     """
 
     origin: tuple[float, float, float]
@@ -58,6 +60,7 @@ class Conveyor:
     normal: tuple[float, float, float]
     offset: float
     speed: float
+    orientation: tuple[float, float, float, float] | None = None
 
     @property
     def foot(self) -> np.ndarray:
@@ -170,7 +173,12 @@ def _conveyor(c: dict, source) -> Conveyor:
         raise LayoutError(source, "conveyor.normal", f"must be perpendicular to conveyor.direction (|b . n| <= {UNIT_TOL}), got b . n = {np.dot(b, nrm):.9g}")
     offset = _number(c, "offset", source, where="conveyor")
     speed = _number(c, "speed", source, positive=True, where="conveyor")
-    return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed)
+    quat = None
+    if c.get("orientation") is not None:
+        quat = _vector(c, "orientation", source, 4, where="conveyor", what="unit quaternion w, x, y, z")
+        if abs(np.linalg.norm(quat) - 1.0) > UNIT_TOL:
+            raise LayoutError(source, "conveyor.orientation", f"must be a unit quaternion (|q| = 1 within {UNIT_TOL}), got |q| = {np.linalg.norm(quat):.9g}")
+    return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed, orientation=quat)
 
 
 def _check_keys(data: dict, source) -> None:
@@ -210,9 +218,6 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
     task = r.get("task")
     if not isinstance(task, list) or not task or not all(t in _robot.TASK_COORDS for t in task) or len(set(task)) != len(task):
         raise LayoutError(source, "robot.task", f"expected a list of distinct task coordinates from {list(_robot.TASK_COORDS)}, got {task!r}")
-    if any(t.startswith("r") for t in task):
-        # The IK map holds positions only so far; fixed orientation (A3) is not implemented yet.
-        raise LayoutError(source, "robot.task", f"rotation coordinates (rx, ry, rz) are not supported yet; allowed: x, y, z; got {task!r}")
     base = Path(base_dir) if base_dir is not None else (Path(source).parent if source is not None else Path.cwd())
     mjcf = (base / r["mjcf"]).resolve()
     if not mjcf.is_file():

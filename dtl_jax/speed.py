@@ -64,9 +64,24 @@ def limits_of(layout: Layout, dtype) -> Limits:
     return Limits(*(jnp.asarray(getattr(layout, k), dtype) for k in Limits._fields))
 
 
+def tool_rotation(layout: Layout) -> np.ndarray:
+    """(3, 3) the fixed tool orientation (A3): ``conveyor.orientation``, else the site's at the seed."""
+    import mujoco
+
+    rob = layout.robot
+    if layout.conveyor.orientation is not None:
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, np.asarray(layout.conveyor.orientation, float))
+        return R.reshape(3, 3)
+    d = mujoco.MjData(rob.mj_model)
+    d.qpos[:] = seed_of(layout, rob)
+    mujoco.mj_kinematics(rob.mj_model, d)
+    return d.site_xmat[rob.site_id].reshape(3, 3).copy()
+
+
 def line_of(layout: Layout, dtype) -> _ik.Line:
     c = layout.conveyor
-    return _ik.Line(foot=jnp.asarray(c.foot, dtype), direction=jnp.asarray(c.direction, dtype), rot=jnp.eye(3, dtype=dtype))
+    return _ik.Line(foot=jnp.asarray(c.foot, dtype), direction=jnp.asarray(c.direction, dtype), rot=jnp.asarray(tool_rotation(layout), dtype))
 
 
 def seed_of(layout: Layout, robot: Robot) -> np.ndarray:

@@ -83,7 +83,7 @@ BAD = [
     (lambda t: t + "\n[extra]\nx = 1\n", "extra", "unknown key"),
     (lambda t: t.replace("offset = 1.3", "offest = 1.3"), "conveyor.offest", "unknown key"),
     (lambda t: t + '\n[ik]\nseed = [0.1]\n', "ik.seed", "list of 2"),
-    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "rz"]'), "robot.task", "not supported yet"),
+    (lambda t: t.replace("speed = 0.4", "speed = 0.4\norientation = [1.0, 1.0, 0.0, 0.0]"), "conveyor.orientation", "unit quaternion"),
     (lambda t: t.replace("[limits]", "[limits"), "file", "not valid TOML"),
 ]
 

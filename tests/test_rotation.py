@@ -1,0 +1,88 @@
+"""Rotation task coordinates (fixed tool orientation, assumption A3) on a planar three-joint arm
+(task x y rz) against its closed form: the wrist point is a two-link problem, q3 = phi0 - q1 - q2."""
+
+import numpy as np
+import pytest
+
+import dtl_jax
+from twolink_reference import TwoLink
+
+MJCF = """
+<mujoco>
+  <compiler angle="radian"/>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="l1">
+      <joint name="a" type="hinge" axis="0 0 1" range="-3 3"/>
+      <inertial pos="0.5 0 0" mass="1" diaginertia="0.01 0.08 0.08"/>
+      <body name="l2" pos="1 0 0">
+        <joint name="b" type="hinge" axis="0 0 1" range="0.01 3"/>
+        <inertial pos="0.4 0 0" mass="0.8" diaginertia="0.01 0.04 0.04"/>
+        <body name="l3" pos="0.8 0 0">
+          <joint name="c" type="hinge" axis="0 0 1" range="-3.1 3.1"/>
+          <inertial pos="0.15 0 0" mass="0.3" diaginertia="0.001 0.002 0.002"/>
+          <site name="tool" pos="0.3 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+LAYOUT = """
+name = "planar-3r"
+[robot]
+mjcf = "arm3.xml"
+site = "tool"
+task = ["x", "y", "rz"]
+[limits]
+velocity = [1.0, 1.2, 2.0]
+acceleration = [2.0, 2.5, 4.0]
+torque = [5.0, 3.0, 1.0]
+[conveyor]
+origin = [0.0, 0.0, 0.0]
+direction = [1.0, 0.0, 0.0]
+normal = [0.0, 1.0, 0.0]
+offset = 1.0
+speed = 0.3
+[ik]
+seed = [0.4, 1.3, -0.9]
+"""
+SEED = np.array([0.4, 1.3, -0.9])
+PHI0 = SEED.sum()  # the tool angle held on the line (the site's at the seed)
+WRIST = TwoLink(l=(1.0, 0.8))
+
+
+@pytest.fixture(scope="module")
+def layout(tmp_path_factory):
+    d = tmp_path_factory.mktemp("arm3")
+    (d / "arm3.xml").write_text(MJCF)
+    (d / "l.toml").write_text(LAYOUT)
+    return dtl_jax.load_layout(d / "l.toml")
+
+
+def test_orientation_is_held_and_derivatives_match(layout):
+    lam = np.linspace(-1.0, 1.0, 41)
+    prof = dtl_jax.speed_profile(layout, lam)
+    assert np.all(prof.in_gtl)
+    b = np.array([1.0, 0.0])
+    off = 0.3 * np.array([np.cos(PHI0), np.sin(PHI0)])
+    for i, x in enumerate(lam):
+        w = np.array([x, 1.0]) - off
+        q12, fl, fll, _, _ = WRIST.point(w, b)
+        np.testing.assert_allclose(np.mod(prof.q[i, :2] - q12 + np.pi, 2 * np.pi) - np.pi, 0.0, atol=1e-10)
+        np.testing.assert_allclose(prof.q[i].sum(), PHI0, atol=1e-10)  # rz held
+        np.testing.assert_allclose(prof.f_lam[i], [*fl, -fl.sum()], rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(prof.f_lamlam[i], [*fll, -fll.sum()], rtol=1e-8, atol=1e-9)
+    assert not np.any(np.isnan(prof.vbar))
+    assert np.all(prof.vbar > 0)
+
+
+def test_explicit_orientation_key(layout):
+    """[conveyor] orientation (w, x, y, z) overrides the seed's: the tool is held at that angle."""
+    phi = 0.7
+    quat = (np.cos(phi / 2), 0.0, 0.0, np.sin(phi / 2))
+    lay = layout.with_conveyor(orientation=quat)
+    prof = dtl_jax.speed_profile(lay, np.linspace(-0.5, 0.5, 11))
+    ok = prof.in_gtl
+    assert ok.sum() >= 9
+    np.testing.assert_allclose(np.mod(prof.q[ok].sum(axis=1) - phi + np.pi, 2 * np.pi) - np.pi, 0.0, atol=1e-10)
