@@ -1,7 +1,8 @@
 """Figures: the lam-vbar profile (paper Fig. 2), feasible tracking regions (Fig. 3), contour maps (Fig. 4).
 
-Every function returns a matplotlib Figure (Agg backend; nothing is shown); ``save_figure`` writes
-it atomically.
+Every function returns a ``matplotlib.figure.Figure`` built without pyplot, so importing or using
+this module never touches the caller's matplotlib backend or pyplot state; ``save_figure`` writes
+it atomically (PNG, rendered by Agg).
 """
 
 from __future__ import annotations
@@ -9,20 +10,16 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import matplotlib
+import jax
+import jax.numpy as jnp
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg", force=False)
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from dtl_jax import robot as _robot  # noqa: E402
-from dtl_jax._io import atomic_write  # noqa: E402
-from dtl_jax.layout import Layout  # noqa: E402
-from dtl_jax.speed import BINDING_NAMES, SpeedProfile  # noqa: E402
-from dtl_jax.sweep import ContourMap, TrackingRegion  # noqa: E402
+from dtl_jax import robot as _robot
+from dtl_jax._io import atomic_write
+from dtl_jax.layout import Layout
+from dtl_jax.speed import BINDING_NAMES, SpeedProfile
+from dtl_jax.sweep import ContourMap, TrackingRegion
 
 __all__ = ["plot_profile", "plot_regions", "plot_contour", "save_figure", "workspace_points"]
 
@@ -30,10 +27,9 @@ _BINDING_COLOURS = ("tab:blue", "tab:orange", "tab:green")
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
-    """Write a figure as PNG atomically (temporary file, then rename) and close it."""
+    """Write a figure as PNG atomically (temporary file, then rename)."""
     path = Path(path)
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi, bbox_inches="tight"))
-    plt.close(fig)
     return path
 
 
@@ -46,7 +42,8 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
         dtls: {speed v [m/s]: DTL(v) intervals}.
         title: figure title.
     """
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig = Figure(figsize=(7, 4.2))
+    ax = fig.subplots()
     lam, vbar = profile.lam, np.where(profile.in_gtl, profile.vbar, 0.0)
     ax.plot(lam, vbar, color="0.25", lw=1.0, zorder=2, label=r"$\bar v(\lambda)$")
     for code, name in enumerate(BINDING_NAMES):
@@ -109,7 +106,8 @@ def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion]
         regions: one TrackingRegion per speed (its speed and area are shown).
     """
     ws = workspace_points(layout)
-    fig, axes = plt.subplots(1, len(regions), figsize=(5.2 * len(regions), 4.6), squeeze=False)
+    fig = Figure(figsize=(5.2 * len(regions), 4.6))
+    axes = fig.subplots(1, len(regions), squeeze=False)
     c = layout.conveyor
     for ax, reg, tag in zip(axes[0], regions, "abcdefgh"):
         ax.hexbin(ws[:, 0], ws[:, 1], gridsize=120, cmap="Greys", bins="log", mincnt=1, alpha=0.35, linewidths=0)
@@ -130,7 +128,8 @@ def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion]
 
 def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
     """Contour map of vbar over (offset d, lam) (paper Fig. 4), labelled in m/s."""
-    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    fig = Figure(figsize=(6.4, 5.2))
+    ax = fig.subplots()
     vb = np.where(cmap.in_gtl, cmap.vbar, 0.0).T
     top = float(np.max(vb)) if np.any(vb > 0) else 1.0
     if levels is None:

@@ -64,3 +64,15 @@ def test_cli_profile_and_contour(tmp_path, capsys):
     assert cli.main(["contour", lay, "--offsets", "1:0:5", "--out", str(tmp_path / "c.png")]) == 2
     assert "A < B" in capsys.readouterr().err
     assert cli.main(["dtl", lay, "--speed", "-1"]) == 2
+
+
+def test_import_changes_no_global_settings():
+    """Importing dtl_jax leaves JAX's x64 flag and matplotlib's backend as the caller had them."""
+    code = (
+        "import matplotlib; matplotlib.use('svg'); import jax; "
+        "x = jax.config.jax_enable_x64; import dtl_jax, dtl_jax.plots; "
+        "assert jax.config.jax_enable_x64 == x == False, 'x64 changed'; "
+        "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend(); print('ok')"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
