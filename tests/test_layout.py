@@ -105,6 +105,12 @@ def test_missing_file(tmp_path):
 
 
 @pytest.mark.parametrize("path", sorted(LAYOUTS.glob("*.toml")), ids=lambda p: p.name)
-def test_shipped_layouts_load(path):
+def test_shipped_layouts_load_and_profile_without_nan(path):
+    import numpy as np
+
     lay = dtl_jax.load_layout(path)
     assert lay.source == path
+    prof = dtl_jax.speed_profile(lay, np.linspace(*dtl_jax.search_range(lay), 2048))
+    assert prof.in_gtl.any()
+    for name in ("q", "vbar", "vmin", "eps", "eps_velocity", "eps_acceleration", "eps_torque", "f_lam", "f_lamlam", "h", "g"):
+        assert not np.isnan(getattr(prof, name)).any(), name
