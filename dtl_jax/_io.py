@@ -32,6 +32,26 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], Any]) -> 
     return path
 
 
+def metadata(layout) -> dict:
+    """Metadata every JSON/NPZ output carries: layout name, file and SHA-256, version, dtype, date."""
+    import datetime
+    import hashlib
+
+    import jax.numpy as jnp
+
+    import dtl_jax
+
+    src = layout.source.read_bytes() if layout.source and layout.source.is_file() else b""
+    return {
+        "layout": layout.name,
+        "layout_file": str(layout.source) if layout.source else None,
+        "layout_sha256": hashlib.sha256(src).hexdigest(),
+        "dtl_jax_version": dtl_jax.__version__,
+        "dtype": str(jnp.result_type(float)),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
 def write_json(path: str | os.PathLike, data: Any) -> Path:
     """Write JSON atomically (UTF-8, indented, finite numbers only)."""
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"

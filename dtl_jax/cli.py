@@ -88,30 +88,11 @@ def _layout(args):
     return lay.with_conveyor(**changes) if changes else lay
 
 
-def _meta(lay) -> dict:
-    import datetime
-    import hashlib
-
-    import jax.numpy as jnp
-
-    import dtl_jax
-
-    src = lay.source.read_bytes() if lay.source else b""
-    return {
-        "layout": lay.name,
-        "layout_file": str(lay.source) if lay.source else None,
-        "layout_sha256": hashlib.sha256(src).hexdigest(),
-        "dtl_jax_version": dtl_jax.__version__,
-        "dtype": str(jnp.result_type(float)),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
-
-
 def _run(args) -> None:
     import numpy as np
 
     import dtl_jax
-    from dtl_jax._io import atomic_write, write_json
+    from dtl_jax._io import atomic_write, metadata, write_json
 
     if args.command == "reproduce-paper":
         res = dtl_jax.reproduce_paper(args.out, args.layout)
@@ -131,7 +112,7 @@ def _run(args) -> None:
         dtl_jax.save_figure(dtl_jax.plot_profile(prof, gtl, {v: dtl}, title=f"{lay.name}: offset {lay.conveyor.offset:g} m"), args.out)
         if args.json:
             fin = lambda x: [float(a) if np.isfinite(a) else None for a in x]  # noqa: E731
-            write_json(args.json, _meta(lay) | {
+            write_json(args.json, metadata(lay) | {
                 "units": {"lam": "m", "vbar": "m/s", "vmin": "m/s", "eps": "s/m"},
                 "offset": lay.conveyor.offset, "speed": v, "gtl": [list(i) for i in gtl], "dtl": [list(i) for i in dtl],
                 "lam": fin(prof.lam), "vbar": fin(prof.vbar), "vmin": fin(prof.vmin), "eps": fin(prof.eps),
@@ -147,7 +128,7 @@ def _run(args) -> None:
         if args.npz:
             import json
 
-            meta = json.dumps(_meta(lay) | {"units": {"offsets": "m", "lam": "m", "vbar": "m/s", "vmin": "m/s"}})
+            meta = json.dumps(metadata(lay) | {"units": {"offsets": "m", "lam": "m", "vbar": "m/s", "vmin": "m/s"}})
             atomic_write(args.npz, lambda f: np.savez(f, offsets=cm.offsets, lam=cm.lam, vbar=cm.vbar, vmin=cm.vmin, in_gtl=cm.in_gtl, binding=cm.binding, meta=np.array(meta)))
         print(f"wrote {args.out}")
     elif args.command == "dtl":

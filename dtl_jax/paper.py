@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import datetime
 import os
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 
 from dtl_jax import plots
-from dtl_jax._io import write_json
+from dtl_jax._io import metadata, write_json
 from dtl_jax.layout import Layout, load_layout
 from dtl_jax.speed import speed_profile
 from dtl_jax.sweep import contour_map, tracking_region
@@ -93,15 +91,8 @@ def reproduce_paper(out_dir: str | os.PathLike, layout: Layout | str | os.PathLi
     plots.save_figure(plots.plot_regions(layout, cm, regions, title=f"{layout.name}: feasible tracking regions"), out / "fig3.png")
     plots.save_figure(plots.plot_contour(cm, title=rf"{layout.name}: contour map of $\bar v$ [m/s]"), out / "fig4.png")
 
-    import dtl_jax
-
-    result = {
-        "layout": layout.name,
-        "layout_file": str(layout.source) if layout.source else None,
+    result = metadata(layout) | {
         "units": {"lam": "m", "offset": "m", "speed": "m/s", "area": "m^2"},
-        "dtype": str(jnp.result_type(float)),
-        "dtl_jax_version": dtl_jax.__version__,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "offset": 1.3,
         "gtl": [list(iv) for iv in gtl],
         "dtl_0.4": [list(iv) for iv in dtl[0.4]],

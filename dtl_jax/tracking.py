@@ -11,7 +11,6 @@ spacing can be missed (``grid`` sets the spacing).
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
