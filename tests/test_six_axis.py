@@ -1,0 +1,161 @@
+"""A six-axis arm: MJX M(q), bias(q, qd), FK and site Jacobian against Pinocchio and MuJoCo C, and
+the full-pose IK map (x y z rx ry rz) against differences of converged Newton solutions.
+
+The arm is an inline MJCF of UR-like structure (shoulder yaw, three parallel pitch joints, wrist
+yaw and pitch) with off-axis centres of mass and full inertias, so that every term of M and C is
+exercised. Pinocchio reads the same file (``buildModelFromMJCF``; the site becomes a frame); it
+ignores ``<option gravity>``, so its gravity is set from MuJoCo's.
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from dtl_jax import robot as R
+
+import pinocchio as pin  # the test extra's `pin` package
+import dtl_jax
+from dtl_jax import ik, speed
+
+MJCF = """
+<mujoco model="six_axis">
+  <compiler angle="radian"/>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="base_link" pos="0 0 0.16">
+      <joint name="j1" axis="0 0 1" range="-6.2 6.2"/>
+      <inertial pos="0 -0.02 0.002" mass="3.7" diaginertia="0.010 0.010 0.0067"/>
+      <body name="upper_arm" pos="0 0.138 0">
+        <joint name="j2" axis="0 1 0" range="-6.2 6.2"/>
+        <inertial pos="0.21 0 0.11" mass="8.0" quat="0.9 0.1 0.3 0.2" diaginertia="0.13 0.13 0.015"/>
+        <body name="forearm" pos="0.425 -0.131 0">
+          <joint name="j3" axis="0 1 0" range="-3.1 3.1"/>
+          <inertial pos="0.15 0 0.026" mass="2.8" diaginertia="0.040 0.039 0.004"/>
+          <body name="wrist1" pos="0.392 0 0">
+            <joint name="j4" axis="0 1 0" range="-6.2 6.2"/>
+            <inertial pos="0 0.002 0.016" mass="1.4" diaginertia="0.0021 0.0018 0.0013"/>
+            <body name="wrist2" pos="0 0.127 0">
+              <joint name="j5" axis="0 0 1" range="-6.2 6.2"/>
+              <inertial pos="0 -0.002 0.016" mass="1.3" diaginertia="0.0021 0.0018 0.0013"/>
+              <body name="wrist3" pos="0 0 0.1">
+                <joint name="j6" axis="0 1 0" range="-6.2 6.2"/>
+                <inertial pos="0 0.02 -0.001" mass="0.37" diaginertia="0.0002 0.0002 0.0003"/>
+                <site name="tool" pos="0 0.1 0"/>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+#: Both libraries are exact rigid-body algorithms in float64: agreement to rounding (entries ~1-10).
+TOL = 1e-11
+
+
+@pytest.fixture(scope="module")
+def arms(tmp_path_factory):
+    path = tmp_path_factory.mktemp("six") / "six_axis.xml"
+    path.write_text(MJCF)
+    robot = R.build_robot(path, "tool", ("x", "y", "z", "rx", "ry", "rz"))
+    model = pin.buildModelFromMJCF(str(path))
+    model.gravity.linear = np.asarray(robot.mj_model.opt.gravity, float)
+    return robot, model
+
+
+def _states(n, seed):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-3, 3, size=(n, 6)), rng.uniform(-2, 2, size=(n, 6))
+
+
+def test_dynamics_match_pinocchio(arms):
+    robot, model = arms
+    assert model.nq == 6
+    data = model.createData()
+    qs, qds = _states(16, 0)
+    M, bias, grav = map(np.asarray, jax.jit(jax.vmap(lambda q, qd: R.dynamics(robot, q, qd)))(jnp.asarray(qs), jnp.asarray(qds)))
+    for i, (q, qd) in enumerate(zip(qs, qds)):
+        Mp = pin.crba(model, data, q)
+        Mp = np.triu(Mp) + np.triu(Mp, 1).T  # crba fills the upper triangle
+        np.testing.assert_allclose(M[i], Mp, atol=TOL)
+        np.testing.assert_allclose(bias[i], pin.rnea(model, data, q, qd, np.zeros(6)), atol=TOL * 10)
+        np.testing.assert_allclose(grav[i], pin.computeGeneralizedGravity(model, data, q), atol=TOL * 10)
+
+
+def test_kinematics_match_pinocchio_and_mujoco_c(arms):
+    robot, model = arms
+    data = model.createData()
+    fid = model.getFrameId("tool")
+    qs, _ = _states(16, 1)
+    pos, rot, jac = map(np.asarray, jax.jit(jax.vmap(lambda q: R.site_pose_and_jacobian(robot, q)))(jnp.asarray(qs)))
+    m, d = robot.mj_model, mujoco.MjData(robot.mj_model)
+    for i, q in enumerate(qs):
+        pin.framesForwardKinematics(model, data, q)
+        np.testing.assert_allclose(pos[i], data.oMf[fid].translation, atol=TOL)
+        np.testing.assert_allclose(rot[i], data.oMf[fid].rotation, atol=TOL)
+        Jp = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(jac[i], Jp, atol=TOL)
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jp, jr = np.zeros((3, 6)), np.zeros((3, 6))
+        mujoco.mj_jacSite(m, d, jp, jr, robot.site_id)
+        np.testing.assert_allclose(jac[i], np.vstack([jp, jr]), atol=TOL)
+        np.testing.assert_allclose(pos[i], d.site_xpos[robot.site_id], atol=TOL)
+
+
+LAYOUT = """
+name = "six-axis"
+[robot]
+mjcf = "six_axis.xml"
+site = "tool"
+task = ["x", "y", "z", "rx", "ry", "rz"]
+[limits]
+velocity = [3.14, 3.14, 3.14, 3.14, 3.14, 3.14]
+acceleration = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+torque = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
+[conveyor]
+origin = [0.0, 0.0, 0.0]
+direction = [0.0, 1.0, 0.0]
+normal = [1.0, 0.0, 0.0]
+offset = {offset}
+speed = 0.2
+[ik]
+seed = [0.3, -1.2, 1.5, -1.8, -1.4, 0.4]
+"""
+
+
+def test_full_pose_ik_holds_orientation_and_matches_differences(arms, tmp_path):
+    robot, _ = arms
+    (tmp_path / "six_axis.xml").write_text(MJCF)
+    seed = np.array([0.3, -1.2, 1.5, -1.8, -1.4, 0.4])
+    d = mujoco.MjData(robot.mj_model)
+    d.qpos[:] = seed
+    mujoco.mj_kinematics(robot.mj_model, d)
+    p0, R0 = d.site_xpos[robot.site_id].copy(), d.site_xmat[robot.site_id].reshape(3, 3).copy()
+    # A line along y through the seed's tool point: offset along x, foot at z = 0 shifted by origin.
+    (tmp_path / "six.toml").write_text(LAYOUT.format(offset=float(p0[0])).replace("origin = [0.0, 0.0, 0.0]", f"origin = [0.0, 0.0, {float(p0[2])!r}]"))
+    lay = dtl_jax.load_layout(tmp_path / "six.toml")
+    lam = np.linspace(p0[1] - 0.15, p0[1] + 0.15, 31)
+    prof = dtl_jax.speed_profile(lay, lam)
+    assert np.all(prof.in_gtl)
+    assert not np.any(np.isnan(prof.vbar)) and np.all(prof.vbar > 0)
+    pose = jax.jit(lambda q: R.site_pose(robot, q))
+    for x, q in zip(lam, prof.q):
+        pos, rot = map(np.asarray, pose(jnp.asarray(q)))
+        np.testing.assert_allclose(pos, [p0[0], x, p0[2]], atol=1e-10)
+        np.testing.assert_allclose(rot, R0, atol=1e-10)  # A3: the orientation is held
+    line = speed.line_of(lay, jnp.float64)
+    solve = jax.jit(lambda l, q0: ik.solve_ik(robot, line.point(l), line.rot, q0, 30))
+    H = 1e-3
+    for i in (3, 15, 27):
+        x, q = lam[i], jnp.asarray(prof.q[i])
+        f = lambda y: np.asarray(solve(y, q))  # noqa: E731
+        d1 = [(f(x + h) - f(x - h)) / (2 * h) for h in (H, H / 2)]
+        d2 = [(f(x + h) - 2 * f(x) + f(x - h)) / h**2 for h in (H, H / 2)]
+        # Richardson: O(H^4) truncation, ~1e-10 rounding in the second difference.
+        np.testing.assert_allclose(prof.f_lam[i], (4 * d1[1] - d1[0]) / 3, atol=1e-7)
+        np.testing.assert_allclose(prof.f_lamlam[i], (4 * d2[1] - d2[0]) / 3, atol=1e-6)
