@@ -24,7 +24,7 @@ UNIT_TOL = 1e-6
 
 _KEYS: dict[str, set[str] | None] = {
     "": {"name", "description", "robot", "limits", "conveyor", "ik"},
-    "robot": {"mjcf", "site", "task"},
+    "robot": {"mjcf", "site", "task", "payload"},
     "limits": {"velocity", "acceleration", "torque"},
     "conveyor": {"origin", "direction", "normal", "offset", "speed", "orientation"},
     "ik": {"seed"},
@@ -85,6 +85,8 @@ class Layout:
         seed: (n,) joint configuration on the wanted IK branch near the line's foot point, or
             None for the middle of the joint ranges (0 for unlimited joints).
         description: free text.
+        payload: (mass [kg], com (3,) [m], inertia (3,) [kg m^2]) rigidly held at the site, com and
+            diagonal inertia (about the com) in the site frame; None for none.
     """
 
     name: str
@@ -98,6 +100,7 @@ class Layout:
     conveyor: Conveyor
     seed: tuple[float, ...] | None = None
     description: str = ""
+    payload: tuple[float, tuple[float, float, float], tuple[float, float, float]] | None = None
 
     @property
     def n(self) -> int:
@@ -107,7 +110,7 @@ class Layout:
     @property
     def robot(self) -> _robot.Robot:
         """The MJX robot model (cached per MJCF file, site, task and JAX float dtype)."""
-        return _robot.get_robot(self.mjcf, self.site, self.task)
+        return _robot.get_robot(self.mjcf, self.site, self.task, self.payload)
 
     def with_conveyor(self, **changes: Any) -> "Layout":
         """A copy with conveyor fields replaced (``origin``, ``direction``, ``normal``, ``offset``,
@@ -181,6 +184,20 @@ def _conveyor(c: dict, source) -> Conveyor:
     return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed, orientation=quat)
 
 
+def _payload(p: Any, source) -> tuple:
+    allowed = {"mass", "com", "inertia"}
+    if not isinstance(p, dict):
+        raise LayoutError(source, "robot.payload", f"expected a table {{ mass = ..., com = [...], inertia = [...] }}, got {p!r}")
+    for key in p:
+        if key not in allowed:
+            raise LayoutError(source, f"robot.payload.{key}", f"unknown key; allowed: {sorted(allowed)}")
+    mass = _number(p, "mass", source, positive=True, where="robot.payload")
+    com = _vector(p, "com", source, 3, where="robot.payload", what="centre of mass in the site frame, m") if "com" in p else (0.0, 0.0, 0.0)
+    # A point mass still needs a (tiny) inertia: MuJoCo rejects zero inertia on a moving body.
+    inertia = _vector(p, "inertia", source, 3, where="robot.payload", what="diagonal inertia about the com, kg m^2", positive=True) if "inertia" in p else (1e-10,) * 3
+    return (mass, com, inertia)
+
+
 def _check_keys(data: dict, source) -> None:
     for section, allowed in _KEYS.items():
         table = data if section == "" else data.get(section, {})
@@ -222,8 +239,9 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
     mjcf = (base / r["mjcf"]).resolve()
     if not mjcf.is_file():
         raise LayoutError(source, "robot.mjcf", f"file not found: {mjcf}")
+    payload = _payload(r["payload"], source) if "payload" in r else None
     try:
-        rob = _robot.get_robot(mjcf, r["site"], tuple(task))
+        rob = _robot.get_robot(mjcf, r["site"], tuple(task), payload)
     except _robot.RobotLoadError as exc:
         key = "robot.site" if "site" in str(exc) else "robot.task" if "task" in str(exc) else "robot.mjcf"
         raise LayoutError(source, key, f"{mjcf.name}: {exc}") from None
@@ -252,6 +270,7 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
         conveyor=conveyor,
         seed=seed,
         description=desc,
+        payload=payload,
     )
 
 

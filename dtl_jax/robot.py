@@ -107,8 +107,31 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     return total, base
 
 
-def build_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...]) -> Robot:
+def _with_payload(m: mujoco.MjModel, mjcf, site_id: int, payload) -> mujoco.MjModel:
+    """The model with a rigid payload body welded to the site's body at the site.
+
+    ``payload`` is (mass [kg], com (3,) [m] in the site frame, inertia (3,) [kg m^2], the diagonal
+    inertia about the com in the site frame).
+    """
+    mass, com, inertia = payload
+    spec = mujoco.MjSpec.from_file(str(mjcf))
+    site = spec.site(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, site_id))
+    # Compiled site pose relative to its body (any <frame> already resolved).
+    site.parent.add_body(
+        name="dtl_jax_payload", pos=m.site_pos[site_id].tolist(), quat=m.site_quat[site_id].tolist(),
+        mass=float(mass), ipos=list(com), inertia=list(inertia),
+    )
+    return spec.compile()
+
+
+def build_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...], payload=None) -> Robot:
     """Build a :class:`Robot` (uncached; use :func:`get_robot`).
+
+    Args:
+        mjcf: the MJCF file.
+        site: end-effector site name.
+        task: held task coordinates, one per joint.
+        payload: optional (mass, com (3,), inertia (3,)) rigidly attached at the site (site frame).
 
     Raises:
         RobotLoadError: the MJCF does not load, the site is unknown, a joint is not a hinge or
@@ -122,6 +145,11 @@ def build_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...]) -> Ro
     if site_id < 0:
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
         raise RobotLoadError(f"unknown site {site!r}; the MJCF has sites {names}")
+    if payload is not None:
+        try:
+            m = _with_payload(m, mjcf, site_id, payload)
+        except Exception as exc:
+            raise RobotLoadError(f"MuJoCo could not add the payload: {exc}") from None
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]
     if bad or m.nq != m.nv:
         raise RobotLoadError("every joint must be a hinge or a slide (no free or ball joints)")
@@ -150,15 +178,15 @@ def build_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...]) -> Ro
 
 
 @functools.lru_cache(maxsize=32)
-def _cached_robot(mjcf: str, mtime: float, site: str, task: tuple[str, ...], x64: bool) -> Robot:
+def _cached_robot(mjcf: str, mtime: float, site: str, task: tuple[str, ...], payload, x64: bool) -> Robot:
     del mtime, x64  # cache keys only: a changed file or dtype gives a new model
-    return build_robot(mjcf, site, task)
+    return build_robot(mjcf, site, task, payload)
 
 
-def get_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...]) -> Robot:
-    """The cached :class:`Robot` for this MJCF, site and task, in the current JAX float dtype."""
+def get_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...], payload=None) -> Robot:
+    """The cached :class:`Robot` for this MJCF, site, task and payload, in the current JAX float dtype."""
     path = Path(mjcf).resolve()
-    return _cached_robot(str(path), path.stat().st_mtime, site, tuple(task), bool(jax.config.jax_enable_x64))
+    return _cached_robot(str(path), path.stat().st_mtime, site, tuple(task), payload, bool(jax.config.jax_enable_x64))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -110,3 +110,29 @@ def test_paper_robot_is_table_one(paper_layout):
     np.testing.assert_allclose(rob.q_lower, [-np.pi / 6, 0.0], atol=1e-15)
     np.testing.assert_allclose(rob.q_upper, [7 * np.pi / 6, 4 * np.pi / 5], atol=1e-15)
     assert rob.reach == pytest.approx(2.0)
+
+
+def test_payload_is_a_rigid_body_at_the_site(tmp_path):
+    """A point payload at the tool is the closed form with link 2's mass, centre and inertia merged."""
+    import shutil
+
+    import dtl_jax
+    from conftest import LAYOUTS
+
+    shutil.copy(LAYOUTS / "robots" / "planar_2r.xml", tmp_path / "planar_2r.xml")
+    text = (LAYOUTS / "paper_2link.toml").read_text().replace("robots/planar_2r.xml", "planar_2r.xml")
+    text = text.replace('task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 0.5, com = [0.1, 0.0, 0.0] }')
+    (tmp_path / "p.toml").write_text(text)
+    lay = dtl_jax.load_layout(tmp_path / "p.toml")
+    assert lay.payload == (0.5, (0.1, 0.0, 0.0), (1e-10,) * 3)
+    m2, mp, lc2, lp = 1.0, 0.5, 0.5, 1.1  # payload com at 1.1 m along link 2
+    lc = (m2 * lc2 + mp * lp) / (m2 + mp)
+    I2 = 2e-10 + m2 * (lc2 - lc) ** 2 + mp * (lp - lc) ** 2
+    ref = TwoLink(l=(1.0, 1.0), lc=(0.5, lc), m=(1.0, m2 + mp), I=(1e-10, I2))
+    for q in ([0.3, 1.0], [-0.4, 2.2]):
+        M = np.asarray(R.mass_matrix(lay.robot, jnp.asarray(q)))
+        np.testing.assert_allclose(M, ref.mass(np.asarray(q)), atol=TOL)
+    bad = text.replace("mass = 0.5", "mass = -1.0")
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(dtl_jax.LayoutError, match="robot.payload.mass"):
+        dtl_jax.load_layout(tmp_path / "bad.toml")
