@@ -152,6 +152,9 @@ class PointState(NamedTuple):
     converged: jax.Array  # bool: Newton residual below tolerance
     in_range: jax.Array  # bool: within the MJCF joint ranges
     regular: jax.Array  # bool: reciprocal condition number of the task Jacobian above SINGULAR_RCOND
+    # Sign of det(task Jacobian): +-1, 0 where singular. It is continuous along one IK branch, so a
+    # change between neighbours that are both in the GTL marks a singular point between them.
+    sign: jax.Array
 
     @property
     def valid(self) -> jax.Array:
@@ -180,10 +183,12 @@ def point_state(robot: Robot, line: Line, lam: jax.Array, q: jax.Array) -> Point
     pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
     r = residual(robot, pos, rot, line.point(lam), line.rot)
     converged = jnp.linalg.norm(r) < converge_tol(robot)
-    regular = linalg.rcond(task_jacobian(robot, jac6)) > singular_rcond(robot)
+    J = task_jacobian(robot, jac6)
+    regular = linalg.rcond(J) > singular_rcond(robot)
     qw, in_range = wrap_to_range(robot, q)
     ok = jnp.all(jnp.isfinite(q))
-    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok)
+    sign = jnp.where(ok, jnp.sign(linalg.det(J)), 0.0)
+    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok, sign=sign)
 
 
 def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS) -> PointState:

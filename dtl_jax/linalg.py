@@ -43,6 +43,23 @@ def solve(A: jax.Array, b: jax.Array) -> jax.Array:
     return x[:, 0] if vec else x
 
 
+def det(A: jax.Array) -> jax.Array:
+    """Determinant of an (n, n) matrix by Gaussian elimination with partial pivoting."""
+    n = A.shape[0]
+    rows = jnp.arange(n)
+    sign = jnp.ones((), A.dtype)
+    for k in range(n):
+        p = k + jnp.argmax(jnp.abs(A[k:, k]))
+        sign = jnp.where(p != k, -sign, sign)
+        perm = jnp.where(rows == k, p, jnp.where(rows == p, k, rows))
+        A = A[perm]
+        piv = A[k, k]
+        safe = jnp.where(piv == 0, 1.0, piv)  # a zero pivot: the determinant is 0 (below)
+        factors = jnp.where(rows > k, A[:, k] / safe, 0.0)
+        A = A - factors[:, None] * A[k][None, :]
+    return sign * jnp.prod(jnp.diagonal(A))
+
+
 def inv(A: jax.Array) -> jax.Array:
     """(n, n) inverse by :func:`solve` (non-finite where A is singular)."""
     return solve(A, jnp.eye(A.shape[0], dtype=A.dtype))

@@ -5,8 +5,10 @@ within the joint ranges, not singular: eq. (34)) or P = "in the GTL and v_min <=
 with the exact gravity band). The predicate is evaluated on a grid along the line (IK by
 continuation); every change of P between neighbours is refined by bisection to ``ROOT_TOL``. Where P
 changes because eps crosses 1/v this is the root of eps(lam) = 1/v of problem (36); where it
-changes at a joint-range end or the workspace edge it is that end. Intervals narrower than the grid
-spacing can be missed (``grid`` sets the spacing).
+changes at a joint-range end or the workspace edge it is that end. A singular point inside the line
+(a wrist singularity, say) is found even between two grid points, by the sign change of det J
+along the branch: it splits the GTL there, and every DTL with it. Other intervals narrower than
+the grid spacing can be missed (``grid`` sets the spacing).
 """
 
 from __future__ import annotations
@@ -87,13 +89,23 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     N = lam.shape[0]
     pe = jnp.concatenate([jnp.array([False]), p, jnp.array([False])])
     change = pe[1:] != pe[:-1]  # (N+1,): change between grid points k-1 and k (padded ends)
-    n_change = jnp.sum(change)
-    (idx,) = jnp.nonzero(change, size=2 * MAX_INTERVALS, fill_value=0)
+    # A singular point between two neighbours in P: det J changes sign along the branch. It ends
+    # one interval and starts the next (two roots in the same gap), even where the rcond dip is
+    # far narrower than the grid spacing.
+    flip = p[:-1] & p[1:] & (states.sign[:-1] * states.sign[1:] < 0)
+    split = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
+    # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
+    # split's start. Starts and ends still alternate.
+    slots = jnp.stack([change | split, split], axis=1).reshape(-1)
+    n_change = jnp.sum(slots)
+    (flat,) = jnp.nonzero(slots, size=2 * MAX_INTERVALS, fill_value=0)
+    idx = flat // 2
+    is_split = split[idx]
     rising = jnp.arange(2 * MAX_INTERVALS) % 2 == 0  # changes alternate: start, end, start, ...
     lo_i = jnp.clip(idx - 1, 0, N - 1)
     hi_i = jnp.clip(idx, 0, N - 1)
     true_i = jnp.where(rising, hi_i, lo_i)  # the grid point where P holds
-    at_edge = (idx == 0) | (idx == N)  # P holds at the grid's end: the interval ends there
+    at_edge = ((idx == 0) | (idx == N)) & ~is_split  # P holds at the grid's end: the interval ends there
 
     def bisect(a_true, b_false, q_true):
         def step(_, c):
@@ -107,8 +119,24 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         a, b, _ = jax.lax.fori_loop(0, BISECT_STEPS, step, (a_true, b_false, q_true))
         return 0.5 * (a + b)
 
+    def singular_point(a, b, q, s):
+        """The det J = 0 crossing in [a, b] (either order), walking from a with q and sign s."""
+
+        def step(_, c):
+            a, b, q = c
+            mid = 0.5 * (a + b)
+            st = _ik.solve_point(robot, line, mid, q)
+            same = st.converged & (st.sign == s)
+            return jnp.where(same, mid, a), jnp.where(same, b, mid), jnp.where(same, st.q, q)
+
+        a, b, _ = jax.lax.fori_loop(0, BISECT_STEPS, step, (a, b, q))
+        return 0.5 * (a + b)
+
     a = lam[true_i]
     b = jnp.where(rising, lam[lo_i], lam[hi_i])
+    # For a split, the false end is the singular point itself, found from the split's left side.
+    lam_sing = jax.vmap(singular_point)(lam[lo_i], lam[hi_i], states.q[lo_i], states.sign[lo_i])
+    b = jnp.where(is_split, lam_sing, b)
     root = jax.vmap(bisect)(a, b, states.q[true_i])
     root = jnp.where(at_edge, lam[true_i], root)
     start = root[0::2]
@@ -139,8 +167,8 @@ def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[f
     """The geometric tracking line (Definition 1): sorted, disjoint (lam_o, lam_f) intervals [m].
 
     Points are in it when IK reaches them within the MJCF joint ranges and the task Jacobian is
-    regular (reciprocal condition number above ``ik.SINGULAR_RCOND``). A line that misses the workspace
-    gives [].
+    regular (reciprocal condition number above ``ik.SINGULAR_RCOND``). A singular point inside the
+    line splits it into two intervals. A line that misses the workspace gives [].
     """
     return _line_intervals(layout, 0.0, grid)
 

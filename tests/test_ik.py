@@ -110,3 +110,7 @@ def test_small_solve_matches_numpy(n):
     rc = float(linalg.rcond(jnp.asarray(A)))
     assert s[-1] / s[0] / n <= rc <= s[-1] / s[0] * (1 + 1e-12)
     assert float(linalg.rcond(jnp.zeros((n, n)))) == 0.0
+    np.testing.assert_allclose(float(linalg.det(jnp.asarray(A))), np.linalg.det(A), rtol=1e-11)
+    assert float(linalg.det(jnp.zeros((n, n)))) == 0.0
+    P = np.eye(n)[::-1]  # a permutation: det = +-1 exactly, exercising the pivot-swap sign
+    assert float(linalg.det(jnp.asarray(P))) == np.linalg.det(P)

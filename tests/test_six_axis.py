@@ -1,11 +1,13 @@
-"""A six-axis arm: MJX M(q), bias(q, qd), FK and site Jacobian against Pinocchio and MuJoCo C, and
+"""Six-axis arms: MJX M(q), bias(q, qd), FK and site Jacobian against Pinocchio and MuJoCo C, and
 the full-pose IK map (x y z rx ry rz) against differences of converged Newton solutions.
 
-The arm is an inline MJCF of UR-like structure (shoulder yaw, three parallel pitch joints, wrist
-yaw and pitch) with off-axis centres of mass and full inertias, so that every term of M and C is
-exercised. Pinocchio reads the same file (``buildModelFromMJCF``; the site becomes a frame); it
+Two arms: an inline MJCF of UR-like structure (shoulder yaw, three parallel pitch joints, wrist
+yaw and pitch) with off-axis centres of mass and rotated inertias, so that every term of M and C is
+exercised; and the shipped UR5e (layouts/robots/ur5e.xml, DH-frame bodies, full inertia tensors). Pinocchio reads the same file (``buildModelFromMJCF``; the site becomes a frame); it
 ignores ``<option gravity>``, so its gravity is set from MuJoCo's.
 """
+
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -56,14 +58,25 @@ MJCF = """
 TOL = 1e-11
 
 
-@pytest.fixture(scope="module")
-def arms(tmp_path_factory):
-    path = tmp_path_factory.mktemp("six") / "six_axis.xml"
-    path.write_text(MJCF)
-    robot = R.build_robot(path, "tool", ("x", "y", "z", "rx", "ry", "rz"))
+def _pair(path, site):
+    robot = R.build_robot(path, site, ("x", "y", "z", "rx", "ry", "rz"))
     model = pin.buildModelFromMJCF(str(path))
     model.gravity.linear = np.asarray(robot.mj_model.opt.gravity, float)
     return robot, model
+
+
+@pytest.fixture(scope="module")
+def inline_arm(tmp_path_factory):
+    path = tmp_path_factory.mktemp("six") / "six_axis.xml"
+    path.write_text(MJCF)
+    return _pair(path, "tool")
+
+
+@pytest.fixture(scope="module", params=["inline", "ur5e"])
+def arms(request, inline_arm):
+    if request.param == "inline":
+        return inline_arm
+    return _pair(Path(__file__).resolve().parent.parent / "layouts" / "robots" / "ur5e.xml", "flange")
 
 
 def _states(n, seed):
@@ -88,7 +101,7 @@ def test_dynamics_match_pinocchio(arms):
 def test_kinematics_match_pinocchio_and_mujoco_c(arms):
     robot, model = arms
     data = model.createData()
-    fid = model.getFrameId("tool")
+    fid = model.getFrameId(robot.mj_model.site(robot.site_id).name)
     qs, _ = _states(16, 1)
     pos, rot, jac = map(np.asarray, jax.jit(jax.vmap(lambda q: R.site_pose_and_jacobian(robot, q)))(jnp.asarray(qs)))
     m, d = robot.mj_model, mujoco.MjData(robot.mj_model)
@@ -128,8 +141,8 @@ seed = [0.3, -1.2, 1.5, -1.8, -1.4, 0.4]
 """
 
 
-def test_full_pose_ik_holds_orientation_and_matches_differences(arms, tmp_path):
-    robot, _ = arms
+def test_full_pose_ik_holds_orientation_and_matches_differences(inline_arm, tmp_path):
+    robot, _ = inline_arm
     (tmp_path / "six_axis.xml").write_text(MJCF)
     seed = np.array([0.3, -1.2, 1.5, -1.8, -1.4, 0.4])
     d = mujoco.MjData(robot.mj_model)

@@ -1,0 +1,160 @@
+"""The shipped robots against their published sources and closed forms.
+
+- UR5e (layouts/robots/ur5e.xml): its bodies hold Universal Robots' published masses and centres
+  of mass, and its flange pose is UR's standard-DH forward kinematics (typed here from UR's table).
+  (M and bias against Pinocchio: tests/test_six_axis.py.) A conveyor line through a wrist
+  singularity splits the GTL exactly where the closed form puts the singular point.
+- The planar 3R (ur5e_planar3r.xml) is the UR5e's joints 2-4: its pose and M equal the UR5e's.
+- The SCARA (scara_cobra600.xml): FK, Jacobian and gravity against the closed form, M against
+  Pinocchio.
+"""
+
+import dataclasses
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import dtl_jax
+from dtl_jax import robot as R
+
+ROBOTS = Path(__file__).resolve().parent.parent / "layouts" / "robots"
+LAYOUTS = ROBOTS.parent
+
+# Universal Robots, "DH parameters for calculations of kinematics and dynamics" (UR5e row).
+UR_D = [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996]
+UR_A = [0.0, -0.425, -0.3922, 0.0, 0.0, 0.0]
+UR_ALPHA = [np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0]
+UR_MASS = [3.761, 8.058, 2.846, 1.37, 1.3, 0.365]
+UR_COM = [[0, -0.02561, 0.00193], [0.2125, 0, 0.11336], [0.15, 0, 0.0265], [0, -0.0018, 0.01634], [0, 0.0018, 0.01634], [0, 0, -0.001159]]
+
+#: Exact kinematics and rigid-body algorithms in float64, entries of order 1: rounding only.
+TOL = 1e-12
+
+
+def ur_dh(q):
+    """UR's standard-DH chain: (4, 4) base-to-flange and the list of frames 1..6."""
+    T, frames = np.eye(4), []
+    for qi, d, a, al in zip(q, UR_D, UR_A, UR_ALPHA):
+        ct, st, ca, sa = np.cos(qi), np.sin(qi), np.cos(al), np.sin(al)
+        T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1.0]])
+        frames.append(T)
+    return T, frames
+
+
+def _fk(m, q, site):
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(m, d)
+    sid = m.site(site).id
+    return d, d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
+
+
+def test_ur5e_holds_urs_published_parameters_and_dh_kinematics():
+    m = mujoco.MjModel.from_xml_path(str(ROBOTS / "ur5e.xml"))
+    assert m.nq == 6
+    np.testing.assert_allclose(m.body_mass[1:], UR_MASS, rtol=0, atol=0)
+    rng = np.random.default_rng(0)
+    for q in rng.uniform(-np.pi, np.pi, size=(20, 6)):
+        T, frames = ur_dh(q)
+        d, pos, rot = _fk(m, q, "flange")
+        np.testing.assert_allclose(pos, T[:3, 3], atol=TOL)
+        np.testing.assert_allclose(rot, T[:3, :3], atol=TOL)
+        for i in range(6):  # every body is DH frame i, so its centre of mass is UR's c_i
+            Ti = frames[i]
+            np.testing.assert_allclose(d.xipos[i + 1], Ti[:3, :3] @ UR_COM[i] + Ti[:3, 3], atol=TOL)
+
+
+def test_planar3r_is_the_ur5e_joints_2_to_4():
+    m3 = mujoco.MjModel.from_xml_path(str(ROBOTS / "ur5e_planar3r.xml"))
+    m6 = mujoco.MjModel.from_xml_path(str(ROBOTS / "ur5e.xml"))
+    _, frames0 = ur_dh(np.zeros(6))
+    T1 = frames0[0]  # the planar arm's world: UR DH frame 1 at q1 = 0
+    rng = np.random.default_rng(1)
+    robot3 = R.build_robot(ROBOTS / "ur5e_planar3r.xml", "flange", ("x", "y", "rz"))
+    for q3 in rng.uniform(-3, 3, size=(10, 3)):
+        q6 = np.array([0.0, *q3, 0.0, 0.0])
+        T, _ = ur_dh(q6)
+        _, pos, rot = _fk(m3, q3, "flange")
+        Tp = np.linalg.inv(T1) @ T
+        np.testing.assert_allclose(pos, Tp[:3, 3], atol=TOL)
+        np.testing.assert_allclose(rot, Tp[:3, :3], atol=TOL)
+        # The motion is planar: the flange z stays at d4 + d6 above the shoulder plane.
+        assert abs(pos[2] - (UR_D[3] + UR_D[5])) < TOL
+        # M of joints 2-4 involves only the bodies beyond joint 2: the UR5e's lower-right block.
+        d6 = mujoco.MjData(m6)
+        d6.qpos[:] = q6
+        mujoco.mj_forward(m6, d6)
+        M6 = np.zeros((6, 6))
+        mujoco.mj_fullM(m6, d6, M6)
+        M3, _, grav = map(np.asarray, R.dynamics(robot3, jnp.asarray(q3), jnp.zeros(3)))
+        np.testing.assert_allclose(M3, M6[1:4, 1:4], atol=TOL)
+        np.testing.assert_allclose(grav, 0.0, atol=TOL)  # vertical axes: gravity does no work
+
+
+SCARA = dict(d1=0.387, a1=0.325, a2=0.275, m_quill=1.0 + 0.2)
+
+
+def test_scara_matches_closed_form_and_pinocchio():
+    path = ROBOTS / "scara_cobra600.xml"
+    robot = R.build_robot(path, "tool", ("x", "y", "z", "rz"))
+    model = pin.buildModelFromMJCF(str(path))
+    model.gravity.linear = np.asarray(robot.mj_model.opt.gravity, float)
+    data = model.createData()
+    g = 9.81
+    rng = np.random.default_rng(2)
+    f = jax.jit(lambda q, qd: (R.site_pose_and_jacobian(robot, q), R.dynamics(robot, q, qd)))
+    for _ in range(10):
+        q = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-1.5, 1.5), rng.uniform(0, 0.21), rng.uniform(-3, 3)])
+        qd = rng.uniform(-2, 2, 4)
+        (pos, rot, jac), (M, bias, grav) = jax.tree_util.tree_map(np.asarray, f(jnp.asarray(q), jnp.asarray(qd)))
+        c1, s1, c12, s12 = np.cos(q[0]), np.sin(q[0]), np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
+        a1, a2 = SCARA["a1"], SCARA["a2"]
+        np.testing.assert_allclose(pos, [a1 * c1 + a2 * c12, a1 * s1 + a2 * s12, SCARA["d1"] - q[2]], atol=TOL)
+        yaw = q[0] + q[1] + q[3]
+        np.testing.assert_allclose(rot, [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]], atol=TOL)
+        Jp = [[-a1 * s1 - a2 * s12, -a2 * s12, 0, 0], [a1 * c1 + a2 * c12, a2 * c12, 0, 0], [0, 0, -1, 0]]
+        np.testing.assert_allclose(jac[:3], Jp, atol=TOL)
+        np.testing.assert_allclose(jac[3:], [[0, 0, 0, 0], [0, 0, 0, 0], [1, 1, 0, 1]], atol=TOL)
+        # Potential m g (d1 - q3) of the quill and flange: dV/dq3 = -m g; the hinges are vertical.
+        np.testing.assert_allclose(grav, [0, 0, -SCARA["m_quill"] * g, 0], atol=TOL)
+        Mp = pin.crba(model, data, q)
+        np.testing.assert_allclose(M, np.triu(Mp) + np.triu(Mp, 1).T, atol=TOL)
+        np.testing.assert_allclose(bias, pin.rnea(model, data, q, qd, np.zeros(4)), atol=TOL * 10)
+
+
+S = np.sqrt(0.5)
+
+
+@pytest.mark.parametrize("direction", [(0.0, 1.0, 0.0), (S, S, 0.0)], ids=["along-tool-axis", "diagonal"])
+def test_wrist_singularity_inside_the_line_splits_the_gtl(direction):
+    """UR5e, flange z held along +y, line through (0.4, 0, 0.3).
+
+    Joint 4's axis is z1 = (sin q1, -cos q1, 0) and every DH origin from 4 on satisfies
+    p . z1 = d4, so with the flange axis along +y the wrist is singular (joints 4 and 6 parallel)
+    where q1 = pi, i.e. where the wrist centre p5 = p6 - d6 y has y = d4: lam* = (d4 + d6) / b_y.
+    Along the tool axis the crossing is non-generic (vbar stays finite); on the diagonal it is
+    generic. Either way the GTL must split there, and the DTL with it.
+    """
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml")
+    normal = (1.0, 0.0, 0.0) if direction[0] == 0 else (S, -S, 0.0)
+    lay = lay.with_conveyor(origin=(0.4, 0.0, 0.3), offset=0.0, direction=direction, normal=normal, orientation=(S, -S, 0.0, 0.0))
+    lay = dataclasses.replace(lay, seed=(3.0563, -1.4659, 1.9585, -0.4926, 3.0563, 0.0))
+    lam_star = (UR_D[3] + UR_D[5]) / direction[1]
+    gtl = dtl_jax.geometric_tracking_line(lay)
+    assert len(gtl) == 2
+    (a, b), (c, d) = gtl
+    # The rcond > 1e-6 threshold leaves a gap of a few 1e-6 m around the singular point.
+    assert b < lam_star < c and c - b < 1e-5, (gtl, lam_star)
+    assert a < lam_star - 0.3 and d > lam_star + 0.1  # long intervals on both sides
+    prof = dtl_jax.speed_profile(lay, np.array([lam_star - 1e-3, lam_star + 1e-3]))
+    assert prof.in_gtl.all()
+    # q1 passes pi between the two points (the branch is followed through the singularity).
+    assert (prof.q[0, 0] - np.pi) * (prof.q[1, 0] - np.pi) < 0
+    dtl = dtl_jax.dynamic_tracking_line(lay, 0.25)
+    assert len(dtl) == 2 and dtl[0][1] <= b + 1e-9 and dtl[1][0] >= c - 1e-9
+    assert dtl[0][0] >= a - 1e-9 and dtl[1][1] <= d + 1e-9
