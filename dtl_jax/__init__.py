@@ -8,7 +8,7 @@ from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout
 from dtl_jax.paper import reproduce_paper
 from dtl_jax.plots import plot_contour, plot_profile, plot_regions, save_figure
 from dtl_jax.speed import BINDING_NAMES, SpeedProfile, speed_profile
-from dtl_jax.sweep import ContourMap, TrackingRegion, contour_map, tracking_region
+from dtl_jax.sweep import ContourMap, Sweep, TrackingRegion, contour_map, load_sweep, sweep, tracking_region  # noqa: F811 (the function sweep shadows its module's name here)
 from dtl_jax.tracking import dynamic_tracking_line, geometric_tracking_line, search_range
 
 __version__ = "0.1.0"
@@ -20,11 +20,13 @@ __all__ = [
     "Layout",
     "LayoutError",
     "SpeedProfile",
+    "Sweep",
     "TrackingRegion",
     "contour_map",
     "dynamic_tracking_line",
     "geometric_tracking_line",
     "load_layout",
+    "load_sweep",
     "plot_contour",
     "plot_profile",
     "plot_regions",
@@ -32,5 +34,6 @@ __all__ = [
     "save_figure",
     "search_range",
     "speed_profile",
+    "sweep",
     "tracking_region",
 ]

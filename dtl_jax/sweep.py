@@ -1,22 +1,253 @@
-"""Sweeps over conveyor offsets: contour maps of vbar over (offset, lam) and DTLs per offset.
+"""Sweeps over conveyor lines: eps, vbar and v_min over (origin, direction, offset, lam) grids,
+contour maps of vbar over (offset, lam), and DTLs per offset.
 
-Each offset is one line, solved by continuation along lam; lines are ``vmap``-ed and jitted once
-per robot and grid shape.
+Every line is solved by IK continuation along lam (a ``lax.scan``, exactly as ``speed_profile``
+does, so a sweep follows the same branch), lines are ``vmap``-ed, and the batch of lines is cut
+into fixed-size chunks (one compiled shape) whose lines are sharded over the devices.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
+import os
+from typing import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dtl_jax import _io
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
-from dtl_jax.layout import Layout
+from dtl_jax.layout import UNIT_TOL, Layout
 
-__all__ = ["ContourMap", "contour_map", "tracking_region", "TrackingRegion"]
+__all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
+
+#: Units of the arrays a sweep stores (also written into its NPZ file).
+SWEEP_UNITS = {"origins": "m", "directions": "1", "normals": "1", "offsets": "m", "lam": "m", "eps": "s/m", "vmin": "m/s", "binding": "index into BINDING_NAMES, -1 outside", "in_gtl": "bool"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """eps and v_min over the product of origins x directions x offsets x lam.
+
+    Line (o, k, d) is ``origins[o] + offsets[d] * normals[k] + lam * directions[k]``.
+
+    Attributes:
+        origins: (O, 3) conveyor origins [m].
+        directions: (K, 3) unit belt directions b.
+        normals: (K, 3) unit offset directions, perpendicular to each b.
+        offsets: (D,) offsets along the normals [m].
+        lam: (N,) positions along every line [m].
+        eps: (O, K, D, N) 1 / vbar [s/m]; inf outside the GTL.
+        vmin: (O, K, D, N) minimum feasible line speed [m/s] (0 in the paper's case, inf where none).
+        binding: (O, K, D, N) int8, the binding constraint (index into ``BINDING_NAMES``; -1 outside).
+        in_gtl: (O, K, D, N) bool, inside the geometric tracking line.
+        meta: layout name, file, TOML text and hash, versions, dtype, date.
+    """
+
+    origins: np.ndarray
+    directions: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    lam: np.ndarray
+    eps: np.ndarray
+    vmin: np.ndarray
+    binding: np.ndarray
+    in_gtl: np.ndarray
+    meta: dict
+
+    @property
+    def vbar(self) -> np.ndarray:
+        """(O, K, D, N) maximum permissible line speed [m/s]: 1 / eps (0 outside the GTL)."""
+        with np.errstate(divide="ignore"):
+            return np.where(self.eps > 0, 1.0 / self.eps, np.inf).astype(self.eps.dtype)
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return self.eps.shape
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write every array, the axes, their units and the metadata to one NPZ file (atomically)."""
+        arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "meta"}
+        meta = json.dumps(self.meta | {"units": SWEEP_UNITS})
+        _io.atomic_write(path, lambda f: np.savez(f, **arrays, meta=np.array(meta)))
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read a sweep written by :meth:`Sweep.save`.
+
+    Raises:
+        ValueError: the file is not a dtl_jax sweep (names the missing array).
+    """
+    with np.load(path, allow_pickle=False) as z:
+        names = [f.name for f in dataclasses.fields(Sweep)]
+        missing = [n for n in names if n not in z.files]
+        if missing:
+            raise ValueError(f"{path}: not a dtl_jax sweep (no {', '.join(missing)})")
+        kw = {n: z[n] for n in names if n != "meta"}
+        meta = json.loads(str(z["meta"]))
+    meta.pop("units", None)
+    return Sweep(**kw, meta=meta)
+
+
+def default_chunk_points() -> int:
+    """Points per chunk: 2^16 on CPU (a few hundred MB of work space for a six-axis arm), 2^21
+    per accelerator (enough lines in flight to fill a GPU)."""
+    return 1 << 16 if jax.default_backend() == "cpu" else 1 << 21
+
+
+def _sweep_lines(robot, limits, line, feet, dirs, lam, seed):
+    def one(foot, b):
+        states, sp = _speed.evaluate_line(robot, limits, line._replace(foot=foot, direction=b), lam, seed)
+        return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), states.valid
+
+    return jax.vmap(one)(feet, dirs)
+
+
+_sweep_jit = jax.jit(_sweep_lines, static_argnums=0)
+
+
+def _vectors(name: str, x, unit: bool) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[None, :]
+    if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] == 0 or not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} must be a non-empty (K, 3) array of finite numbers, got shape {x.shape}")
+    if unit:
+        bad = np.flatnonzero(np.abs(np.linalg.norm(x, axis=1) - 1) > UNIT_TOL)
+        if bad.size:
+            raise ValueError(f"{name}[{bad[0]}] must be a unit vector (|b| = 1 within {UNIT_TOL}), got {x[bad[0]].tolist()}")
+    return x
+
+
+def _normals(layout: Layout, directions: np.ndarray) -> np.ndarray:
+    """The layout's normal made perpendicular to each direction (Gram-Schmidt)."""
+    n0 = np.asarray(layout.conveyor.normal, float)
+    n = n0[None, :] - (directions @ n0)[:, None] * directions
+    size = np.linalg.norm(n, axis=1)
+    bad = np.flatnonzero(size < 1e-6)
+    if bad.size:
+        raise ValueError(f"directions[{bad[0]}] is parallel to the layout's conveyor.normal {n0.tolist()}: no offset direction")
+    return n / size[:, None]
+
+
+def sweep(
+    layout: Layout,
+    *,
+    offsets=None,
+    lam=None,
+    directions=None,
+    origins=None,
+    chunk_points: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool | None = None,
+) -> Sweep:
+    """eps, vbar, v_min and the binding constraint over a product of conveyor lines and positions.
+
+    One jitted, vmapped computation per chunk of lines; chunks have one fixed shape (the last is
+    padded), so a sweep compiles once per robot, lam size and chunk size. Each chunk's lines are
+    sharded over ``devices`` (``jax.sharding.NamedSharding`` on a 1-D mesh).
+
+    Args:
+        layout: the workcell; unspecified axes take its conveyor's single value.
+        offsets: (D,) offsets along the normal [m].
+        lam: (N,) ascending positions along every line [m]; default 2048 points over the union of
+            the lines' search ranges.
+        directions: (K, 3) unit belt directions; each line's normal is the layout's normal made
+            perpendicular to its direction.
+        origins: (O, 3) conveyor origins [m].
+        chunk_points: points per chunk (default :func:`default_chunk_points` per device); bounds
+            the working memory, which is about 10 bytes per output point plus the chunk's.
+        devices: devices to shard over (default all local devices of the default backend).
+        progress: show a tqdm bar (default: when stderr is a terminal).
+
+    Returns:
+        Sweep in the JAX default float dtype (float32 unless the caller enabled x64).
+    """
+    dtype = jnp.result_type(float)
+    c = layout.conveyor
+    rob = layout.robot
+    offsets = _check_axis("offsets", [c.offset] if offsets is None else offsets)
+    origins = _vectors("origins", c.origin if origins is None else origins, unit=False)
+    directions = _vectors("directions", c.direction if directions is None else directions, unit=True)
+    directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    normals = _normals(layout, directions)
+    if lam is None:
+        # Union of the lines' search ranges: the reach ball about the base, projected on each b.
+        centers = ((rob.base[None, :] - origins[:, None, :]) * directions[None, :, :]).sum(-1)
+        r = rob.reach * 1.0001 + 1e-6
+        lam = np.linspace(centers.min() - r, centers.max() + r, _tracking.GRID)
+    lam = _check_axis("lam", lam)
+    if np.any(np.diff(lam) <= 0):
+        raise ValueError("lam must be strictly ascending")
+    O, K, D, N = origins.shape[0], directions.shape[0], offsets.size, lam.size
+    feet = (origins[:, None, None, :] + offsets[None, None, :, None] * normals[None, :, None, :]).reshape(-1, 3)
+    dirs = np.broadcast_to(directions[None, :, None, :], (O, K, D, 3)).reshape(-1, 3)
+    L = feet.shape[0]
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    ndev = len(devices)
+    per_dev = max(1, (default_chunk_points() if chunk_points is None else int(chunk_points)) // N)
+    lines_per_chunk = min(per_dev * ndev, ndev * math.ceil(L / ndev))
+    n_chunks = math.ceil(L / lines_per_chunk)
+    mesh = jax.sharding.Mesh(np.array(devices), ("lines",))
+    by_line = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("lines"))
+    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+    put = lambda x, sh=replicated: jax.device_put(jnp.asarray(x, dtype), sh)  # noqa: E731
+    fixed = (
+        jax.tree_util.tree_map(put, _speed.limits_of(layout, dtype)),
+        jax.tree_util.tree_map(put, _speed.line_of(layout, dtype)),
+    )
+    lam_d, seed_d = put(lam), put(_speed.seed_of(layout, rob))
+
+    eps = np.empty((L, N), dtype)
+    vmin = np.empty((L, N), dtype)
+    binding = np.empty((L, N), np.int8)
+    in_gtl = np.empty((L, N), bool)
+
+    def store(i, out):
+        lo, hi = i * lines_per_chunk, min(L, (i + 1) * lines_per_chunk)
+        for dst, x in zip((eps, vmin, binding, in_gtl), out):
+            dst[lo:hi] = np.asarray(x)[: hi - lo]
+
+    from tqdm.auto import tqdm
+
+    show = progress if progress is not None else _stderr_is_tty()
+    pending = None
+    with tqdm(total=L * N, unit="pt", unit_scale=True, disable=not show, desc=layout.name) as bar:
+        for i in range(n_chunks):
+            idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
+            out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d)  # async dispatch
+            if pending is not None:
+                store(*pending)
+                bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
+            pending = (i, out)
+        store(*pending)
+        bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
+
+    shape = (O, K, D, N)
+    meta = _io.metadata(layout)
+    src = layout.source
+    meta["layout_toml"] = src.read_text() if src is not None and src.is_file() else None
+    meta["devices"] = [str(d) for d in devices]
+    return Sweep(
+        origins=origins.astype(dtype), directions=directions.astype(dtype), normals=normals.astype(dtype),
+        offsets=offsets.astype(dtype), lam=lam.astype(dtype),
+        eps=eps.reshape(shape), vmin=vmin.reshape(shape), binding=binding.reshape(shape), in_gtl=in_gtl.reshape(shape),
+        meta=meta,
+    )
+
+
+def _stderr_is_tty() -> bool:
+    import sys
+
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,17 +280,6 @@ def _lines(layout: Layout, offsets: np.ndarray, dtype):
     return line, feet
 
 
-def _contour(robot, limits, line, feet, lam, seed):
-    def one(foot):
-        states, sp = _speed.evaluate_line(robot, limits, line._replace(foot=foot), lam, seed)
-        return states.valid, sp.vbar, sp.vmin, sp.eps, sp.binding
-
-    return jax.vmap(one)(feet)
-
-
-_contour_jit = jax.jit(_contour, static_argnums=0)
-
-
 def _check_axis(name: str, x) -> np.ndarray:
     x = np.asarray(x, dtype=float).reshape(-1)
     if x.size == 0 or not np.all(np.isfinite(x)):
@@ -67,36 +287,20 @@ def _check_axis(name: str, x) -> np.ndarray:
     return x
 
 
-def contour_map(layout: Layout, offsets, lam) -> ContourMap:
-    """vbar over (offset, lam), as one jitted, vmapped computation (Fig. 4 of the paper).
+def contour_map(layout: Layout, offsets, lam, **sweep_kw) -> ContourMap:
+    """vbar over (offset, lam) (Fig. 4 of the paper): a :func:`sweep` over offsets.
 
     Args:
         layout: the workcell; its conveyor's offset is replaced by each of ``offsets``.
         offsets: (D,) offsets d [m].
         lam: (N,) ascending positions along each line [m].
+        **sweep_kw: ``chunk_points``, ``devices``, ``progress`` of :func:`sweep`.
 
     Returns:
         ContourMap with (D, N) arrays.
     """
-    offsets = _check_axis("offsets", offsets)
-    lam = _check_axis("lam", lam)
-    if np.any(np.diff(lam) <= 0):
-        raise ValueError("lam must be strictly ascending")
-    dtype = jnp.result_type(float)
-    rob = layout.robot
-    line, feet = _lines(layout, offsets, dtype)
-    valid, vbar, vmin, eps, binding = _contour_jit(
-        rob, _speed.limits_of(layout, dtype), line, feet, jnp.asarray(lam, dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype)
-    )
-    return ContourMap(
-        offsets=offsets.astype(dtype),
-        lam=lam.astype(dtype),
-        vbar=np.asarray(vbar),
-        vmin=np.asarray(vmin),
-        eps=np.asarray(eps),
-        in_gtl=np.asarray(valid),
-        binding=np.asarray(binding),
-    )
+    s = sweep(layout, offsets=offsets, lam=lam, **sweep_kw)
+    return ContourMap(offsets=s.offsets, lam=s.lam, vbar=s.vbar[0, 0], vmin=s.vmin[0, 0], eps=s.eps[0, 0], in_gtl=s.in_gtl[0, 0], binding=s.binding[0, 0])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -43,3 +43,70 @@ def test_bad_axes(paper_layout):
         dtl_jax.contour_map(paper_layout, [1.0], [0.0, -1.0])
     with pytest.raises(ValueError, match="offsets"):
         dtl_jax.contour_map(paper_layout, [], [0.0, 1.0])
+
+
+S = np.sqrt(0.5)
+
+
+def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
+    lam = np.linspace(-2.0, 2.0, 301)
+    # 2 x 2 x 2 = 8 lines in chunks of 3: the last chunk is padded.
+    s = dtl_jax.sweep(paper_layout, offsets=[0.9, 1.4], lam=lam, directions=[[1, 0, 0], [S, S, 0]], origins=[[0, 0, 0], [0.1, -0.2, 0]], chunk_points=3 * 301)
+    assert s.shape == (2, 2, 2, 301) and s.eps.dtype == np.float64
+    np.testing.assert_allclose(s.normals[1], [-S, S, 0], atol=1e-15)  # the layout's y made perpendicular
+    for o, k, d in np.ndindex(2, 2, 2):
+        lay = paper_layout.with_conveyor(offset=float(s.offsets[d]), origin=tuple(map(float, s.origins[o])), direction=tuple(map(float, s.directions[k])), normal=tuple(map(float, s.normals[k])))
+        p = dtl_jax.speed_profile(lay, lam)
+        assert p.in_gtl.any()
+        np.testing.assert_array_equal(s.in_gtl[o, k, d], p.in_gtl)
+        np.testing.assert_array_equal(s.binding[o, k, d], p.binding)
+        np.testing.assert_allclose(s.eps[o, k, d], p.eps, rtol=1e-12)
+        np.testing.assert_allclose(s.vbar[o, k, d], p.vbar, rtol=1e-12)
+        np.testing.assert_allclose(s.vmin[o, k, d], p.vmin, rtol=1e-12)
+    # Closed form on a rotated line: foot (0.1, -0.2) + 0.9 n, direction (S, S).
+    foot = np.array([0.1, -0.2]) + 0.9 * np.array([-S, S])
+    j = 150
+    ref = REF.eps(foot + lam[j] * np.array([S, S]), np.array([S, S]))[0]
+    assert s.eps[1, 1, 0, j] == pytest.approx(ref, rel=1e-9)
+
+    s.save(tmp_path / "s.npz")
+    back = dtl_jax.load_sweep(tmp_path / "s.npz")
+    for f in ("origins", "directions", "normals", "offsets", "lam", "eps", "vmin", "binding", "in_gtl"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(s, f))
+    assert back.meta["layout"] == "paper-2link" and "[conveyor]" in back.meta["layout_toml"]
+    with np.load(tmp_path / "s.npz") as z:
+        assert '"eps": "s/m"' in str(z["meta"])
+    np.savez(tmp_path / "other.npz", x=np.zeros(2))
+    with pytest.raises(ValueError, match="not a dtl_jax sweep"):
+        dtl_jax.load_sweep(tmp_path / "other.npz")
+
+
+def test_sweep_rejects_bad_axes(paper_layout):
+    with pytest.raises(ValueError, match=r"directions\[1\] must be a unit vector"):
+        dtl_jax.sweep(paper_layout, directions=[[1, 0, 0], [1, 1, 0]])
+    with pytest.raises(ValueError, match="parallel to the layout's conveyor.normal"):
+        dtl_jax.sweep(paper_layout, directions=[[0, 1, 0]])
+    with pytest.raises(ValueError, match="origins"):
+        dtl_jax.sweep(paper_layout, origins=[[0, 0]])
+
+
+def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
+    """4 forced CPU devices in a fresh process (the flag must precede JAX's start), no x64."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(here.parent / "layouts" / "paper_2link.toml")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["devices"] == ["cpu:0", "cpu:1", "cpu:2", "cpu:3"]
+    assert out["dtype"] == "float32"
+    assert out["same"]  # sharded over 4 devices == on one device, every array, bit for bit
+    assert out["profile_gtl"] and out["profile_binding"]
+    # float32: eps amplifies rounding through the IK map (cond ~1e2): 1e-4 of the peak speed.
+    assert out["profile_rel"] < 1e-4
