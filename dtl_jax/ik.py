@@ -38,6 +38,14 @@ def converge_tol(robot: Robot) -> float:
     return 1e-2 * np.sqrt(eps) * (1.0 + robot.reach)
 
 
+def stop_tol(robot: Robot) -> float:
+    """Residual [m] at which Newton stops early: near FK's rounding floor in float64
+    (64 eps (1 + reach), so that q is as exact as its finite differences need), and in float32
+    (where that floor is close to ``converge_tol``) an eighth of ``converge_tol``."""
+    eps = float(jnp.finfo(robot.dtype).eps)
+    return min(converge_tol(robot) / 8, 64 * eps * (1.0 + robot.reach))
+
+
 def singular_rcond(robot: Robot) -> float:
     return SINGULAR_RCOND[np.dtype(robot.dtype)]
 
@@ -91,13 +99,17 @@ def task_jacobian(robot: Robot, jac6: jax.Array) -> jax.Array:
 
 
 def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array, iters: int) -> jax.Array:
+    """At most ``iters`` damped Newton steps; stops once the residual is below ``stop_tol``."""
     n = robot.n
     if iters == 0:
         return q
+    tol = stop_tol(robot)
 
-    def step(q, _):
+    def body(c):
+        q, k, _ = c
         pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
         r = residual(robot, pos, rot, target, target_rot)
+        done = jnp.linalg.norm(r) < tol
         J = task_jacobian(robot, jac6)
         JtJ = J.T @ J
         # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
@@ -105,10 +117,12 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         dq = linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), J.T @ r)
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
-        dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0)
-        return q - dq, None
+        dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
+        return q - dq, k + 1, done
 
-    q, _ = jax.lax.scan(step, q, None, length=iters)
+    # Under vmap this runs until every batch member has stopped (or ``iters``): with the
+    # continuation's predictor that is two or three iterations instead of ``iters``.
+    q, _, _ = jax.lax.while_loop(lambda c: (c[1] < iters) & ~c[2], body, (q, jnp.asarray(0), jnp.asarray(False)))
     return q
 
 
@@ -180,7 +194,10 @@ def wrap_to_range(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 def point_state(robot: Robot, line: Line, lam: jax.Array, q: jax.Array) -> PointState:
     """Classify a Newton result q at p(lam): converged, within ranges, regular."""
-    pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
+    return _classify(robot, line, lam, q, *_robot.site_pose_and_jacobian(robot, q))
+
+
+def _classify(robot: Robot, line: Line, lam, q, pos, rot, jac6) -> PointState:
     r = residual(robot, pos, rot, line.point(lam), line.rot)
     converged = jnp.linalg.norm(r) < converge_tol(robot)
     J = task_jacobian(robot, jac6)
@@ -214,8 +231,9 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> 
     """IK at every lam of an ascending grid, on one branch, by continuation.
 
     Starts at the grid point nearest the seed's projection on the line (solved from the seed by
-    homotopy) and walks outward in both directions, each point starting from its neighbour's
-    solution. A point where Newton does not converge is left out of the GTL and the walk carries the
+    homotopy) and walks outward in both directions, each point's Newton starting from its
+    neighbour's solution plus a first-order predictor step along the branch (dq/dlam = J^-1 [b; 0]),
+    so that it stops after two or three iterations. A point where Newton does not converge is left out of the GTL and the walk carries the
     last converged configuration.
 
     Args:
@@ -237,16 +255,32 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> 
     order = jnp.where(k < n_fwd, i0 + k, i0 - 1 - (k - n_fwd))
     restart = k == n_fwd
 
-    def step(carry, inp):
-        q_prev, q_center = carry
-        idx, rs = inp
-        q_from = jnp.where(rs, q_center, q_prev)
-        q_raw = solve_ik(robot, line.point(lam[idx]), line.rot, q_from, STEP_ITERS)
-        st = point_state(robot, line, lam[idx], q_raw)
-        # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
-        q_next = jnp.where(st.converged, q_raw, q_from)
-        return (q_next, q_center), st
+    dtype = seed.dtype
+    rhs = jnp.concatenate([line.direction, jnp.zeros(3, dtype)])[jnp.array(robot.task_rows)]
 
-    _, states = jax.lax.scan(step, (q_first, q_first), (order, restart))
+    def tangent(jac6):
+        """dq/dlam = J^-1 [b; 0] (zero where it is not finite: no prediction)."""
+        t = linalg.solve(task_jacobian(robot, jac6), rhs)
+        norm = jnp.linalg.norm(t)
+        return jnp.where(jnp.all(jnp.isfinite(t)) & (norm < 1e6), t, 0.0)
+
+    def step(carry, inp):
+        prev, center = carry  # (q, dq/dlam, lam) of the last converged point, and of the first
+        idx, rs = inp
+        q_from, t_from, lam_from = jax.tree_util.tree_map(lambda a, b: jnp.where(rs, a, b), center, prev)
+        # Predictor: a first-order step along the branch, capped like a Newton step.
+        dq = (lam[idx] - lam_from) * t_from
+        norm = jnp.linalg.norm(dq)
+        q_pred = q_from + dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
+        q_raw = solve_ik(robot, line.point(lam[idx]), line.rot, q_pred, STEP_ITERS)
+        pose = _robot.site_pose_and_jacobian(robot, q_raw)
+        st = _classify(robot, line, lam[idx], q_raw, *pose)
+        # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
+        ok = st.converged
+        nxt = (jnp.where(ok, q_raw, q_from), jnp.where(ok, tangent(pose[2]), t_from), jnp.where(ok, lam[idx], lam_from))
+        return (nxt, center), st
+
+    first = (q_first, tangent(_robot.site_jacobian(robot, q_first)), lam[i0])
+    _, states = jax.lax.scan(step, (first, first), (order, restart))
     inv = jnp.zeros(N, dtype=order.dtype).at[order].set(k)
     return jax.tree_util.tree_map(lambda x: x[inv], states)

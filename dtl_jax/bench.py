@@ -1,0 +1,424 @@
+"""Throughput of eps over (offset, lam) grids: dtl_jax's sweep against what a user would do instead.
+
+Every method computes the same thing at the same points: IK along each line by continuation from
+the layout's seed, f_lam and f_lamlam, M, bias and gravity, then eps (with the exact torque band).
+
+Peers (float64, this machine's CPU):
+- ``mujoco-c-loop``: a Python loop over MuJoCo's C API (mj_kinematics, mj_comPos, mj_jacSite for
+  Newton; mj_crb and mj_fullM for M; mj_rne for the bias and gravity), f_lam and f_lamlam by central
+  differences of converged Newton solutions at lam +- h.
+- ``pinocchio-loop``: the same loop over Pinocchio (frame placements and Jacobians, crba, rnea).
+- ``mujoco-batch``: MuJoCo's multithreaded ``mujoco.batch.Batch`` (all cores) over all lines at
+  once, with vectorised Newton (batched numpy solves) stepping along lam.
+- ``numpy-closed-form`` (the two-link arm only): closed-form IK, derivatives and dynamics, vectorised.
+
+``run`` returns rows of points/s and prints a table; ``scripts/bench.py`` calls it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["run"]
+
+#: Central-difference step for the peers' f_lam, f_lamlam [m]: truncation O(h^2) ~ 1e-6 relative,
+#: rounding ~ 1e-16 / h^2 ~ 1e-10 relative (float64 Newton converged to 1e-13).
+FD_STEP = 1e-3
+#: Points per line in every benchmark grid.
+LINE_POINTS = 1000
+NEWTON_TOL = 1e-12
+NEWTON_MAX = 30
+
+
+@dataclasses.dataclass
+class Problem:
+    """The points: lines at ``offsets`` (the layout's normal), ``lam`` along each."""
+
+    layout: object
+    offsets: np.ndarray
+    lam: np.ndarray
+
+    @property
+    def points(self) -> int:
+        return self.offsets.size * self.lam.size
+
+
+def _problem(layout, n: int) -> Problem:
+    import dtl_jax
+
+    gtl = dtl_jax.geometric_tracking_line(layout)
+    a, b = max(gtl, key=lambda iv: iv[1] - iv[0])
+    mid, half = 0.5 * (a + b), 0.4 * (b - a)  # well inside the GTL: every point is a full evaluation
+    N = min(n, LINE_POINTS)
+    L = max(1, n // N)
+    d0 = layout.conveyor.offset
+    spread = 0.02 * layout.robot.reach
+    return Problem(layout, np.linspace(d0 - spread, d0 + spread, L), np.linspace(mid - half, mid + half, N))
+
+
+# ---------------------------------------------------------------------------------------------
+# eps from the parametric dynamics, vectorised in numpy (the same formulas as speed.point_speed)
+
+
+def eps_numpy(fl, fll, M, bias, g, limits):
+    """eps [s/m] for arrays (..., n), (..., n, n): f_lam, f_lamlam, M, bias(q, f_lam), g."""
+    V, A, tau = (np.asarray(x, float) for x in limits)
+    h = np.einsum("...ij,...j->...i", M, fll) + bias - g
+    e_v = np.abs(fl) / V
+    e_a = np.sqrt(np.abs(fll) / A)
+    room = np.where(h >= 0, tau - g, tau + g)
+    hold = np.abs(g) <= tau
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e_t = np.where(room > 0, np.sqrt(np.abs(h) / np.where(room > 0, room, 1.0)), np.where((np.abs(h) > 0) | ~hold, np.inf, 0.0))
+        u_lo = np.where(np.abs(h) > 0, np.maximum(np.abs(g) - tau, 0.0) / np.where(np.abs(h) > 0, np.abs(h), 1.0), np.where(hold, 0.0, np.inf))
+    eps = np.max(np.concatenate([e_v, e_a, e_t], axis=-1), axis=-1)
+    feasible = np.isfinite(eps) & (np.max(u_lo, axis=-1) * eps**2 <= 1.0)
+    return np.where(feasible, eps, np.inf)
+
+
+def _limits(layout):
+    return layout.velocity, layout.acceleration, layout.torque
+
+
+def _targets(layout):
+    """Line feet, direction, the held rotation and the task rows of (pos; rot-vector) residuals."""
+    from dtl_jax import speed
+
+    c = layout.conveyor
+    return np.asarray(c.origin, float), np.asarray(c.normal, float), np.asarray(c.direction, float), speed.tool_rotation(layout)
+
+
+def _rotvec_err(R, R0):
+    """Rotation vector of R R0^T, (..., 3): the same residual as ik.rotation_error, in numpy."""
+    E = R @ np.swapaxes(R0, -1, -2)
+    w = 0.5 * np.stack([E[..., 2, 1] - E[..., 1, 2], E[..., 0, 2] - E[..., 2, 0], E[..., 1, 0] - E[..., 0, 1]], -1)
+    c = np.clip(0.5 * (np.trace(E, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    s = np.linalg.norm(w, axis=-1)
+    ang = np.arctan2(s, c)
+    scale = np.where(s > 1e-12, ang / np.where(s > 1e-12, s, 1.0), 1.0)
+    return w * scale[..., None]
+
+
+# ---------------------------------------------------------------------------------------------
+# Peers: per-point loops over MuJoCo C and Pinocchio
+
+
+class _MujocoC:
+    def __init__(self, layout):
+        import mujoco
+
+        self.mj = mujoco
+        self.m = layout.robot.mj_model
+        self.d = mujoco.MjData(self.m)
+        self.sid = layout.robot.site_id
+        self.n = self.m.nv
+        self.jp = np.zeros((3, self.n))
+        self.jr = np.zeros((3, self.n))
+        self.M = np.zeros((self.n, self.n))
+
+    def pose_jac(self, q):
+        mj, m, d = self.mj, self.m, self.d
+        d.qpos[:] = q
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_jacSite(m, d, self.jp, self.jr, self.sid)
+        return d.site_xpos[self.sid], d.site_xmat[self.sid].reshape(3, 3), np.vstack([self.jp, self.jr])
+
+    def dynamics(self, q, qd):
+        mj, m, d = self.mj, self.m, self.d
+        d.qpos[:] = q
+        d.qvel[:] = 0.0
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_crb(m, d)
+        mj.mj_fullM(m, d, self.M)
+        mj.mj_comVel(m, d)  # cvel at qvel = 0: mj_rne reads it
+        g = np.zeros(self.n)
+        mj.mj_rne(m, d, 0, g)
+        d.qvel[:] = qd
+        mj.mj_comVel(m, d)
+        bias = np.zeros(self.n)
+        mj.mj_rne(m, d, 0, bias)
+        return self.M.copy(), bias, g
+
+
+class _Pinocchio:
+    def __init__(self, layout):
+        import pinocchio as pin
+
+        self.pin = pin
+        rob = layout.robot
+        self.model = pin.buildModelFromMJCF(str(rob.mjcf))
+        self.model.gravity.linear = np.asarray(rob.mj_model.opt.gravity, float)
+        self.data = self.model.createData()
+        self.fid = self.model.getFrameId(rob.mj_model.site(rob.site_id).name)
+        self.n = self.model.nv
+
+    def pose_jac(self, q):
+        pin, model, data = self.pin, self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacement(model, data, self.fid)
+        J = pin.computeFrameJacobian(model, data, q, self.fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        T = data.oMf[self.fid]
+        return T.translation, T.rotation, J
+
+    def dynamics(self, q, qd):
+        pin, model, data = self.pin, self.model, self.data
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        z = np.zeros(self.n)
+        return M, pin.rnea(model, data, q, qd, z), pin.rnea(model, data, q, z, z)
+
+
+def _starts(prob: Problem) -> np.ndarray:
+    """(L, n) each line's IK solution at lam[0], by dtl_jax's homotopy from the seed (not timed:
+    one solve per line, so that every method follows the same branch)."""
+    import jax
+    import jax.numpy as jnp
+
+    from dtl_jax import ik, speed
+
+    lay = prob.layout
+    rob = lay.robot
+    dtype = jnp.result_type(float)
+    line = speed.line_of(lay, dtype)
+    feet = jnp.asarray(np.asarray(lay.conveyor.origin)[None] + prob.offsets[:, None] * np.asarray(lay.conveyor.normal)[None], dtype)
+    f = jax.jit(jax.vmap(lambda foot: ik.home(rob, line._replace(foot=foot), jnp.asarray(prob.lam[0], dtype), jnp.asarray(speed.seed_of(lay, rob), dtype))))
+    return np.asarray(f(feet), float)
+
+
+def _loop_peer(backend_cls, prob: Problem, starts: np.ndarray):
+    """eps at every point by a per-point Python loop (continuation along each line)."""
+    lay = prob.layout
+    rob = lay.robot
+    be = backend_cls(lay)
+    origin, normal, b, R0 = _targets(lay)
+    rows = np.asarray(rob.task_rows)
+
+    def newton(q, target):
+        for _ in range(NEWTON_MAX):
+            pos, R, J = be.pose_jac(q)
+            r = np.concatenate([pos - target, _rotvec_err(R, R0)])[rows]
+            if np.linalg.norm(r) < NEWTON_TOL:
+                break
+            q = q - np.linalg.solve(J[rows], r)
+        return q
+
+    eps = np.empty((prob.offsets.size, prob.lam.size))
+    h = FD_STEP
+    for i, d in enumerate(prob.offsets):
+        q = starts[i]
+        foot = origin + d * normal
+        for j, lam in enumerate(prob.lam):
+            q = newton(q, foot + lam * b)
+            qp, qm = newton(q, foot + (lam + h) * b), newton(q, foot + (lam - h) * b)
+            fl, fll = (qp - qm) / (2 * h), (qp - 2 * q + qm) / h**2
+            M, bias, g = be.dynamics(q, fl)
+            eps[i, j] = eps_numpy(fl[None], fll[None], M[None], bias[None], g[None], _limits(lay))[0]
+    return eps
+
+
+# ---------------------------------------------------------------------------------------------
+# Peer: MuJoCo's batch engine
+
+
+def _batch_peer(prob: Problem, starts: np.ndarray):
+    import mujoco
+    from mujoco import batch as mjbatch
+
+    lay = prob.layout
+    rob = lay.robot
+    m = rob.mj_model
+    n, L = m.nv, prob.offsets.size
+    origin, normal, b, R0 = _targets(lay)
+    rows = np.asarray(rob.task_rows)
+    sid, body = rob.site_id, int(m.site_bodyid[rob.site_id])
+    B = mjbatch.Batch(m, nsim=3 * L, nthread=0)  # lines x (lam, lam + h, lam - h)
+    qpos, qvel = B.bind("qpos"), B.bind("qvel")
+    xpos, xmat, Mcsr, bias_f = B.bind("site_xpos"), B.bind("site_xmat"), B.bind("M"), B.bind("qfrc_bias")
+    rowadr, rownnz, colind = m.M_rowadr, m.M_rownnz, m.M_colind
+    ii = np.concatenate([np.full(rownnz[r], r) for r in range(n)])
+    jj = np.concatenate([colind[rowadr[r] : rowadr[r] + rownnz[r]] for r in range(n)])
+    kk = np.concatenate([np.arange(rowadr[r], rowadr[r] + rownnz[r]) for r in range(n)])
+    q0 = starts
+    feet = origin[None, :] + prob.offsets[:, None] * normal[None, :]
+    h = FD_STEP
+    q = np.tile(q0, (3, 1))
+    eps = np.empty((L, prob.lam.size))
+    stage_pos = mujoco.mjtStage.mjSTAGE_POS.value
+    for j, lam in enumerate(prob.lam):
+        target = np.concatenate([feet + lam * b, feet + (lam + h) * b, feet + (lam - h) * b])
+        q[L : 2 * L] = q[2 * L :] = q[:L]  # the +-h solves start from the line's previous solution
+        for _ in range(NEWTON_MAX):
+            qpos[:] = q
+            B.forward(stage=stage_pos)
+            jp, jr = B.jac(body, xpos[:, sid])
+            r = np.concatenate([xpos[:, sid] - target, _rotvec_err(xmat[:, sid].reshape(-1, 3, 3), R0)], axis=1)[:, rows]
+            if np.max(np.linalg.norm(r, axis=1)) < NEWTON_TOL:
+                break
+            J = np.concatenate([jp, jr], axis=1)[:, rows]
+            q = q - np.linalg.solve(J, r[..., None])[..., 0]
+        qc, qp, qm = q[:L], q[L : 2 * L], q[2 * L :]
+        fl, fll = (qp - qm) / (2 * h), (qp - 2 * qc + qm) / h**2
+        qpos[:L], qvel[:L] = qc, fl
+        qpos[L : 2 * L], qvel[L : 2 * L] = qc, 0.0
+        ids = np.arange(2 * L)
+        B.forward(ids=ids, stage=mujoco.mjtStage.mjSTAGE_VEL.value)
+        Md = np.zeros((L, n, n))
+        Md[:, ii, jj] = Mcsr[:L, kk]
+        Md[:, jj, ii] = Mcsr[:L, kk]
+        eps[:, j] = eps_numpy(fl, fll, Md, bias_f[:L].copy(), bias_f[L : 2 * L].copy(), _limits(lay))
+        qvel[:] = 0.0
+    return eps
+
+
+# ---------------------------------------------------------------------------------------------
+# Peer: closed-form two-link (horizontal, point masses or rods: inertia from the MJCF)
+
+
+def _twolink_closed_form(prob: Problem, starts=None):
+    lay = prob.layout
+    m = lay.robot.mj_model
+    l1 = float(m.body_pos[2][0])
+    l2 = float(m.site_pos[lay.robot.site_id][0])
+    m1, m2 = float(m.body_mass[1]), float(m.body_mass[2])
+    c1, c2 = float(m.body_ipos[1][0]), float(m.body_ipos[2][0])
+    I1, I2 = float(m.body_inertia[1][2]), float(m.body_inertia[2][2])
+    origin, normal, b, _ = _targets(lay)
+    seed = np.asarray(lay.seed if lay.seed is not None else (0.0, 1.0))
+    elbow = np.sign(seed[1]) or 1.0
+    P = origin[None, None, :2] + prob.offsets[:, None, None] * normal[None, None, :2] + prob.lam[None, :, None] * b[None, None, :2]
+    x, y = P[..., 0], P[..., 1]
+    c = (x**2 + y**2 - l1**2 - l2**2) / (2 * l1 * l2)
+    q2 = elbow * np.arccos(np.clip(c, -1, 1))
+    q1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+    s1, k1, s12, k12 = np.sin(q1), np.cos(q1), np.sin(q1 + q2), np.cos(q1 + q2)
+    J = np.stack([np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1), np.stack([l1 * k1 + l2 * k12, l2 * k12], -1)], -2)
+    bb = np.broadcast_to(b[:2], J.shape[:-1])
+    fl = np.linalg.solve(J, bb[..., None])[..., 0]
+    w1, w12 = fl[..., 0], fl[..., 0] + fl[..., 1]
+    # J-dot f_lam: the centripetal terms of the two links.
+    jdot = np.stack([-l1 * k1 * w1**2 - l2 * k12 * w12**2, -l1 * s1 * w1**2 - l2 * s12 * w12**2], -1)
+    fll = np.linalg.solve(J, -jdot[..., None])[..., 0]
+    k2, s2 = np.cos(q2), np.sin(q2)
+    a = m1 * c1**2 + I1 + m2 * (l1**2 + c2**2 + 2 * l1 * c2 * k2) + I2
+    bm = m2 * (c2**2 + l1 * c2 * k2) + I2
+    dm = np.full_like(a, m2 * c2**2 + I2)
+    M = np.stack([np.stack([a, bm], -1), np.stack([bm, dm], -1)], -2)
+    hh = m2 * l1 * c2 * s2
+    bias = np.stack([-hh * (2 * fl[..., 0] * fl[..., 1] + fl[..., 1] ** 2), hh * fl[..., 0] ** 2], -1)
+    return eps_numpy(fl, fll, M, bias, np.zeros_like(bias), _limits(lay))
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _ours(prob: Problem, chunk_points: int | None):
+    import jax
+
+    import dtl_jax
+    from dtl_jax.sweep import default_chunk_points
+
+    kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points)
+    lines_per_chunk = max(1, (chunk_points or default_chunk_points()) // prob.lam.size) * len(jax.local_devices())
+    warm = dict(kw, offsets=prob.offsets[: min(prob.offsets.size, lines_per_chunk)])
+    t0 = time.perf_counter()
+    dtl_jax.sweep(prob.layout, **warm)
+    t_warm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    s = dtl_jax.sweep(prob.layout, **kw)
+    t = time.perf_counter() - t0
+    run_warm = t * min(prob.offsets.size, lines_per_chunk) / prob.offsets.size
+    return s.eps[0, 0], t, max(0.0, t_warm - run_warm)
+
+
+PEERS = {
+    "mujoco-c-loop": lambda p, s: _loop_peer(_MujocoC, p, s),
+    "pinocchio-loop": lambda p, s: _loop_peer(_Pinocchio, p, s),
+    "mujoco-batch": _batch_peer,
+    "numpy-closed-form": _twolink_closed_form,
+}
+
+
+def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, out: str | os.PathLike | None = None) -> list[dict]:
+    """Measure eps throughput of ``dtl_jax.sweep`` and the peers; print a table, return its rows.
+
+    Args:
+        layouts: layout files (the two-link gets the closed-form peer too).
+        sizes: point counts (lines of ``LINE_POINTS`` points).
+        peers: names from ``PEERS`` to run beside dtl_jax.
+        budget_s: a method is not run at a size its last measured speed says would take longer.
+        chunk_points: passed to ``sweep``.
+        out: also append the table (Markdown) to this file.
+
+    Each row: layout, points, method, seconds, points_per_s, compile_s (dtl_jax), max relative
+    difference of eps from dtl_jax's at the same points (where both are finite), note.
+    """
+    import jax
+    import mujoco
+
+    import dtl_jax
+
+    rows = []
+    for path in layouts:
+        lay = dtl_jax.load_layout(path)
+        speedest = {}
+        for n in sizes:
+            prob = _problem(lay, int(n))
+            eps_ours, t, comp = _ours(prob, chunk_points)
+            starts = _starts(prob)
+            rows.append(dict(layout=lay.name, points=prob.points, method=f"dtl_jax sweep ({jax.default_backend()}, {eps_ours.dtype})", seconds=t, points_per_s=prob.points / t, compile_s=comp, rel_diff=0.0, note=""))
+            print(_fmt(rows[-1]), flush=True)
+            for name in peers:
+                if name == "numpy-closed-form" and lay.robot.n != 2:
+                    continue
+                if name in speedest and prob.points / speedest[name] > budget_s:
+                    continue
+                try:
+                    t0 = time.perf_counter()
+                    eps = PEERS[name](prob, starts)
+                    t = time.perf_counter() - t0
+                except ImportError as e:  # e.g. Pinocchio not installed (it is in the test extra)
+                    rows.append(dict(layout=lay.name, points=prob.points, method=name, seconds=float("nan"), points_per_s=float("nan"), compile_s=None, rel_diff=None, note=f"not run: {e}"))
+                    continue
+                speedest[name] = prob.points / t
+                both = np.isfinite(eps) & np.isfinite(eps_ours)
+                rel = float(np.max(np.abs(eps[both] - eps_ours[both]) / eps[both])) if both.any() else float("nan")
+                rows.append(dict(layout=lay.name, points=prob.points, method=name, seconds=t, points_per_s=prob.points / t, compile_s=None, rel_diff=rel, note=""))
+                print(_fmt(rows[-1]), flush=True)
+    header = f"{platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cores | jax {jax.__version__} on {jax.devices()[0].device_kind} | mujoco {mujoco.__version__} | {time.strftime('%Y-%m-%d')}"
+    table = _table(rows, header)
+    print(table)
+    if out is not None:
+        with open(out, "a") as f:
+            f.write(table + "\n")
+    return rows
+
+
+def _fmt(r) -> str:
+    comp = f" (compile {r['compile_s']:.1f} s)" if r.get("compile_s") else ""
+    rel = f", eps differs by {r['rel_diff']:.1e}" if r.get("rel_diff") else ""
+    return f"{r['layout']:>24} {r['points']:>9} {r['method']:<32} {r['points_per_s']:>12.4g} pt/s{comp}{rel} {r['note']}"
+
+
+def _table(rows, header: str) -> str:
+    lines = [f"\n{header}\n", "| layout | points | method | points/s | vs dtl_jax | seconds | compile [s] | max rel. diff of eps |", "|---|---:|---|---:|---:|---:|---:|---:|"]
+    ours = {(r["layout"], r["points"]): r["points_per_s"] for r in rows if r["method"].startswith("dtl_jax")}
+    for r in rows:
+        base = ours.get((r["layout"], r["points"]))
+        ratio = "1" if r["method"].startswith("dtl_jax") else (f"{base / r['points_per_s']:.3g}× slower" if base and r["points_per_s"] == r["points_per_s"] else "")
+        comp = f"{r['compile_s']:.1f}" if r.get("compile_s") is not None else ""
+        rel = f"{r['rel_diff']:.1e}" if r.get("rel_diff") not in (None, 0.0) else ""
+        lines.append(f"| {r['layout']} | {r['points']:.0e} | {r['method']} {r['note']} | {r['points_per_s']:.3g} | {ratio} | {r['seconds']:.3g} | {comp} | {rel} |")
+    return "\n".join(lines)
+
+
+def default_layouts() -> list[Path]:
+    root = Path(__file__).resolve().parent.parent / "layouts"
+    return [root / "paper_2link.toml", root / "ur5e_conveyor.toml"]
