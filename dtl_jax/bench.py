@@ -408,12 +408,17 @@ def _fmt(r) -> str:
 
 
 def _table(rows, header: str) -> str:
-    lines = [f"\n{header}\n", "| layout | points | method | points/s | vs dtl_jax | seconds | compile [s] | max rel. diff of eps |", "|---|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [f"\n{header}\n", "| layout | points | method | points/s | than dtl_jax | seconds | compile [s] | max rel. diff of eps |", "|---|---:|---|---:|---:|---:|---:|---:|"]
     ours = {(r["layout"], r["points"]): r["points_per_s"] for r in rows if r["method"].startswith("dtl_jax")}
     for r in rows:
         base = ours.get((r["layout"], r["points"]))
-        ratio = "1" if r["method"].startswith("dtl_jax") else (f"{base / r['points_per_s']:.3g}× slower" if base and r["points_per_s"] == r["points_per_s"] else "")
-        comp = f"{r['compile_s']:.1f}" if r.get("compile_s") is not None else ""
+        ratio = ""
+        if r["method"].startswith("dtl_jax"):
+            ratio = "1"
+        elif base and r["points_per_s"] == r["points_per_s"]:
+            k = base / r["points_per_s"]
+            ratio = f"{k:.3g}× slower" if k >= 1 else f"{1 / k:.3g}× faster"
+        comp = "" if r.get("compile_s") is None else ("cached" if r["compile_s"] < 0.5 else f"{r['compile_s']:.1f}")
         rel = f"{r['rel_diff']:.1e}" if r.get("rel_diff") not in (None, 0.0) else ""
         lines.append(f"| {r['layout']} | {r['points']:.0e} | {r['method']} {r['note']} | {r['points_per_s']:.3g} | {ratio} | {r['seconds']:.3g} | {comp} | {rel} |")
     return "\n".join(lines)
