@@ -5,6 +5,7 @@ The public API is re-exported here. Nothing in it changes global JAX settings: e
 """
 
 from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout
+from dtl_jax.optimise import dtl_length
 from dtl_jax.paper import reproduce_paper
 from dtl_jax.plots import plot_contour, plot_profile, plot_regions, save_figure
 from dtl_jax.speed import BINDING_NAMES, SpeedProfile, speed_profile
@@ -23,6 +24,7 @@ __all__ = [
     "Sweep",
     "TrackingRegion",
     "contour_map",
+    "dtl_length",
     "dynamic_tracking_line",
     "geometric_tracking_line",
     "load_layout",
