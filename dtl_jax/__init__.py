@@ -4,7 +4,7 @@ The public API is re-exported here. Nothing in it changes global JAX settings: e
 ``jax.config.update("jax_enable_x64", True)`` before calling, if you want it.
 """
 
-from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout
+from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout, save_layout
 from dtl_jax.optimise import dtl_length
 from dtl_jax.paper import reproduce_paper
 from dtl_jax.plots import plot_contour, plot_profile, plot_regions, save_figure
@@ -33,6 +33,7 @@ __all__ = [
     "plot_profile",
     "plot_regions",
     "reproduce_paper",
+    "save_layout",
     "save_figure",
     "search_range",
     "speed_profile",

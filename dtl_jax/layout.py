@@ -17,7 +17,7 @@ import numpy as np
 
 from dtl_jax import robot as _robot
 
-__all__ = ["Conveyor", "Layout", "LayoutError", "load_layout"]
+__all__ = ["Conveyor", "Layout", "LayoutError", "load_layout", "save_layout"]
 
 #: Tolerance on |b| = 1, |n| = 1 and b . n = 0 for conveyor vectors given in a layout.
 UNIT_TOL = 1e-6
@@ -295,3 +295,54 @@ def load_layout(path: str | os.PathLike) -> Layout:
     except tomllib.TOMLDecodeError as exc:
         raise LayoutError(path, "file", f"not valid TOML: {exc}") from None
     return parse_layout(data, source=path)
+
+
+def layout_dict(layout: Layout, relative_to: str | os.PathLike | None = None) -> dict:
+    """The layout as the TOML table ``load_layout`` reads; the MJCF path relative to
+    ``relative_to`` (a directory) where possible, else absolute."""
+    mjcf = Path(layout.mjcf)
+    if relative_to is not None:
+        try:
+            mjcf = Path(os.path.relpath(mjcf, Path(relative_to).resolve()))
+        except ValueError:  # another drive (Windows): keep it absolute
+            pass
+    c = layout.conveyor
+    robot: dict[str, Any] = {"mjcf": mjcf.as_posix(), "site": layout.site, "task": list(layout.task)}
+    if layout.payload is not None:
+        mass, com, inertia = layout.payload
+        robot["payload"] = {"mass": float(mass), "com": [float(x) for x in com], "inertia": [float(x) for x in inertia]}
+    conveyor: dict[str, Any] = {
+        "origin": [float(x) for x in c.origin],
+        "direction": [float(x) for x in c.direction],
+        "normal": [float(x) for x in c.normal],
+        "offset": float(c.offset),
+        "speed": float(c.speed),
+    }
+    if c.orientation is not None:
+        conveyor["orientation"] = [float(x) for x in c.orientation]
+    data: dict[str, Any] = {"name": layout.name}
+    if layout.description:
+        data["description"] = layout.description
+    data |= {
+        "robot": robot,
+        "limits": {k: [float(x) for x in getattr(layout, k)] for k in ("velocity", "acceleration", "torque")},
+        "conveyor": conveyor,
+    }
+    if layout.seed is not None:
+        data["ik"] = {"seed": [float(x) for x in layout.seed]}
+    return data
+
+
+def save_layout(layout: Layout, path: str | os.PathLike) -> Path:
+    """Write ``layout`` as a TOML file that ``load_layout`` reads back to an equal layout.
+
+    Floats are written with repr (shortest round-trip form), so every number is exact; the MJCF
+    path is written relative to the file's directory. The file is replaced atomically.
+    """
+    import tomli_w
+
+    from dtl_jax import _io
+
+    path = Path(path)
+    text = tomli_w.dumps(layout_dict(layout, relative_to=path.parent.resolve() if path.parent.exists() else None))
+    return _io.atomic_write(path, lambda f: f.write(text.encode("utf-8")))

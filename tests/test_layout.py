@@ -114,3 +114,22 @@ def test_shipped_layouts_load_and_profile_without_nan(path):
     assert prof.in_gtl.any()
     for name in ("q", "vbar", "vmin", "eps", "eps_velocity", "eps_acceleration", "eps_torque", "f_lam", "f_lamlam", "h", "g"):
         assert not np.isnan(getattr(prof, name)).any(), name
+
+
+@pytest.mark.parametrize("name", ["paper_2link.toml", "ur5e_conveyor.toml"])
+def test_save_layout_round_trip(name, tmp_path):
+    import dataclasses
+
+    lay = dtl_jax.load_layout(LAYOUTS / name)
+    changed = lay.with_conveyor(offset=lay.conveyor.offset + 0.1234567890123, speed=0.3333333333333333)
+    if name.startswith("ur5e"):  # exercise the optional keys too
+        changed = dataclasses.replace(changed, payload=(0.5, (0.0, 0.0, 0.05), (1e-3, 1e-3, 2e-3)), description="with payload")
+    out = tmp_path / "sub" / "saved.toml"
+    out.parent.mkdir()
+    dtl_jax.save_layout(changed, out)
+    back = dtl_jax.load_layout(out)
+    assert back.source == out
+    assert dataclasses.replace(back, source=None) == dataclasses.replace(changed, source=None)  # every value exact
+    assert "../" in out.read_text()  # the MJCF path is relative to the saved file
+    if name.startswith("paper"):
+        assert dtl_jax.dynamic_tracking_line(back) == dtl_jax.dynamic_tracking_line(changed)
