@@ -8,6 +8,10 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+# The suite is compile-bound and its pytest-xdist workers compile many of the same functions: a
+# persistent compilation cache shared by the workers (test-only; the library sets nothing).
+jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "jax"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 from pathlib import Path  # noqa: E402
 

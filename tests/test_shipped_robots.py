@@ -130,7 +130,9 @@ def test_scara_matches_closed_form_and_pinocchio():
 S = np.sqrt(0.5)
 
 
-@pytest.mark.parametrize("direction", [(0.0, 1.0, 0.0), (S, S, 0.0)], ids=["along-tool-axis", "diagonal"])
+# The along-axis case runs the same code (a det J sign change bisected inside a grid cell) as the
+# generic diagonal one; it is kept out of the default run for CI time (pytest -m slow runs it).
+@pytest.mark.parametrize("direction", [pytest.param((0.0, 1.0, 0.0), marks=pytest.mark.slow), (S, S, 0.0)], ids=["along-tool-axis", "diagonal"])
 def test_wrist_singularity_inside_the_line_splits_the_gtl(direction):
     """UR5e, flange z held along +y, line through (0.4, 0, 0.3).
 
