@@ -184,11 +184,12 @@ def _starts(prob: Problem) -> np.ndarray:
 
     from dtl_jax import ik, speed
 
+    from dtl_jax.sweep import _lines
+
     lay = prob.layout
     rob = lay.robot
     dtype = jnp.result_type(float)
-    line = speed.line_of(lay, dtype)
-    feet = jnp.asarray(np.asarray(lay.conveyor.origin)[None] + prob.offsets[:, None] * np.asarray(lay.conveyor.normal)[None], dtype)
+    line, feet = _lines(lay, prob.offsets, dtype)
     f = jax.jit(jax.vmap(lambda foot: ik.home(rob, line._replace(foot=foot), jnp.asarray(prob.lam[0], dtype), jnp.asarray(speed.seed_of(lay, rob), dtype))))
     return np.asarray(f(feet), float)
 

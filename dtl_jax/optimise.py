@@ -58,8 +58,8 @@ def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot
     lo, hi = jnp.asarray(robot.q_lower, q_r.dtype), jnp.asarray(robot.q_upper, q_r.dtype)
     qw, _ = _ik.wrap_to_range(robot, q_r)
     d_lo, d_hi = jnp.abs(qw - lo), jnp.abs(qw - hi)
-    d_joint = jnp.min(jnp.minimum(jnp.where(jnp.isfinite(d_lo), d_lo, jnp.inf), jnp.where(jnp.isfinite(d_hi), d_hi, jnp.inf)))
-    joint_i = jnp.argmin(jnp.minimum(jnp.where(jnp.isfinite(d_lo), d_lo, jnp.inf), jnp.where(jnp.isfinite(d_hi), d_hi, jnp.inf)))
+    dist = jnp.minimum(jnp.where(jnp.isfinite(d_lo), d_lo, jnp.inf), jnp.where(jnp.isfinite(d_hi), d_hi, jnp.inf))
+    d_joint, joint_i = jnp.min(dist), jnp.argmin(dist)
     at_hi = d_hi[joint_i] < d_lo[joint_i]
     tol = jnp.sqrt(jnp.finfo(q_r.dtype).eps)
     moving = speed > 0  # speed 0 (the GTL) has no speed roots
