@@ -5,9 +5,9 @@ The public API is re-exported here. Nothing in it changes global JAX settings: e
 """
 
 from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout, save_layout
-from dtl_jax.optimise import dtl_length
+from dtl_jax.optimise import PlacementResult, dtl_length, max_line_speed, optimise_placement, placement_objective
 from dtl_jax.paper import reproduce_paper
-from dtl_jax.plots import plot_contour, plot_profile, plot_regions, save_figure
+from dtl_jax.plots import plot_contour, plot_placement, plot_profile, plot_regions, save_figure
 from dtl_jax.speed import BINDING_NAMES, SpeedProfile, speed_profile
 from dtl_jax.sweep import ContourMap, Sweep, TrackingRegion, contour_map, load_sweep, sweep, tracking_region  # noqa: F811 (the function sweep shadows its module's name here)
 from dtl_jax.tracking import dynamic_tracking_line, geometric_tracking_line, search_range
@@ -20,6 +20,7 @@ __all__ = [
     "Conveyor",
     "Layout",
     "LayoutError",
+    "PlacementResult",
     "SpeedProfile",
     "Sweep",
     "TrackingRegion",
@@ -29,7 +30,11 @@ __all__ = [
     "geometric_tracking_line",
     "load_layout",
     "load_sweep",
+    "max_line_speed",
+    "optimise_placement",
+    "placement_objective",
     "plot_contour",
+    "plot_placement",
     "plot_profile",
     "plot_regions",
     "reproduce_paper",

@@ -16,6 +16,8 @@ EXAMPLES = {
     "profile": "example: dtl-jax profile layouts/paper_2link.toml --offset 1.3 --speed 0.4 --out profile.png --json profile.json",
     "contour": "example: dtl-jax contour layouts/paper_2link.toml --offsets 0.62:2:81 --lam=-2:2:201 --out contour.png --npz contour.npz",
     "dtl": "example: dtl-jax dtl layouts/paper_2link.toml --speed 0.7",
+    "optimise": "examples:\n  dtl-jax optimise layouts/paper_2link.toml --speed 0.4 --vary offset --out best.toml --figure best.png\n"
+                "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height,direction --bounds height=-0.3:0.3 --out fast.toml",
 }
 
 
@@ -43,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def add(name, help_):
-        sp = sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name])
+        sp = sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name], formatter_class=argparse.RawDescriptionHelpFormatter)
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
         sp.add_argument("--float32", action="store_true", default=argparse.SUPPRESS, help="compute in float32")
         return sp
@@ -71,6 +73,20 @@ def _parser() -> argparse.ArgumentParser:
     dp.add_argument("layout", type=Path)
     dp.add_argument("--offset", type=float)
     dp.add_argument("--speed", type=float)
+
+    op = add("optimise", "Place the conveyor for the longest DTL at a speed (--speed), or for the highest speed with a "
+                         "tracking window (--window), by gradient search; write the best layout as TOML and a figure.")
+    op.add_argument("layout", type=Path)
+    goal = op.add_mutually_exclusive_group()
+    goal.add_argument("--speed", type=float, help="line speed v [m/s] whose DTL to lengthen (default: the layout's)")
+    goal.add_argument("--window", type=float, help="tracking window [m]: find the highest speed that has one")
+    op.add_argument("--vary", default="offset,direction", help="parameters, comma-separated, from offset [m], height [m], direction [rad], pitch [rad] (default: offset,direction)")
+    op.add_argument("--bounds", default="", help="NAME=LO:HI,... overriding the default bounds, e.g. offset=0:2,direction=-0.5:0.5")
+    op.add_argument("--starts", type=int, default=8, help="starting placements, searched at once (default 8)")
+    op.add_argument("--steps", type=int, default=200, help="optimizer steps (default 200)")
+    op.add_argument("--out", required=True, type=Path, help="TOML file for the best layout")
+    op.add_argument("--figure", type=Path, help="PNG: convergence of each start, and the chosen line with its DTL")
+    op.add_argument("--json", type=Path, help="also write the result (parameters, DTL, history) as JSON")
     return p
 
 
@@ -99,6 +115,8 @@ def _run(args) -> None:
         print(f"wrote {args.out}/fig2.png fig3.png fig4.png paper.json")
         print(f"GTL {res['gtl']}  DTL(0.4) {res['dtl_0.4']}  DTL(0.7) {res['dtl_0.7']}  max vbar {res['max_vbar_at_d_1.3']:.4f} m/s")
         return
+    if args.command == "optimise":
+        return _optimise(args)
     lay = _layout(args)
     if args.command == "profile":
         if args.points < 2:
@@ -136,6 +154,59 @@ def _run(args) -> None:
 
         print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed,
                           "gtl": dtl_jax.geometric_tracking_line(lay), "dtl": dtl_jax.dynamic_tracking_line(lay)}))
+
+
+def _bounds(text: str) -> dict:
+    out = {}
+    for part in filter(None, text.split(",")):
+        name, _, rng = part.partition("=")
+        lo, _, hi = rng.partition(":")
+        try:
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise UsageError(f"--bounds {part!r}: expected NAME=LO:HI, e.g. offset=0:2") from None
+    return out
+
+
+def _optimise(args) -> None:
+    import numpy as np
+
+    import dtl_jax
+    from dtl_jax._io import metadata, write_json
+
+    if args.speed is not None and not args.speed > 0:
+        raise UsageError(f"--speed {args.speed}: must be a positive speed in m/s")
+    if args.window is not None and not args.window > 0:
+        raise UsageError(f"--window {args.window}: must be a positive length in m")
+    if args.starts < 1 or args.steps < 0:
+        raise UsageError("--starts must be >= 1 and --steps >= 0")
+    lay = dtl_jax.load_layout(args.layout)
+    vary = tuple(x.strip() for x in args.vary.split(",") if x.strip())
+    kw = dict(vary=vary, bounds=_bounds(args.bounds), starts=args.starts, steps=args.steps)
+    try:
+        if args.window is not None:
+            res = dtl_jax.max_line_speed(lay, args.window, **kw)
+        else:
+            res = dtl_jax.optimise_placement(lay, args.speed, **kw)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    dtl_jax.save_layout(res.layout, args.out)
+    if args.figure:
+        goal = f"window {args.window:g} m" if args.window is not None else f"v = {res.speed:g} m/s"
+        dtl_jax.save_figure(dtl_jax.plot_placement(res, title=f"{lay.name}: placement for {goal}"), args.figure)
+    if args.json:
+        write_json(args.json, metadata(lay) | {
+            "units": {"speed": "m/s", "dtl": "m", "dtl_length": "m", "window": "m"} | {k: dtl_jax.optimise.UNITS[k] for k in res.vary},
+            "speed": res.speed, "window": args.window, "params": res.params, "bounds": {k: list(v) for k, v in res.bounds.items()},
+            "dtl": [list(i) for i in res.dtl], "dtl_length": res.dtl_length, "best": {"start": res.best[0], "step": res.best[1]},
+            "line_evaluations": res.line_evaluations, "seconds": res.seconds, "out": str(args.out),
+            "history": {"vary": list(res.vary), "params": np.asarray(res.history["params"]).tolist(), "value": np.asarray(res.history["value"]).tolist()},
+        })
+    params = ", ".join(f"{k} {v:.6g} {dtl_jax.optimise.UNITS[k]}" for k, v in res.params.items())
+    if not res.dtl:
+        print(f"no placement within the bounds has a DTL ({params} came closest); wrote {args.out}")
+        return
+    print(f"best: {params}; DTL({res.speed:.6g}) {[(round(a, 6), round(b, 6)) for a, b in res.dtl]} = {res.dtl_length:.6g} m; wrote {args.out}")
 
 
 def main(argv: list[str] | None = None) -> int:

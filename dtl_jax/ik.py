@@ -126,6 +126,79 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
     return q
 
 
+def range_end_distances(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(n,), (n,): each joint's distance [rad or m] to the low and the high end of its range (inf
+    where that end is unlimited); for a hinge measured on the circle, so that a q a hair past an
+    end (which ``wrap_to_range`` cannot bring inside) is a hair from it."""
+    lo = jnp.asarray(robot.q_lower, q.dtype)
+    hi = jnp.asarray(robot.q_upper, q.dtype)
+    hinge = jnp.asarray(robot.hinge)
+
+    def dist(end):
+        fin = jnp.isfinite(end)
+        e = jnp.where(fin, end, 0.0)
+        circ = jnp.abs(jnp.mod(q - e + jnp.pi, 2 * jnp.pi) - jnp.pi)
+        return jnp.where(fin, jnp.where(hinge, circ, jnp.abs(q - e)), jnp.inf)
+
+    return dist(lo), dist(hi)
+
+
+def range_violation(robot: Robot, q: jax.Array) -> jax.Array:
+    """(n,) signed distance of each joint outside its range [rad or m]: + above, - below, 0 inside.
+
+    For a hinge whose range is narrower than a turn the distance is on the circle (to the nearer
+    end, either way round), so its derivative in q is 1 wherever it is not 0.
+    """
+    lo = jnp.asarray(robot.q_lower, q.dtype)
+    hi = jnp.asarray(robot.q_upper, q.dtype)
+    two_pi = 2 * jnp.pi
+    fin = jnp.isfinite(lo) & jnp.isfinite(hi)
+    lo_f, hi_f = jnp.where(fin, lo, 0.0), jnp.where(fin, hi, 0.0)
+    # Slides (and one-sided ranges): the plain distance.
+    plain = jnp.where(jnp.isfinite(hi) & (q > hi), q - hi, 0.0) + jnp.where(jnp.isfinite(lo) & (q < lo), q - lo, 0.0)
+    circ = jnp.asarray(robot.hinge) & fin & (hi_f - lo_f < two_pi)
+    m = jnp.mod(q - lo_f, two_pi)  # position past lo, in [0, 2 pi)
+    width = hi_f - lo_f
+    above, below = m - width, two_pi - m  # how far past hi, and how far short of lo (going round)
+    on_circle = jnp.where(m <= width, 0.0, jnp.where(above <= below, above, -below))
+    wide = jnp.asarray(robot.hinge) & fin & ~circ  # a range of a turn or more: every angle is in it
+    return jnp.where(circ, on_circle, jnp.where(wide, 0.0, plain))
+
+
+def nearest_reachable(robot: Robot, target: jax.Array, target_rot: jax.Array, q0: jax.Array, iters: int) -> jax.Array:
+    """q minimising |[task(FK(q)) - target; reach * range_violation(q)]| (a local minimum), by
+    ``iters`` Levenberg-Marquardt steps from q0: it converges where Newton cannot, at targets out
+    of reach or reachable only outside the joint ranges, to the closest configuration in range.
+
+    No derivative is defined through it; its use (the placement surrogate) needs only the residual
+    at the minimum, whose derivative in the target follows from the envelope theorem.
+
+    Returns:
+        (n,) joint configuration.
+    """
+    n = robot.n
+    w = robot.reach  # [m/rad]: a radian outside a range counts like a reach-length miss
+
+    def body(q, _):
+        pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
+        r = residual(robot, pos, rot, target, target_rot)
+        J = task_jacobian(robot, jac6)
+        viol = range_violation(robot, q)
+        dv = (viol != 0).astype(q.dtype)  # d viol / dq (diagonal)
+        JtJ = J.T @ J + jnp.diag((w * dv) ** 2)
+        g = J.T @ r + (w * dv) * (w * viol)
+        # Damping a thousandth of the mean curvature: Newton-like where J is regular, a gradient
+        # step along the singular directions at the workspace boundary where the minimum lies.
+        mu = 1e-3 * jnp.trace(JtJ) / n + 1e-12
+        dq = linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), g)
+        norm = jnp.linalg.norm(dq)
+        dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
+        return q - jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0), None
+
+    q, _ = jax.lax.scan(body, jax.lax.stop_gradient(q0), None, length=iters)
+    return jax.lax.stop_gradient(q)
+
+
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 4))
 def solve_ik(robot: Robot, target: jax.Array, target_rot: jax.Array, q0: jax.Array, iters: int) -> jax.Array:
     """q with task(FK(q)) = target, by ``iters`` damped Newton steps from q0.

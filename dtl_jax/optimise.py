@@ -18,10 +18,13 @@ own implicit-function rule (``ik.solve_ik`` with zero iterations at the converge
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dtl_jax import ik as _ik
 from dtl_jax import linalg
@@ -30,10 +33,16 @@ from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.layout import Layout
 
-__all__ = ["dtl_length", "line_dtl_length"]
+__all__ = ["PARAMS", "Evaluation", "PlacementResult", "default_bounds", "dtl_length", "line_measures", "placement_objective", "max_line_speed", "optimise_placement", "placement_layout", "placement_line"]
 
 #: Root kinds.
 SPEED, SPEED_LOW, JOINT, EDGE = 0, 1, 2, 3
+
+#: Surrogate: the floor of the log speed ratio inside the GTL (points outside score below it).
+SURROGATE_FLOOR = 10.0
+#: Levenberg-Marquardt steps for the distance to the reachable set, and the grid stride it uses.
+REACH_ITERS = 32
+REACH_STRIDE = 16
 
 
 def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot, db, dspeed):
@@ -46,19 +55,17 @@ def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot
         return _ik.solve_ik(robot, foot + lam * b, rot, q_r, 0)
 
     def eps_parts(lam, foot, b, v):
-        ln = _ik.Line(foot, b, rot)
         # q_r carries no tangent: point_speed's IK map (solve_ik at zero iterations) supplies
         # dq/d(lam, foot, b) by the implicit function theorem on the moved target.
-        st = _ik.PointState(q=q_r, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, lam.dtype))
-        sp = _speed.point_speed(robot, limits, ln, lam, st, seed)
+        sp = _point_at(robot, limits, rot, seed, q_r, lam, foot, b)
         return sp.eps * v - 1.0, sp.vmin - v
 
     # Which condition holds at the root: the one closest to equality, each measured relative to its scale.
     (f_eps, f_vmin) = eps_parts(lam_r, foot, b, speed)
     lo, hi = jnp.asarray(robot.q_lower, q_r.dtype), jnp.asarray(robot.q_upper, q_r.dtype)
-    qw, _ = _ik.wrap_to_range(robot, q_r)
-    d_lo, d_hi = jnp.abs(qw - lo), jnp.abs(qw - hi)
-    dist = jnp.minimum(jnp.where(jnp.isfinite(d_lo), d_lo, jnp.inf), jnp.where(jnp.isfinite(d_hi), d_hi, jnp.inf))
+    # On the circle: the bisected root may sit a hair past the range end.
+    d_lo, d_hi = _ik.range_end_distances(robot, q_r)
+    dist = jnp.minimum(d_lo, d_hi)
     d_joint, joint_i = jnp.min(dist), jnp.argmin(dist)
     at_hi = d_hi[joint_i] < d_lo[joint_i]
     tol = jnp.sqrt(jnp.finfo(q_r.dtype).eps)
@@ -96,40 +103,137 @@ def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot
     return by_condition[kind]
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def line_dtl_length(robot, limits, rot, seed, lam, speed, foot, b):
-    """Total DTL(v) length [m] of the line foot + lam b: a jax function, differentiable in speed,
-    foot and b (the other arguments are held constant: their tangents are ignored).
+def _point_at(robot, limits, rot, seed, q, lam, foot, b):
+    """Speed quantities at p(lam) with the converged q held: derivatives in (lam, foot, b) come
+    from the IK map's implicit-function rule (``speed.derivatives``)."""
+    st = _ik.PointState(q=q, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, q.dtype))
+    return _speed.point_speed(robot, limits, _ik.Line(foot, b, rot), lam, st, seed)
+
+
+def _log_ratio(num, den):
+    """log(num / den) for num, den >= 0 (inf allowed): -inf where num = 0 or den = inf, +inf where
+    den = 0 < num; finite gradients (double where)."""
+    ok = (num > 0) & (den > 0) & jnp.isfinite(num) & jnp.isfinite(den)
+    val = jnp.log(jnp.where(ok, num, 1.0)) - jnp.log(jnp.where(ok, den, 1.0))
+    pos_inf = (num > 0) & ((den == 0) | jnp.isposinf(num) & jnp.isfinite(den))
+    return jnp.where(ok, val, jnp.where(pos_inf, jnp.inf, -jnp.inf))
+
+
+def _speed_margin(sp, speed):
+    """log of the worst speed ratio at one point: min(log(vbar / v), log(v / v_min)), clipped to
+    [-SURROGATE_FLOOR, 0]; 0 when v = 0 (the GTL)."""
+    v = jnp.where(speed > 0, speed, 1.0)
+    m = jnp.minimum(_log_ratio(sp.vbar, v), _log_ratio(v, sp.vmin))
+    return jnp.where(speed > 0, jnp.clip(m, -SURROGATE_FLOOR, 0.0), 0.0)
+
+
+class Measures(NamedTuple):
+    """What one line evaluation gives (scalars; see :func:`line_measures`)."""
+
+    total: jax.Array  # [m] total length of DTL(v) (the GTL for v = 0)
+    longest: jax.Array  # [m] its longest interval
+    surrogate: jax.Array  # [m] <= 0, see the module docstring (0 when not asked for)
+    window_speed: jax.Array  # [m/s] highest speed with a window of window_k grid cells in the DTL (0 when not asked for)
+
+
+def _window_reduce(x, m, op, pad):
+    """(N,) op over x[i : i + m] for every start i (m traced, 1 <= m), by a doubling table; entries
+    whose window runs past the end are padded with ``pad``."""
+    N = x.shape[0]
+    levels = [x]
+    while (1 << len(levels)) <= N:
+        prev, w = levels[-1], 1 << (len(levels) - 1)
+        levels.append(op(prev, jnp.concatenate([prev[w:], jnp.full((w,), pad, x.dtype)])))
+    table = jnp.stack(levels)  # table[j, i] = op over x[i : i + 2^j]
+    j = jnp.floor(jnp.log2(jnp.maximum(m, 1).astype(x.dtype))).astype(jnp.int32)
+    j = jnp.clip(j, 0, len(levels) - 1)
+    i = jnp.arange(N)
+    second = jnp.clip(i + m - (1 << j), 0, N - 1)
+    out = op(table[j, i], table[j, second])
+    return jnp.where(i + m <= N, out, pad)
+
+
+def _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, foot, b):
+    """Primal of :func:`line_measures`, with what its tangent rule needs."""
+    line = _ik.Line(foot, b, rot)
+    states, sp = _speed.evaluate_line(robot, limits, line, lam, seed)
+    iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv)
+    k = jnp.arange(n_iv)
+    lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
+    i_long = jnp.argmax(lengths)
+    zero = jnp.zeros((), foot.dtype)
+    aux = dict(iv=iv, states=states, i_long=i_long)
+    s_val = w_val = zero
+    if surrogate:
+        # Inside the GTL: reach * (speed margin) / FLOOR at every grid point, in [-reach, 0];
+        # outside: -reach - (distance to the reachable set), on every REACH_STRIDE-th grid point.
+        # The surrogate is the best of them: metres, like the length it stands in for.
+        R = robot.reach
+        m_in = jnp.where(states.valid, jax.vmap(lambda p: _speed_margin(p, speed))(sp) * (R / SURROGATE_FLOOR), -jnp.inf)
+        sub = lam[::REACH_STRIDE]
+        q_lm = jax.vmap(lambda l: _ik.nearest_reachable(robot, line.point(l), rot, seed, REACH_ITERS))(sub)
+        e = jax.vmap(lambda q, l: _ik.residual(robot, *_robot.site_pose(robot, q), line.point(l), rot))(q_lm, sub)
+        viol = jax.vmap(lambda q: _ik.range_violation(robot, q))(q_lm)
+        r = jnp.sqrt(jnp.sum(e**2, axis=-1) + robot.reach**2 * jnp.sum(viol**2, axis=-1))
+        m_out = -R - r
+        i_in, i_out = jnp.argmax(m_in), jnp.argmax(m_out)
+        use_in = m_in[i_in] >= m_out[i_out]
+        s_val = jnp.where(use_in, m_in[i_in], m_out[i_out])
+        aux.update(i_in=i_in, use_in=use_in, e_out=e[i_out], r_out=r[i_out], lam_out=sub[i_out])
+    # The best window of window_k cells (window_k + 1 points), by its slowest point; 0 where the
+    # window leaves the GTL, crosses a singular split or has v_min above that speed.
+    vb = jnp.where(states.valid, sp.vbar, 0.0)
+    vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
+    cell_bad = ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0))
+    N = lam.shape[0]
+    k = jnp.clip(window_k, 1, N - 1)
+    starts = jnp.arange(N)
+    w_min = _window_reduce(vb, k + 1, jnp.minimum, jnp.inf)
+    w_lo = _window_reduce(vlo, k + 1, jnp.maximum, -jnp.inf)
+    w_bad = jnp.concatenate([_window_reduce(cell_bad.astype(vb.dtype), k, jnp.maximum, 1.0), jnp.ones(1, vb.dtype)])
+    fits = starts + k <= N - 1
+    V = jnp.where(fits & (w_bad == 0) & (w_lo <= w_min) & jnp.isfinite(w_min) & (window_k > 0), w_min, 0.0)
+    i_w = jnp.argmax(V)
+    in_win = (starts >= i_w) & (starts <= i_w + k)
+    aux.update(j_w=jnp.argmin(jnp.where(in_win, vb, jnp.inf)))
+    w_val = V[i_w]
+    m = Measures(iv.length(), lengths[i_long], s_val, w_val)
+    return m, aux
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
+def line_measures(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, foot, b) -> Measures:
+    """DTL(v) measures of the line foot + lam b: jax functions, differentiable (forward mode) in
+    speed, foot and b; the other arguments are held constant (their tangents are ignored).
 
     Args:
         robot: the arm (static).
+        n_iv: most intervals per line (static).
+        surrogate: compute ``surrogate`` (static).
         limits: joint limits.
         rot: (3, 3) the held tool orientation.
         seed: (n,) IK seed.
         lam: (N,) the bracketing grid [m].
-        speed: v [m/s]; 0 gives the GTL length.
+        speed: v [m/s]; 0 gives the GTL.
+        window_k: int, the window for ``window_speed`` in grid cells (0: window_speed is 0).
         foot: (3,) the line's foot point [m].
         b: (3,) its unit direction.
+
+    Returns:
+        Measures (total and longest length [m], surrogate, window speed [m/s]).
     """
-    return _intervals(robot, limits, rot, seed, lam, speed, foot, b)[0].length()
+    return _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, foot, b)[0]
 
 
-def _intervals(robot, limits, rot, seed, lam, speed, foot, b):
-    line = _ik.Line(foot, b, rot)
-    states, sp = _speed.evaluate_line(robot, limits, line, lam, seed)
-    iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed)
-    return iv, states
-
-
-@line_dtl_length.defjvp
-def _line_dtl_length_jvp(robot, primals, tangents):
-    limits, rot, seed, lam, speed, foot, b = primals
-    dspeed, dfoot, db = tangents[4], tangents[5], tangents[6]
-    iv, states = _intervals(robot, limits, rot, seed, lam, speed, foot, b)
-    K = iv.start.shape[0]
-    real = jnp.arange(K) < iv.count
+@line_measures.defjvp
+def _line_measures_jvp(robot, n_iv, surrogate, primals, tangents):
+    limits, rot, seed, lam, speed, window_k, foot, b = primals
+    dspeed, dfoot, db = tangents[4], tangents[6], tangents[7]
+    m, aux = _evaluate(robot, n_iv, surrogate, *primals)
+    iv, states = aux["iv"], aux["states"]
+    real = jnp.arange(n_iv) < iv.count
     roots = jnp.concatenate([iv.start, iv.end])
-    sign = jnp.concatenate([-jnp.ones(K), jnp.ones(K)]).astype(foot.dtype)
+    sign = jnp.concatenate([-jnp.ones(n_iv), jnp.ones(n_iv)]).astype(foot.dtype)
     mask = jnp.concatenate([real, real])
     # Start Newton at each root from the nearest grid point inside the interval.
     inside = jnp.where(sign < 0, jnp.searchsorted(lam, roots, side="left"), jnp.searchsorted(lam, roots, side="right") - 1)
@@ -138,30 +242,420 @@ def _line_dtl_length_jvp(robot, primals, tangents):
     at_grid_end = (roots <= lam[0]) | (roots >= lam[-1])
     tan = jax.vmap(lambda r, qn: _root_tangent(robot, limits, rot, seed, speed, r, qn, foot, b, dfoot, db, dspeed))(roots, states.q[inside])
     tan = jnp.where(mask & ~at_grid_end, tan, 0.0)
-    return iv.length(), jnp.sum(sign * tan)
+    d_total = jnp.sum(sign * tan)
+    d_longest = jnp.where(iv.count > 0, tan[n_iv + aux["i_long"]] - tan[aux["i_long"]], 0.0)
+    zero = jnp.zeros_like(d_total)
+    d_sur = zero
+    if surrogate:
+        i = aux["i_in"]
+
+        def margin(foot, b, v):
+            return _speed_margin(_point_at(robot, limits, rot, seed, states.q[i], lam[i], foot, b), v) * (robot.reach / SURROGATE_FLOOR)
+
+        _, dm_in = jax.jvp(margin, (foot, b, speed), (dfoot, db, dspeed))
+        # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . d(-target) (envelope).
+        e, r = aux["e_out"], aux["r_out"]
+        dp = (dfoot + aux["lam_out"] * db)
+        dp_task = jnp.concatenate([dp, jnp.zeros(3, dp.dtype)])[jnp.array(robot.task_rows)]
+        dr = -jnp.dot(e, dp_task) / jnp.where(r > 0, r, 1.0)
+        dm_out = jnp.where(r > 0, -dr, 0.0)
+        d_sur = jnp.where(aux["use_in"], dm_in, dm_out)
+        d_sur = jnp.where(jnp.isfinite(d_sur), d_sur, 0.0)
+    # The window speed: its slowest point's vbar (the envelope theorem).
+    j = aux["j_w"]
+
+    def vbar_at(foot, b):
+        return _point_at(robot, limits, rot, seed, states.q[j], lam[j], foot, b).vbar
+
+    _, dv = jax.jvp(vbar_at, (foot, b), (dfoot, db))
+    d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
+    return m, Measures(d_total, d_longest, d_sur, d_win)
 
 
-_length_jit = jax.jit(line_dtl_length, static_argnums=0)
+# ---------------------------------------------------------------------------------------------
+# Placement search
 
 
-def dtl_length(layout: Layout, speed: float | None = None, *, grid: int = _tracking.GRID):
-    """The DTL(v) length [m] of the layout's line, and that length as a function of the line.
+#: Placement parameters, in this order: offset d [m] along the (turned) normal, height [m] along
+#: the conveyor plane's upward normal, direction (yaw) [rad] of b about that normal, and pitch
+#: [rad] of b toward it.
+PARAMS = ("offset", "height", "direction", "pitch")
+UNITS = {"offset": "m", "height": "m", "direction": "rad", "pitch": "rad"}
+#: Grid points along each line during a search, and most intervals per line.
+SEARCH_GRID = 512
+SEARCH_INTERVALS = 8
+#: Adam's initial step, as a fraction of each bound's span (cosine-decayed to 1% of it).
+DEFAULT_STEP = 0.03
+
+
+class Frame(NamedTuple):
+    """The conveyor's reference frame (a pytree): the layout's origin, b, n and the plane's upward
+    normal h, and the layout's own parameter values (d, 0, 0, 0)."""
+
+    origin: jax.Array
+    b: jax.Array
+    n: jax.Array
+    h: jax.Array
+    defaults: jax.Array  # (4,) in PARAMS order
+
+
+def _frame_np(layout: Layout):
+    c = layout.conveyor
+    b, n = np.asarray(c.direction, float), np.asarray(c.normal, float)
+    h = np.cross(b, n)
+    if np.dot(h, np.asarray(layout.robot.mj_model.opt.gravity, float)) > 0:
+        h = -h  # up is against gravity
+    return np.asarray(c.origin, float), b, n, h, np.array([c.offset, 0.0, 0.0, 0.0])
+
+
+def frame_of(layout: Layout, dtype=None) -> Frame:
+    """The layout's frame: h = b x n, turned against gravity when gravity is not in the plane."""
+    dtype = dtype or jnp.result_type(float)
+    return Frame(*(jnp.asarray(x, dtype) for x in _frame_np(layout)))
+
+
+def placement_line(frame: Frame, params: jax.Array):
+    """The line of placement ``params`` (4,) in PARAMS order.
+
+    b is turned by the yaw psi about h, then pitched by phi toward h; the normal turns with the yaw:
+    ``b = cos(phi) (cos(psi) b0 + sin(psi) n0) + sin(phi) h``, ``n = cos(psi) n0 - sin(psi) b0``,
+    and the foot is ``origin + height h + offset n``. Works on numpy arrays too (in float64).
 
     Returns:
-        (length, f) with ``f(foot, b, v)`` a jax function of the line's (3,) foot point [m], (3,)
-        unit direction and the speed [m/s], giving the DTL length [m] with the layout's robot,
-        limits, orientation, seed and search grid held fixed. Differentiate it in forward mode
-        (``jax.jvp``, ``jax.jacfwd``): the roots' implicit-function rule is a JVP. It is compiled
-        once per robot, grid size and dtype, and may be vmapped over lines and speeds.
+        foot (3,) [m], b (3,), n (3,).
     """
-    v = layout.conveyor.speed if speed is None else float(speed)
+    xp = np if isinstance(params, np.ndarray) else jnp
+    d, z, psi, phi = params[0], params[1], params[2], params[3]
+    b1 = xp.cos(psi) * frame.b + xp.sin(psi) * frame.n
+    n1 = xp.cos(psi) * frame.n - xp.sin(psi) * frame.b
+    b = xp.cos(phi) * b1 + xp.sin(phi) * frame.h
+    foot = frame.origin + z * frame.h + d * n1
+    return foot, b, n1
+
+
+def placement_layout(layout: Layout, params: dict[str, float]) -> Layout:
+    """The layout with its conveyor moved to ``params`` (names from PARAMS; others as the layout's):
+    origin raised by the height, direction and normal turned, offset set."""
+    fr = Frame(*_frame_np(layout))
+    full = fr.defaults.copy()
+    for k, v in params.items():
+        full[PARAMS.index(k)] = float(v)
+    _, b, n = placement_line(fr, full)
+    b, n = b / np.linalg.norm(b), n / np.linalg.norm(n)
+    return layout.with_conveyor(origin=fr.origin + full[1] * fr.h, direction=b, normal=n, offset=float(full[0]))
+
+
+def default_bounds(layout: Layout) -> dict[str, tuple[float, float]]:
+    """Search bounds: offsets and heights at which the unturned line meets the reach ball about the
+    first joint (its centre's coordinate +- reach), yaw in [-pi/2, pi/2] (with the offset's sign
+    that is every line in the plane), pitch in [-pi/4, pi/4]."""
+    rob, c = layout.robot, layout.conveyor
+    _, _, n, h, _ = _frame_np(layout)
+    rel = np.asarray(rob.base, float) - np.asarray(c.origin, float)
+    cn, ch, R = float(rel @ n), float(rel @ h), float(rob.reach)
+    return {"offset": (cn - R, cn + R), "height": (ch - R, ch + R), "direction": (-np.pi / 2, np.pi / 2), "pitch": (-np.pi / 4, np.pi / 4)}
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed, window, window_k, x):
+    """Objective, its derivative in x and the line measures for a batch x (S, P) in [0, 1].
+
+    The placement is ``lo + (hi - lo) x``: the search works in the box scaled to the unit cube
+    (so one step size suits metres and radians). With window = 0 the objective is the length of
+    DTL(speed[s]); with window > 0 (window_k grid cells) it is the highest speed with a window.
+    One compiled program per robot, vary, batch size and grid serves both.
+    """
+    idx = jnp.array([PARAMS.index(k) for k in vary])
+    for_speed = window > 0
+
+    def obj(x, v):
+        theta = lo + (hi - lo) * x
+        full = frame.defaults.at[idx].set(theta)
+        foot, b, _ = placement_line(frame, full)
+        center = jax.lax.stop_gradient(jnp.dot(jnp.asarray(robot.base, foot.dtype) - foot, b))
+        v = jnp.where(for_speed, 0.0, v)  # the window search works on the GTL
+        m = line_measures(robot, SEARCH_INTERVALS, True, limits, rot, seed, center + half, v, jnp.where(for_speed, window_k, 0), foot, b)
+        # Infeasible placements score below 0, in metres, so that their gradients are of the size
+        # of the feasible ones' (Adam's step memory carries over when a start crosses over).
+        short = m.longest - window  # in (-window, 0): a GTL interval, too short
+        J_speed = jnp.where(m.window_speed > 0, m.window_speed, jnp.where(m.longest > 0, short, m.surrogate - window))
+        J_length = jnp.where(m.total > 0, m.total, m.surrogate)
+        J = jnp.where(for_speed, J_speed, J_length)
+        return J, (J, m, theta)
+
+    def one(x, v):
+        dJ, aux = jax.jacfwd(obj, has_aux=True)(x, v)
+        return aux[0], dJ, aux[1], aux[2]
+
+    return jax.vmap(one)(x, speed)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlacementResult:
+    """The best placement found.
+
+    Attributes:
+        layout: the layout with the best conveyor placement (``save_layout`` writes it).
+        params: the varied parameters' values {name: value} [m or rad].
+        speed: the line speed [m/s] (the target for ``optimise_placement``; the highest found for
+            ``max_line_speed``).
+        dtl: DTL(speed) intervals [m] of the best line (``dynamic_tracking_line``, default grid).
+        dtl_length: their total length [m].
+        history: per start and step: "params" (S, T+1, P), "objective" (S, T+1) and "value"
+            (S, T+1): the DTL length [m] (or the window speed [m/s]) the search saw.
+        vary: the parameter names, in the order of the last axis of history["params"].
+        bounds: {name: (lo, hi)} used.
+        best: (start, step) where the best was seen.
+        line_evaluations: lines evaluated (with their derivatives) during the search.
+        seconds: wall time of the search [s].
+        window: the tracking window [m] (``max_line_speed``), else None.
+    """
+
+    layout: Layout
+    params: dict
+    speed: float
+    dtl: list
+    dtl_length: float
+    history: dict
+    vary: tuple
+    bounds: dict
+    best: tuple
+    line_evaluations: int
+    seconds: float
+    window: float | None = None
+
+
+def _check_vary(layout, vary, bounds):
+    vary = (vary,) if isinstance(vary, str) else tuple(vary)
+    if not vary:
+        raise ValueError(f"vary: give at least one of {PARAMS}")
+    for k in vary:
+        if k not in PARAMS:
+            raise ValueError(f"vary: unknown parameter {k!r}; allowed: {', '.join(PARAMS)}")
+    if len(set(vary)) != len(vary):
+        raise ValueError(f"vary: {vary} names a parameter twice")
+    full = default_bounds(layout)
+    for k, v in (bounds or {}).items():
+        if k not in PARAMS:
+            raise ValueError(f"bounds: unknown parameter {k!r}; allowed: {', '.join(PARAMS)}")
+        try:
+            lo, hi = (float(x) for x in v)
+        except (TypeError, ValueError):
+            raise ValueError(f"bounds[{k!r}]: expected (lo, hi), got {v!r}") from None
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"bounds[{k!r}]: expected finite lo < hi, got {v!r}")
+        full[k] = (lo, hi)
+    return vary, {k: full[k] for k in vary}
+
+
+def _starts(layout, vary, bounds, starts):
+    lo = np.array([bounds[k][0] for k in vary])
+    hi = np.array([bounds[k][1] for k in vary])
+    if np.ndim(starts) == 0:
+        S = int(starts)
+        if S < 1:
+            raise ValueError(f"starts: need at least 1, got {starts!r}")
+        # The layout's own placement first, then a Latin hypercube over the bounds (fixed seed).
+        rng = np.random.default_rng(0)
+        theta = (lo + (hi - lo) * (rng.permuted(np.tile(np.arange(S), (len(vary), 1)), axis=1).T + rng.uniform(size=(S, len(vary)))) / S)
+        own = np.array([layout.conveyor.offset if k == "offset" else 0.0 for k in vary])
+        theta[0] = own
+    else:
+        theta = np.asarray(starts, float)
+        if theta.ndim != 2 or theta.shape[1] != len(vary) or not np.all(np.isfinite(theta)):
+            raise ValueError(f"starts: expected an int or a finite (S, {len(vary)}) array in the order {vary}, got shape {np.shape(starts)}")
+    # Starts beyond a bound move onto it (the search projects onto the box).
+    return np.clip(theta, lo, hi), lo, hi
+
+
+def _batch_args(layout, lo, hi, speeds, window):
+    """The arguments of ``_objective_batch`` before x, for per-row speeds (S,) and a window (or None)."""
     dtype = jnp.result_type(float)
     rob = layout.robot
-    lam = jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype)
-    line = _speed.line_of(layout, dtype)
-    lim, seed = _speed.limits_of(layout, dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype)
+    r = rob.reach * 1.0001 + 1e-6  # the search range's half-width (tracking.search_range)
+    half = jnp.linspace(-r, r, SEARCH_GRID, dtype=dtype)
+    window_k = 0 if window is None else int(np.ceil(window / (2 * r / (SEARCH_GRID - 1)) - 1e-9))
+    if window is not None and window_k + 1 > SEARCH_GRID:
+        raise ValueError(f"window: {window} m is longer than the reach ball's diameter {2 * rob.reach:.4g} m")
+    return (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype).rot, jnp.asarray(_speed.seed_of(layout, rob), dtype), half,
+            frame_of(layout, dtype), jnp.asarray(lo, dtype), jnp.asarray(hi, dtype), jnp.asarray(speeds, dtype),
+            jnp.asarray(window or 0.0, dtype), jnp.asarray(window_k))
 
-    def f(foot, b, v):
-        return _length_jit(rob, lim, line.rot, seed, lam, jnp.asarray(v, dtype), jnp.asarray(foot, dtype), jnp.asarray(b, dtype))
 
-    return float(f(line.foot, line.direction, v)), f
+class Evaluation(NamedTuple):
+    """:func:`placement_objective` at a batch of S placements (numpy arrays)."""
+
+    objective: np.ndarray  # (S,) what the search maximises (see the module docstring)
+    gradient: np.ndarray  # (S, P) its derivative in the parameters [per m or per rad]
+    length: np.ndarray  # (S,) DTL(v) length [m] (GTL for window searches)
+    longest: np.ndarray  # (S,) its longest interval [m]
+    window_speed: np.ndarray  # (S,) grid estimate of the highest speed with the window [m/s] (0 without one)
+    surrogate: np.ndarray  # (S,) [m] <= 0: in [-reach, 0] inside the GTL, -reach - distance outside
+
+
+def placement_objective(layout: Layout, vary=("offset", "direction"), bounds=None):
+    """The search's objective as a function of placements, with its forward-mode gradient.
+
+    Returns:
+        f(theta, speed=None, window=None) -> Evaluation, for theta (S, P) in the order of ``vary``
+        [m, rad], speed a scalar or (S,) [m/s] (default the layout's), window [m] (None: the DTL
+        length objective). It runs the same compiled program as the searches (lines of
+        ``SEARCH_GRID`` points), so its gradient is the one they follow.
+    """
+    vary, bounds = _check_vary(layout, vary, bounds)
+    lo = np.array([bounds[k][0] for k in vary])
+    hi = np.array([bounds[k][1] for k in vary])
+
+    def f(theta, speed=None, window=None):
+        theta = np.atleast_2d(np.asarray(theta, float))
+        if theta.shape[1] != len(vary):
+            raise ValueError(f"theta: expected (S, {len(vary)}) in the order {vary}, got {theta.shape}")
+        v = layout.conveyor.speed if speed is None else speed
+        args = _batch_args(layout, lo, hi, np.broadcast_to(np.asarray(v, float), theta.shape[:1]), window)
+        x = jnp.asarray((theta - lo) / (hi - lo), jnp.result_type(float))
+        J, dJ, m, _ = _objective_batch(layout.robot, vary, *args, x)
+        return Evaluation(np.asarray(J), np.asarray(dJ) / (hi - lo), np.asarray(m.total), np.asarray(m.longest), np.asarray(m.window_speed), np.asarray(m.surrogate))
+
+    return f
+
+
+def dtl_length(layout: Layout, speed: float | None = None) -> float:
+    """Total DTL(v) length [m] of the layout's line (v default: the layout's speed)."""
+    return float(sum(b - a for a, b in _tracking.dynamic_tracking_line(layout, speed)))
+
+
+def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progress):
+    import time
+
+    import optax
+
+    vary, bounds = _check_vary(layout, vary, bounds)
+    if int(steps) < 0:
+        raise ValueError(f"steps: must be >= 0, got {steps!r}")
+    steps = int(steps)
+    theta0, lo, hi = _starts(layout, vary, bounds, starts)
+    dtype = jnp.result_type(float)
+    rob = layout.robot
+    args = _batch_args(layout, lo, hi, np.full(theta0.shape[0], speed), window)
+    u = jnp.asarray((theta0 - lo) / (hi - lo), dtype)
+    opt = optimizer if optimizer is not None else optax.adam(optax.cosine_decay_schedule(DEFAULT_STEP, max(steps, 1), alpha=0.01))
+    state = opt.init(u)
+    update = jax.jit(opt.update)
+    hist_theta, hist_J, hist_val = [], [], []
+    t0 = time.perf_counter()
+    bar = _progress(steps + 1, progress)
+    for it in range(steps + 1):
+        J, dJ, m, theta = _objective_batch(rob, vary, *args, u)
+        hist_theta.append(np.asarray(theta))
+        hist_J.append(np.asarray(J))
+        hist_val.append(np.asarray(m.window_speed if window is not None else m.total))
+        if it < steps:
+            # optax minimises: the negated objective's gradient (0 where not finite).
+            g = jnp.where(jnp.isfinite(dJ), -dJ, 0.0)
+            upd, state = update(g, state, u)
+            u = jnp.clip(optax.apply_updates(u, upd), 0.0, 1.0)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(best=f"{max(float(np.max(h)) for h in hist_J):.4g}")
+    if bar is not None:
+        bar.close()
+    seconds = time.perf_counter() - t0
+    history = {"params": np.stack(hist_theta, axis=1), "objective": np.stack(hist_J, axis=1), "value": np.stack(hist_val, axis=1)}
+    s, t = np.unravel_index(np.argmax(history["objective"]), history["objective"].shape)
+    params = {k: float(history["params"][s, t, i]) for i, k in enumerate(vary)}
+    return dict(params=params, history=history, vary=vary, bounds=bounds, best=(int(s), int(t)),
+                line_evaluations=int(theta0.shape[0] * (steps + 1)), seconds=seconds, window=window)
+
+
+def _progress(total, progress):
+    import sys
+
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="placement", unit="step")
+
+
+def optimise_placement(layout: Layout, speed: float | None = None, vary=("offset", "direction"), bounds=None, starts=8, steps: int = 200,
+                       optimizer=None, progress: bool | None = None) -> PlacementResult:
+    """Place the conveyor where DTL(speed) is longest, by gradient ascent from several starts.
+
+    The DTL length's gradient comes from its roots by the implicit function theorem
+    (:func:`line_measures`); where the length is 0 a surrogate (the module docstring) leads back
+    toward feasibility. All starts run at once (vmapped). The optimizer (optax; default Adam, its
+    step ``DEFAULT_STEP`` of each bound's span, cosine-decayed) works on the box scaled to the
+    unit cube, and each step is projected back onto the bounds.
+
+    Args:
+        layout: the workcell; its conveyor is the reference for the parameters.
+        speed: line speed v [m/s] (default the layout's).
+        vary: parameters to vary, from PARAMS: "offset" [m], "height" [m], "direction" (yaw) [rad],
+            "pitch" [rad]; the others keep the layout's values (offset d, height 0, yaw 0, pitch 0).
+        bounds: {name: (lo, hi)} overriding :func:`default_bounds`.
+        starts: number of starts (the layout's own placement, then a Latin hypercube, seed 0), or
+            an (S, P) array of starting values in the order of ``vary``.
+        steps: optimizer steps.
+        optimizer: an ``optax.GradientTransformation`` (it minimises the negated objective).
+        progress: show a tqdm bar (default: when stderr is a terminal).
+
+    Returns:
+        PlacementResult; ``.dtl`` is recomputed on the best layout with the default grid.
+    """
+    v = layout.conveyor.speed if speed is None else speed
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
+        raise ValueError(f"speed: must be a positive finite number [m/s], got {speed!r}")
+    res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress)
+    best = placement_layout(layout, res["params"]).with_speed(float(v))
+    dtl = _tracking.dynamic_tracking_line(best)
+    return PlacementResult(layout=best, speed=float(v), dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)
+
+
+def max_line_speed(layout: Layout, window: float, vary=("offset", "direction"), bounds=None, starts=8, steps: int = 200,
+                   optimizer=None, progress: bool | None = None, rtol: float = 1e-6) -> PlacementResult:
+    """The highest line speed at which some placement has a DTL interval at least ``window`` long.
+
+    The search maximises, per placement, the grid estimate of that speed: the best window of the
+    line's grid by its slowest point (its derivative is that point's, the envelope theorem);
+    placements without such a window score by how short their longest GTL interval falls (or by
+    the surrogate). At the best placement the speed is then found exactly, by bisection on v of
+    "DTL(v) has an interval >= window" with ``dynamic_tracking_line``.
+
+    Args:
+        window: the tracking window the process needs [m].
+        rtol: relative tolerance of the final speed.
+        Others as :func:`optimise_placement`.
+
+    Returns:
+        PlacementResult with ``.speed`` the highest speed [m/s] (0 and an empty DTL if no placement
+        within the bounds has a GTL interval that long) and ``.dtl`` DTL(speed) there.
+    """
+    if isinstance(window, bool) or not isinstance(window, (int, float, np.floating)) or not (window > 0 and np.isfinite(window)):
+        raise ValueError(f"window: must be a positive finite length [m], got {window!r}")
+    res = _search(layout, 0.0, float(window), vary, bounds, starts, steps, optimizer, progress)
+    best = placement_layout(layout, res["params"])
+
+    def has_window(v):
+        return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(best, v))
+
+    gtl = _tracking.geometric_tracking_line(best)
+    if not any(b - a >= window for a, b in gtl):
+        return PlacementResult(layout=best, speed=0.0, dtl=[], dtl_length=0.0, **res)
+    v_grid = float(res["history"]["value"][res["best"]])
+    lo = v_grid if v_grid > 0 and has_window(v_grid) else 0.0
+    hi = max(2 * lo, 1e-3)
+    while has_window(hi):
+        lo, hi = hi, 2 * hi
+        if hi > 1e9:
+            raise RuntimeError("max_line_speed: a window is feasible at any speed (no limit binds)")
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if (mid > 0 and has_window(mid)) else (lo, mid)
+    v = lo
+    if v <= 0:
+        return PlacementResult(layout=best, speed=0.0, dtl=[], dtl_length=0.0, **res)
+    best = best.with_speed(v)
+    dtl = _tracking.dynamic_tracking_line(best)
+    return PlacementResult(layout=best, speed=v, dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)

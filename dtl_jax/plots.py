@@ -21,7 +21,7 @@ from dtl_jax.layout import Layout
 from dtl_jax.speed import BINDING_NAMES, SpeedProfile
 from dtl_jax.sweep import ContourMap, TrackingRegion
 
-__all__ = ["plot_profile", "plot_regions", "plot_contour", "save_figure", "workspace_points"]
+__all__ = ["plot_contour", "plot_placement", "plot_profile", "plot_regions", "save_figure", "workspace_points"]
 
 _BINDING_COLOURS = ("tab:blue", "tab:orange", "tab:green")
 
@@ -143,4 +143,51 @@ def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
     ax.set_xlabel("offset d [m]")
     ax.set_ylabel(r"$\lambda$ [m]")
     ax.set_title(title)
+    return fig
+
+
+def plot_placement(result, title: str = "") -> Figure:
+    """A placement search (``optimise_placement`` or ``max_line_speed``): (a) the value each start
+    reached at each step, (b) the chosen line over the workspace (site positions over the joint
+    ranges, in the chosen conveyor's plane) with its GTL and DTL.
+
+    Args:
+        result: a ``PlacementResult``.
+    """
+    from dtl_jax.tracking import geometric_tracking_line, search_range
+
+    lay = result.layout
+    fig = Figure(figsize=(11.5, 4.6))
+    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.25]})
+    val = result.history["value"]
+    speed_mode = result.window is not None
+    for s in range(val.shape[0]):
+        ax1.plot(np.arange(val.shape[1]), val[s], lw=1.0, label=f"start {s}")
+    s, t = result.best
+    ax1.plot([t], [val[s, t]], "k*", ms=10, label="best")
+    ax1.set_xlabel("step")
+    ax1.set_ylabel("highest speed with the window [m/s]" if speed_mode else f"DTL({result.speed:g}) length [m]")
+    ax1.set_title("(a) convergence of each start", fontsize=10)
+    ax1.grid(alpha=0.3)
+    if val.shape[0] <= 10:
+        ax1.legend(fontsize=7)
+
+    ws = workspace_points(lay)
+    ax2.hexbin(ws[:, 0], ws[:, 1], gridsize=120, cmap="Greys", bins="log", mincnt=1, alpha=0.35, linewidths=0)
+    c = lay.conveyor
+    lo, hi = search_range(lay)
+    ax2.plot([lo, hi], [c.offset, c.offset], color="0.4", lw=0.8, ls="--", label="chosen line")
+    for i, (a, b) in enumerate(geometric_tracking_line(lay)):
+        ax2.plot([a, b], [c.offset, c.offset], color="tab:blue", lw=2.0, solid_capstyle="butt", label="GTL" if i == 0 else None)
+    for i, (a, b) in enumerate(result.dtl):
+        ax2.plot([a, b], [c.offset, c.offset], color="tab:purple", lw=4.5, solid_capstyle="butt", label=f"DTL({result.speed:.3g}): {result.dtl_length:.3f} m" if i == 0 else None)
+    base = np.asarray(lay.robot.base) - np.asarray(c.origin)
+    ax2.plot([base @ np.asarray(c.direction)], [base @ np.asarray(c.normal)], "k+", ms=10, label="first joint")
+    ax2.set_aspect("equal")
+    ax2.set_xlabel(f"along the belt {tuple(round(x, 3) for x in c.direction)} [m]")
+    ax2.set_ylabel(f"along {tuple(round(x, 3) for x in c.normal)} [m]")
+    ax2.set_title("(b) the chosen line over the workspace", fontsize=10)
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title)
     return fig

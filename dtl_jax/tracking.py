@@ -73,7 +73,7 @@ def _predicate(state: _ik.PointState, sp: _speed.PointSpeed, speed: jax.Array) -
     return state.valid & ((speed <= 0) | ((sp.vbar >= speed) & (sp.vmin <= speed)))
 
 
-def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array) -> Intervals:
+def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array, max_intervals: int = MAX_INTERVALS) -> Intervals:
     """Intervals of P on one line (see module docstring) from its grid evaluation.
 
     Args:
@@ -84,6 +84,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         seed: (n,) IK seed.
         states, speeds: ``speed.evaluate_line`` on that grid.
         speed: line speed v [m/s] for the DTL; 0 for the GTL.
+        max_intervals: root slots / 2 (static): every slot is bisected, so fewer is cheaper.
     """
     p = _predicate(states, speeds, speed)
     N = lam.shape[0]
@@ -98,10 +99,10 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # split's start. Starts and ends still alternate.
     slots = jnp.stack([change | split, split], axis=1).reshape(-1)
     n_change = jnp.sum(slots)
-    (flat,) = jnp.nonzero(slots, size=2 * MAX_INTERVALS, fill_value=0)
+    (flat,) = jnp.nonzero(slots, size=2 * max_intervals, fill_value=0)
     idx = flat // 2
     is_split = split[idx]
-    rising = jnp.arange(2 * MAX_INTERVALS) % 2 == 0  # changes alternate: start, end, start, ...
+    rising = jnp.arange(2 * max_intervals) % 2 == 0  # changes alternate: start, end, start, ...
     lo_i = jnp.clip(idx - 1, 0, N - 1)
     hi_i = jnp.clip(idx, 0, N - 1)
     true_i = jnp.where(rising, hi_i, lo_i)  # the grid point where P holds
@@ -142,12 +143,12 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     start = root[0::2]
     end = root[1::2]
     count = n_change // 2
-    k = jnp.arange(MAX_INTERVALS)
+    k = jnp.arange(max_intervals)
     return Intervals(
         start=jnp.where(k < count, start, 0.0),
         end=jnp.where(k < count, end, 0.0),
         count=count,
-        overflow=n_change > 2 * MAX_INTERVALS,
+        overflow=n_change > 2 * max_intervals,
     )
 
 

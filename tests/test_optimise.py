@@ -1,49 +1,171 @@
-"""The differentiable DTL length: its forward-mode derivatives against the closed form and
-against central differences of the length itself, on the paper's two-link arm.
+"""Placement search on the paper's two-link arm: the objective's gradient against the closed form
+and central differences, the surrogate off the workspace, and both searches against a dense grid.
 
-Four lines at once (vmapped, one compile): the GTL (v = 0) at d = 1.3, whose ends are workspace
-edges (|p| = 2, so L = 2 sqrt(4 - d^2): dL/dd = -2 d / sqrt(4 - d^2)); DTL(0.4) at d = 1.3 and
-DTL(0.7) at d = 1.0 (speed roots); DTL(0.7) at d = 0.7, which has two intervals.
+Every call evaluates 8 placements varying (offset, direction): one compiled program (the search's
+own, ``optimise._objective_batch``) serves every test here, so the module compiles it once.
 """
 
-import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
+from numpy.lib.stride_tricks import sliding_window_view
 
+import dtl_jax
 from dtl_jax import optimise
+from twolink_reference import TwoLink
 
-CASES = [(0.0, 1.3), (0.4, 1.3), (0.7, 1.0), (0.7, 0.7)]
-#: Central-difference step [m or rad]; L's roots are bisected to ~1e-15, so the difference has
-#: rounding ~1e-10 and truncation ~H^2 L''' ~1e-10 on the speed roots.
+VARY = ("offset", "direction")
+#: (offset d [m], direction psi [rad], speed v [m/s]) for the derivative checks. Row 0: the GTL
+#: (v = 0) at d = 1.3, whose ends are workspace edges |p| = 2, so L = 2 sqrt(4 - d^2) and
+#: dL/dd = -2 d / sqrt(4 - d^2); turning it about the base leaves L unchanged (dL/dpsi = 0) while
+#: q1 stays in range. Rows 1-5: speed roots, including two DTL intervals (d = 0.7, v = 0.7) and
+#: turned lines. Row 6: the DTL starts where q1 reaches its lower end (-30 deg). Row 7: beyond
+#: reach (d = 2.3): the surrogate.
+CASES = [(1.3, 0.0, 0.0), (1.3, 0.0, 0.4), (1.0, 0.0, 0.7), (0.7, 0.0, 0.7), (0.9, 0.15, 0.4), (1.2, -0.3, 0.5), (-1.5, 1.0566, 0.4), (2.3, 0.0, 0.4)]
+#: Central-difference step [m or rad]: the roots are bisected to ~1e-15 m, so differences carry
+#: rounding ~1e-10 and truncation ~H^2 L''' ~1e-10.
 H = 1e-5
+SPEED = 0.4
+WINDOW = 1.0
 
 
-def test_dtl_length_derivatives(paper_layout):
-    _, f = optimise.dtl_length(paper_layout)
-    v = jnp.array([c[0] for c in CASES])
-    d = jnp.array([c[1] for c in CASES])
-    n = jnp.array([0.0, 1.0, 0.0])
+@pytest.fixture(scope="module")
+def objective(paper_layout):
+    return optimise.placement_objective(paper_layout, VARY, bounds={"offset": (-2.5, 2.5)})
 
-    def L(d, a, v):  # offset d along y, direction turned by a about z at the foot
-        return f(d * n, jnp.array([jnp.cos(a), jnp.sin(a), 0.0]), v)
 
-    Lv = jax.vmap(L)
-    zeros = jnp.zeros_like(d)
-    lengths = np.asarray(Lv(d, zeros, v))
-    dd, da, dv = map(np.asarray, jax.vmap(jax.jacfwd(L, argnums=(0, 1, 2)))(d, zeros, v))
-    fd_d = (np.asarray(Lv(d + H, zeros, v)) - np.asarray(Lv(d - H, zeros, v))) / (2 * H)
-    fd_a = (np.asarray(Lv(d, zeros + H, v)) - np.asarray(Lv(d, zeros - H, v))) / (2 * H)
-    fd_v = (np.asarray(Lv(d, zeros, v + H)) - np.asarray(Lv(d, zeros, v - H))) / (2 * H)
+@pytest.fixture(scope="module")
+def dense(paper_layout):
+    """A dense grid over the same bounds, by ``sweep`` (no root refinement, no derivatives): the
+    DTL(0.4) length and the best window-1.0 speed of every (direction, offset) line, to the
+    lam spacing (4 mm, i.e. about 0.3% of the lengths)."""
+    psi = np.linspace(-1.4, 1.4, 9)
+    offsets = np.linspace(-2.0, 2.0, 301)
+    lam = np.linspace(*dtl_jax.search_range(paper_layout), 1024)
+    s = dtl_jax.sweep(paper_layout, offsets=offsets, lam=lam, directions=np.stack([np.cos(psi), np.sin(psi), 0 * psi], 1), progress=False)
+    vbar = np.where(s.in_gtl, s.vbar, 0.0)[0]  # (K, D, N)
+    dl = lam[1] - lam[0]
+    length = np.sum(s.in_gtl[0] & (vbar >= SPEED) & (s.vmin[0] <= SPEED), axis=-1) * dl
+    k = int(np.ceil(WINDOW / dl))
+    win = sliding_window_view(vbar, k + 1, axis=-1).min(-1)  # each window's slowest point (vmin is 0 here)
+    assert np.all(s.vmin[0][s.in_gtl[0]] == 0)
+    return dict(psi=psi, offsets=offsets, length=length, speed=win.max(-1))
 
-    np.testing.assert_allclose(lengths[0], 2 * np.sqrt(4 - 1.3**2), atol=1e-8)
-    assert abs(lengths[1] - (1.3405 + 1.3515)) < 1e-3  # the paper layout's DTL(0.4)
-    # Workspace-edge roots: against the closed form (the GTL's ends sit ~1e-9 inside the edge).
-    assert abs(dd[0] - (-2 * 1.3 / np.sqrt(4 - 1.3**2))) < 1e-6
-    # Speed roots: against central differences of L.
-    np.testing.assert_allclose(dd[1:], fd_d[1:], rtol=1e-6)
-    np.testing.assert_allclose(dv[1:], fd_v[1:], rtol=1e-6)
-    # Turning the line about its foot: the GTL's length is unchanged to first order (distance
-    # d cos a); the DTLs' lengths change as the differences say.
-    assert abs(da[0]) < 1e-6
-    np.testing.assert_allclose(da[1:], fd_a[1:], atol=1e-6)
-    assert dv[0] == 0.0  # the GTL does not depend on the speed
+
+def test_gradient_against_closed_form_and_differences(paper_layout, objective):
+    theta = np.array([c[:2] for c in CASES])
+    v = np.array([c[2] for c in CASES])
+    ev = objective(theta, v)
+    assert np.all(np.isfinite(ev.gradient))
+    fd = np.zeros_like(theta)
+    for i in range(theta.shape[1]):
+        e = np.zeros_like(theta)
+        e[:, i] = H
+        fd[:, i] = (objective(theta + e, v).objective - objective(theta - e, v).objective) / (2 * H)
+
+    np.testing.assert_allclose(ev.length[0], 2 * np.sqrt(4 - 1.3**2), atol=1e-8)
+    assert abs(ev.length[1] - (1.3405 + 1.3515)) < 1e-3  # the paper layout's DTL(0.4)
+    assert ev.length[3] > 0 and ev.longest[3] < ev.length[3]  # two intervals
+    # Workspace-edge roots, against the closed form (the GTL's ends sit ~1e-9 inside the edge).
+    assert abs(ev.gradient[0, 0] - (-2 * 1.3 / np.sqrt(4 - 1.3**2))) < 1e-6
+    assert abs(ev.gradient[0, 1]) < 1e-6
+    # Speed roots, against central differences of the length.
+    np.testing.assert_allclose(ev.gradient[1:7], fd[1:7], rtol=1e-6, atol=1e-6)
+    assert np.all(np.abs(ev.gradient[1:7, 0]) > 0.1)  # not trivially zero
+    # Row 6's DTL starts where q1 = lo, so there dlam/dd = -(J^-1 n)_1 / (J^-1 b)_1 (closed form);
+    # its end is a speed root (differenced here with the default-grid DTL).
+    def dtl(d):
+        return dtl_jax.dynamic_tracking_line(optimise.placement_layout(paper_layout, {"offset": d, "direction": CASES[6][1]}), CASES[6][2])
+
+    ((start, _),) = dtl(CASES[6][0])
+    c = optimise.placement_layout(paper_layout, dict(zip(VARY, CASES[6][:2]))).conveyor
+    arm = TwoLink()
+    q = arm.ik(c.foot[:2] + start * np.array(c.direction[:2]))
+    assert abs(np.mod(q[0] - arm.q_lo[0] + np.pi, 2 * np.pi) - np.pi) < 1e-9  # (ik wraps a hair below lo by 2 pi)
+    Jinv = np.linalg.inv(arm.jac(q))
+    d_start = -(Jinv @ np.array(c.normal[:2]))[0] / (Jinv @ np.array(c.direction[:2]))[0]
+    d_end = (dtl(CASES[6][0] + H)[0][1] - dtl(CASES[6][0] - H)[0][1]) / (2 * H)
+    assert abs(ev.gradient[6, 0] - (d_end - d_start)) < 1e-6
+
+
+def test_surrogate_beyond_reach_points_back(objective):
+    """At d = 2.3 the line misses the reach disc |p| <= 2 by 0.3 m: L = 0 and the surrogate is
+    -reach - r with r the distance to the reachable set, within the LM subgrid's spacing of 0.3 m;
+    its gradient is finite, points back toward the arm and matches central differences."""
+    theta = np.array([c[:2] for c in CASES])
+    v = np.array([c[2] for c in CASES])
+    ev = objective(theta, v)
+    assert ev.length[7] == 0 and ev.objective[7] < 0
+    r = -(ev.surrogate[7] + 2.0)  # reach = l1 + l2 = 2 m
+    spacing = optimise.REACH_STRIDE * 2 * 2.0 / (optimise.SEARCH_GRID - 1)
+    assert 0.3 - 1e-6 <= r <= np.hypot(2.3, spacing / 2) - 2 + 1e-4  # LM stalls ~1e-5 m short at the singular edge
+    g = ev.gradient[7]
+    assert g[0] < 0 and np.all(np.isfinite(g))
+    e = np.array([H, 0.0])
+    fd = (objective(theta + e, v).objective[7] - objective(theta - e, v).objective[7]) / (2 * H)
+    np.testing.assert_allclose(g[0], fd, rtol=1e-4)
+
+
+def test_optimise_placement_reaches_dense_grid_optimum(paper_layout, dense, tmp_path):
+    res = dtl_jax.optimise_placement(paper_layout, SPEED, vary=VARY, bounds={"offset": (-2.5, 2.5)}, starts=8, steps=60, progress=False)
+    best_grid = dense["length"].max()
+    assert res.dtl_length >= 0.99 * best_grid, (res.params, res.dtl_length, best_grid)
+    assert res.history["objective"].shape == (8, 61) and res.line_evaluations == 8 * 61
+    lo, hi = res.bounds["offset"]
+    assert np.all((res.history["params"][..., 0] >= lo) & (res.history["params"][..., 0] <= hi))
+    # The result's layout is the placement: its DTL is the result's, and it survives TOML.
+    assert dtl_jax.dynamic_tracking_line(res.layout) == res.dtl
+    path = dtl_jax.save_layout(res.layout, tmp_path / "best.toml")
+    back = dtl_jax.load_layout(path)
+    assert back.conveyor == res.layout.conveyor
+    assert dtl_jax.dynamic_tracking_line(back) == res.dtl
+
+
+def test_starts_outside_the_workspace_recover(paper_layout, dense):
+    """Every start misses the workspace or has an empty DTL(0.4): beyond reach (|d| > 2) or at
+    offsets where q1's range excludes the line; the surrogate leads each one back."""
+    starts = np.array([[2.3, 0.0], [2.45, 0.5], [-2.3, 0.0], [-1.9, 0.0], [-2.45, -0.7], [2.2, -0.4], [-2.2, 1.0], [2.4, 1.3]])
+    res = dtl_jax.optimise_placement(paper_layout, SPEED, vary=VARY, bounds={"offset": (-2.5, 2.5)}, starts=starts, steps=60, progress=False)
+    assert np.all(res.history["value"][:, 0] == 0)
+    assert np.all(res.history["value"].max(axis=1) > 0)  # every start found a DTL
+    assert res.dtl_length >= 0.99 * dense["length"].max()
+
+
+def test_max_line_speed_against_dense_grid(paper_layout, dense):
+    res = dtl_jax.max_line_speed(paper_layout, WINDOW, vary=VARY, bounds={"offset": (-2.5, 2.5)}, starts=8, steps=60, progress=False)
+    assert res.speed >= 0.99 * dense["speed"].max(), (res.params, res.speed, dense["speed"].max())
+    # Exact at the placement found: a window at that speed, none just above it.
+    assert max(b - a for a, b in res.dtl) >= WINDOW
+    above = dtl_jax.dynamic_tracking_line(res.layout, res.speed * (1 + 1e-4))
+    assert all(b - a < WINDOW for a, b in above)
+
+
+def test_bad_arguments(paper_layout):
+    with pytest.raises(ValueError, match="vary: unknown parameter 'yaw'"):
+        dtl_jax.optimise_placement(paper_layout, vary=("offset", "yaw"))
+    with pytest.raises(ValueError, match=r"bounds\['offset'\]: expected finite lo < hi"):
+        dtl_jax.optimise_placement(paper_layout, bounds={"offset": (1.0, 0.5)})
+    with pytest.raises(ValueError, match="speed: must be a positive"):
+        dtl_jax.optimise_placement(paper_layout, speed=-1.0)
+    with pytest.raises(ValueError, match="window: must be a positive"):
+        dtl_jax.max_line_speed(paper_layout, 0.0)
+    with pytest.raises(ValueError, match=r"starts: expected an int or a finite \(S, 2\) array"):
+        dtl_jax.optimise_placement(paper_layout, starts=np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="longer than the reach ball"):
+        dtl_jax.max_line_speed(paper_layout, 5.0)
+
+
+def test_placement_layout_geometry(paper_layout):
+    """placement_line's line equals the saved layout's: same foot, b and n (numpy and jax)."""
+    lay = optimise.placement_layout(paper_layout, {"offset": 0.8, "direction": 0.3})
+    c = lay.conveyor
+    np.testing.assert_allclose(c.direction, [np.cos(0.3), np.sin(0.3), 0.0], atol=1e-15)
+    np.testing.assert_allclose(c.normal, [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-15)
+    np.testing.assert_allclose(c.foot, 0.8 * np.array(c.normal), atol=1e-15)
+    fr = optimise.frame_of(paper_layout, jnp.float64)
+    foot, b, n = optimise.placement_line(fr, jnp.array([0.8, 0.0, 0.3, 0.0]))
+    np.testing.assert_allclose(np.asarray(foot), c.foot, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(b), c.direction, atol=1e-15)
+    # Height moves the origin along the plane's upward normal (against gravity: +z here).
+    up = optimise.placement_layout(paper_layout, {"height": 0.25})
+    np.testing.assert_allclose(up.conveyor.origin, [0.0, 0.0, 0.25], atol=1e-15)
