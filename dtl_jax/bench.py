@@ -428,3 +428,103 @@ def _table(rows, header: str) -> str:
 def default_layouts() -> list[Path]:
     root = Path(__file__).resolve().parent.parent / "layouts"
     return [root / "paper_2link.toml", root / "ur5e_conveyor.toml"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Placement search against a dense grid (scripts/optimise_bench.py)
+
+
+def placement_cases() -> list[dict]:
+    """The issue's two cases: the paper's two-link with the offset varied, and the six-axis layout
+    with a 2-D offset (offset and height) and the direction's yaw varied."""
+    root = Path(__file__).resolve().parent.parent / "layouts"
+    return [
+        dict(layout=root / "paper_2link.toml", speed=0.4, vary=("offset",), bounds={"offset": (-2.0, 2.0)}, grid=(2001,), starts=4, steps=24),
+        dict(layout=root / "ur5e_conveyor.toml", speed=0.25, vary=("offset", "height", "direction"),
+             bounds={"offset": (0.1, 0.8), "height": (-0.3, 0.5), "direction": (-np.pi / 2, np.pi / 2)}, grid=(29, 29, 29), starts=8, steps=40),
+    ]
+
+
+def _grid_search(lay, speed, vary, bounds, counts):
+    """Brute force: ``dtl_jax.sweep`` over the product of the parameter grids (heights as origins,
+    yaws as directions, offsets as offsets), DTL length from the lam grid (spacing that of the
+    search's lines). Returns (best params, best sampled length, eps evaluations, seconds)."""
+    import dtl_jax
+    from dtl_jax import optimise
+
+    if "pitch" in vary:
+        raise ValueError("the grid search covers offset, height and direction")
+    axes = {k: np.linspace(*bounds[k], n) for k, n in zip(vary, counts)}
+    org, b0, n0, h, d0 = optimise._frame_np(lay)
+    heights = axes.get("height", np.zeros(1))
+    yaws = axes.get("direction", np.zeros(1))
+    offsets = axes.get("offset", np.array([d0[0]]))
+    origins = org + heights[:, None] * h
+    dirs = np.cos(yaws)[:, None] * b0 + np.sin(yaws)[:, None] * n0
+    # One lam axis for every line: the reach ball's chord range of the farthest foot.
+    R = lay.robot.reach * 1.0001 + 1e-6
+    rel = np.asarray(lay.robot.base) - org
+    far = np.max(np.abs(heights)) + np.linalg.norm(rel) + max(abs(offsets[0]), abs(offsets[-1]))
+    spacing = 2 * R / (optimise.SEARCH_GRID - 1)
+    half = min(far, 0.0) + R + far
+    lam = np.arange(-half, half + spacing / 2, spacing)
+    kw = dict(offsets=offsets, lam=lam, directions=dirs, origins=origins, progress=False)
+    dtl_jax.sweep(lay, **dict(kw, offsets=offsets[:1], directions=dirs[:1], origins=origins[:1]))  # compile apart
+    t0 = time.perf_counter()
+    s = dtl_jax.sweep(lay, **kw)
+    sec = time.perf_counter() - t0
+    ok = s.in_gtl & (s.vbar >= speed) & (s.vmin <= speed)
+    length = ok.sum(-1) * spacing  # (O, K, D)
+    o, k, d = np.unravel_index(np.argmax(length), length.shape)
+    vals = {"height": heights[o], "direction": yaws[k], "offset": offsets[d]}
+    return {p: float(vals[p]) for p in vary}, float(length[o, k, d]), int(s.eps.size), sec
+
+
+def run_placement(cases=None, *, out: str | os.PathLike | None = None) -> list[dict]:
+    """Gradient search (``optimise_placement``) against a dense grid search over the same bounds:
+    the best DTL length each finds (both re-evaluated exactly with ``dynamic_tracking_line``), the
+    eps evaluations each used, and wall time (compile apart). Prints a Markdown table and returns
+    its rows; ``out`` appends the table to a file."""
+    import jax
+
+    import dtl_jax
+    from dtl_jax import optimise
+
+    rows = []
+    for c in cases or placement_cases():
+        lay = dtl_jax.load_layout(c["layout"])
+        g_params, g_sampled, g_evals, g_sec = _grid_search(lay, c["speed"], c["vary"], c["bounds"], c["grid"])
+        g_exact = optimise.dtl_length(optimise.placement_layout(lay, g_params), c["speed"])
+        kw = dict(vary=c["vary"], bounds=c["bounds"], starts=c["starts"], progress=False)
+        t0 = time.perf_counter()
+        optimise.optimise_placement(lay, c["speed"], steps=0, **kw)  # compile apart
+        comp = time.perf_counter() - t0
+        res = optimise.optimise_placement(lay, c["speed"], steps=c["steps"], **kw)
+        o_evals = res.line_evaluations * optimise.eps_evaluations_per_line()
+        rows.append(dict(layout=lay.name, vary=",".join(c["vary"]), method=f"grid {'x'.join(map(str, c['grid']))}", length=g_exact, sampled=g_sampled,
+                         params=g_params, evals=g_evals, seconds=g_sec, compile_s=None))
+        rows.append(dict(layout=lay.name, vary=",".join(c["vary"]), method=f"gradient ({c['starts']} starts x {c['steps']} steps)", length=res.dtl_length,
+                         sampled=None, params=res.params, evals=o_evals, seconds=res.seconds, compile_s=comp))
+        print(rows[-2], rows[-1], flush=True)
+    lines = [f"\n{time.strftime('%Y-%m-%d')} | jax {jax.__version__} on {jax.devices()[0].device_kind} | {jnp_dtype()} | {os.cpu_count()} cores\n",
+             "| layout | varied | method | best DTL length [m] | vs grid | eps evaluations | vs grid | seconds | compile [s] | best placement |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    for g, o in zip(rows[0::2], rows[1::2]):
+        for r in (g, o):
+            rel = "1" if r is g else f"{r['length'] / g['length']:.4f}"
+            ev = "1" if r is g else f"{r['evals'] / g['evals']:.2%}"
+            comp = "" if r["compile_s"] is None else f"{r['compile_s']:.0f}"
+            pl = ", ".join(f"{k} {v:.4g}" for k, v in r["params"].items())
+            lines.append(f"| {r['layout']} | {r['vary']} | {r['method']} | {r['length']:.4f} | {rel} | {r['evals']:.3g} | {ev} | {r['seconds']:.3g} | {comp} | {pl} |")
+    table = "\n".join(lines)
+    print(table)
+    if out is not None:
+        with open(out, "a") as f:
+            f.write(table + "\n")
+    return rows
+
+
+def jnp_dtype() -> str:
+    import jax.numpy as jnp
+
+    return str(jnp.result_type(float))

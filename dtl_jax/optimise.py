@@ -33,7 +33,7 @@ from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.layout import Layout
 
-__all__ = ["PARAMS", "Evaluation", "PlacementResult", "default_bounds", "dtl_length", "line_measures", "placement_objective", "max_line_speed", "optimise_placement", "placement_layout", "placement_line"]
+__all__ = ["PARAMS", "Evaluation", "PlacementResult", "default_bounds", "dtl_length", "eps_evaluations_per_line", "line_measures", "placement_objective", "max_line_speed", "optimise_placement", "placement_layout", "placement_line"]
 
 #: Root kinds.
 SPEED, SPEED_LOW, JOINT, EDGE = 0, 1, 2, 3
@@ -517,6 +517,14 @@ def placement_objective(layout: Layout, vary=("offset", "direction"), bounds=Non
         return Evaluation(np.asarray(J), np.asarray(dJ) / (hi - lo), np.asarray(m.total), np.asarray(m.longest), np.asarray(m.window_speed), np.asarray(m.surrogate))
 
     return f
+
+
+def eps_evaluations_per_line() -> int:
+    """eps evaluations one search line costs: its grid, the bisection of every root slot (as
+    computed: masked slots included), and the derivative passes at the roots, the surrogate's
+    point and the window's point (about three evaluations' work each)."""
+    slots = 2 * SEARCH_INTERVALS
+    return SEARCH_GRID + slots * _tracking.BISECT_STEPS + 3 * (slots + 2)
 
 
 def dtl_length(layout: Layout, speed: float | None = None) -> float:

@@ -169,3 +169,28 @@ def test_placement_layout_geometry(paper_layout):
     # Height moves the origin along the plane's upward normal (against gravity: +z here).
     up = optimise.placement_layout(paper_layout, {"height": 0.25})
     np.testing.assert_allclose(up.conveyor.origin, [0.0, 0.0, 0.25], atol=1e-15)
+
+
+def test_cli_optimise_writes_layout_figure_and_json(paper_layout, tmp_path, capsys):
+    import json
+
+    from dtl_jax import cli
+
+    lay = str(paper_layout.source)
+    out, fig, js = tmp_path / "best.toml", tmp_path / "best.png", tmp_path / "best.json"
+    args = ["optimise", lay, "--speed", "0.4", "--vary", "offset,direction", "--bounds", "offset=-2.5:2.5", "--starts", "8", "--steps", "6"]
+    assert cli.main(args + ["--out", str(out), "--figure", str(fig), "--json", str(js)]) == 0
+    assert "best: offset" in capsys.readouterr().out
+    data = json.loads(js.read_text())
+    best = dtl_jax.load_layout(out)
+    assert [list(i) for i in dtl_jax.dynamic_tracking_line(best)] == data["dtl"]
+    assert data["dtl_length"] > 0 and data["units"]["offset"] == "m" and data["units"]["direction"] == "rad"
+    assert np.asarray(data["history"]["value"]).shape == (8, 7)
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Bad input: one line on stderr, exit code 2, nothing written.
+    bad = tmp_path / "bad.toml"
+    assert cli.main(["optimise", lay, "--vary", "offset,yaw", "--out", str(bad)]) == 2
+    assert "vary: unknown parameter 'yaw'" in capsys.readouterr().err
+    assert cli.main(["optimise", lay, "--bounds", "offset=2", "--out", str(bad)]) == 2
+    assert cli.main(["optimise", lay, "--speed", "-1", "--out", str(bad)]) == 2
+    assert not bad.exists()

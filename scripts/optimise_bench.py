@@ -1,0 +1,27 @@
+"""Placement search against brute force: gradient search vs a dense grid over the same bounds.
+
+    python scripts/optimise_bench.py [--out BENCHMARKS.md]
+
+Runs in float64 (as the CLI does). Set XLA_FLAGS=--xla_cpu_use_fusion_emitters=false on CPU (this
+script does, unless set).
+"""
+
+import argparse
+import os
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+from dtl_jax import bench  # noqa: E402
+
+p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+p.add_argument("--out", help="append the Markdown table to this file")
+p.add_argument("--cases", default="all", help="'all', or indices into bench.placement_cases(), comma-separated")
+a = p.parse_args()
+cases = bench.placement_cases()
+if a.cases != "all":
+    cases = [cases[int(i)] for i in a.cases.split(",")]
+bench.run_placement(cases, out=a.out)
