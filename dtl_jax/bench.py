@@ -439,9 +439,9 @@ def placement_cases() -> list[dict]:
     with a 2-D offset (offset and height) and the direction's yaw varied."""
     root = Path(__file__).resolve().parent.parent / "layouts"
     return [
-        dict(layout=root / "paper_2link.toml", speed=0.4, vary=("offset",), bounds={"offset": (-2.0, 2.0)}, grid=(2001,), starts=4, steps=24),
+        dict(layout=root / "paper_2link.toml", speed=0.4, vary=("offset",), bounds={"offset": (-2.0, 2.0)}, grid=(2001,), starts=2, steps=20),
         dict(layout=root / "ur5e_conveyor.toml", speed=0.25, vary=("offset", "height", "direction"),
-             bounds={"offset": (0.1, 0.8), "height": (-0.3, 0.5), "direction": (-np.pi / 2, np.pi / 2)}, grid=(29, 29, 29), starts=8, steps=40),
+             bounds={"offset": (0.1, 0.8), "height": (-0.3, 0.5), "direction": (-1.4, 1.4)}, grid=(29, 29, 29), starts=8, steps=40),
     ]
 
 
@@ -461,13 +461,13 @@ def _grid_search(lay, speed, vary, bounds, counts):
     offsets = axes.get("offset", np.array([d0[0]]))
     origins = org + heights[:, None] * h
     dirs = np.cos(yaws)[:, None] * b0 + np.sin(yaws)[:, None] * n0
-    # One lam axis for every line: the reach ball's chord range of the farthest foot.
+    # One lam axis for every line: each line's search range is centred on the base's projection,
+    # (base - origin) . b (heights and offsets are perpendicular to b), within |base - origin|.
     R = lay.robot.reach * 1.0001 + 1e-6
-    rel = np.asarray(lay.robot.base) - org
-    far = np.max(np.abs(heights)) + np.linalg.norm(rel) + max(abs(offsets[0]), abs(offsets[-1]))
+    far = float(np.linalg.norm(np.asarray(lay.robot.base) - org))
     spacing = 2 * R / (optimise.SEARCH_GRID - 1)
-    half = min(far, 0.0) + R + far
-    lam = np.arange(-half, half + spacing / 2, spacing)
+    lam = np.linspace(-R - far, R + far, int(round(2 * (R + far) / spacing)) + 1)
+    spacing = lam[1] - lam[0]
     kw = dict(offsets=offsets, lam=lam, directions=dirs, origins=origins, progress=False)
     dtl_jax.sweep(lay, **dict(kw, offsets=offsets[:1], directions=dirs[:1], origins=origins[:1]))  # compile apart
     t0 = time.perf_counter()

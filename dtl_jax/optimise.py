@@ -1,12 +1,13 @@
-"""Differentiable DTL length: L(line; v) = total length of DTL(v), with gradients with respect to
-the line's foot point and direction by the implicit function theorem on its roots.
+"""Placement optimisation: the DTL length and its gradient, a surrogate where it is flat, and
+gradient searches over conveyor placements (``optimise_placement``, ``max_line_speed``).
 
-The roots come from ``tracking.refine_intervals`` (bisection, no derivative). Each root lam_r
-solves one scalar condition F(lam, foot, b) = 0, found at the root by which part of the predicate
-holds with equality there:
+**Roots.** L(line; v) = total length of DTL(v). Its roots come from ``tracking.refine_intervals``
+(bisection, no derivative). Each root lam_r solves one scalar condition F(lam, foot, b) = 0, found
+at the root by which part of the predicate holds with equality there:
 
 - a speed root: eps(lam) v - 1 = 0 (or v_min(lam) - v = 0 for the gravity band's lower end);
-- a joint-range end: q_i(lam) - q_i,lim = 0, with q(lam) the IK map;
+- a joint-range end: q_i(lam) - q_i,lim = 0, with q(lam) the IK map (distances to range ends are
+  measured on the circle: a bisected root may sit a hair past the end);
 - a workspace edge or a singular point: the GTL ends where the task Jacobian's rcond falls to
   ``ik.SINGULAR_RCOND``, just short of the singular surface; there F = det J(q(lam)) - det J(q_r),
   the level set of det J through the root (J is still regular, so q(lam) is differentiable; its
@@ -14,6 +15,22 @@ holds with equality there:
 
 and d lam_r = -(dF/dfoot . dfoot + dF/db . db) / (dF/dlam), every F derivative through the IK map's
 own implicit-function rule (``ik.solve_ik`` with zero iterations at the converged q).
+
+**Surrogate.** Where L = 0 its gradient is 0; the searches then follow a surrogate s <= 0 in
+metres (so that its gradients are of the size of L's): at every grid point inside the GTL,
+reach * clip(log min(vbar / v, v / v_min), -FLOOR, 0) / FLOOR, in [-reach, 0]; at every
+``REACH_STRIDE``-th grid point, -reach - r with r the distance from p(lam) to the set reachable
+within the joint ranges (``ik.nearest_reachable``: Levenberg-Marquardt on the task residual with a
+range penalty). s is the best of these, and its derivative that point's (the envelope theorem: the
+residual's q-derivative vanishes at the minimum, so dr = -e/r . dp).
+
+**Window speed.** For ``max_line_speed``: the best window of k grid cells by its slowest point's
+vbar (windows must stay in one GTL piece with v_min below that speed), derivative at that point.
+
+**Searches.** Placements are (offset, height, direction, pitch) relative to the layout's conveyor
+(``placement_line``); all starts are vmapped through one jitted program (``_objective_batch``),
+differentiated in forward mode (``jax.jacfwd``: a few parameters), stepped by optax in the bound
+box scaled to the unit cube and projected back onto it.
 """
 
 from __future__ import annotations
@@ -93,10 +110,12 @@ def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot
         f_e, f_m = eps_parts(lam, foot, b, v)
         return jnp.stack([f_e, f_m, joint_F(lam, foot, b), det_F(lam, foot, b)])
 
-    # Two forward passes give every condition's derivatives: along the tangents and along lam.
+    # Two forward passes give every condition's derivatives: along the tangents and along lam
+    # (vmapped over the two: one copy of the computation to compile, not two).
     primals = (lam_r, foot, b, speed)
-    _, d_th = jax.jvp(conditions, primals, (jnp.zeros_like(lam_r), dfoot, db, dspeed))
-    _, d_lam = jax.jvp(conditions, primals, (jnp.ones_like(lam_r), jnp.zeros_like(foot), jnp.zeros_like(b), jnp.zeros_like(speed)))
+    z = jnp.zeros_like
+    tangents = (jnp.stack([z(lam_r), jnp.ones_like(lam_r)]), jnp.stack([dfoot, z(foot)]), jnp.stack([db, z(b)]), jnp.stack([dspeed, z(speed)]))
+    d_th, d_lam = jax.vmap(lambda t: jax.jvp(conditions, primals, t)[1])(tangents)
     ok = jnp.isfinite(d_lam) & (jnp.abs(d_lam) > 0) & jnp.isfinite(d_th)
     by_condition = jnp.where(ok, -d_th / jnp.where(ok, d_lam, 1.0), 0.0)
 
@@ -157,7 +176,7 @@ def _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, f
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     line = _ik.Line(foot, b, rot)
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed)
-    iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv)
+    iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
     i_long = jnp.argmax(lengths)
@@ -245,14 +264,23 @@ def _line_measures_jvp(robot, n_iv, surrogate, primals, tangents):
     d_total = jnp.sum(sign * tan)
     d_longest = jnp.where(iv.count > 0, tan[n_iv + aux["i_long"]] - tan[aux["i_long"]], 0.0)
     zero = jnp.zeros_like(d_total)
+    # The surrogate's best point inside the GTL (its speed margin) and the window's slowest
+    # point (its vbar): both derivatives from one vmapped pass over the two points.
+    i = aux["i_in"] if surrogate else jnp.asarray(0)
+    pts = jnp.stack([i, aux["j_w"]])
+
+    def at_points(foot, b, v):
+        def one(k):
+            sp = _point_at(robot, limits, rot, seed, states.q[k], lam[k], foot, b)
+            return jnp.stack([_speed_margin(sp, v) * (robot.reach / SURROGATE_FLOOR), sp.vbar])
+
+        return jax.vmap(one)(pts)
+
+    _, d_pts = jax.jvp(at_points, (foot, b, speed), (dfoot, db, dspeed))
+    dm_in, dv = d_pts[0, 0], d_pts[1, 1]
+    d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
     d_sur = zero
     if surrogate:
-        i = aux["i_in"]
-
-        def margin(foot, b, v):
-            return _speed_margin(_point_at(robot, limits, rot, seed, states.q[i], lam[i], foot, b), v) * (robot.reach / SURROGATE_FLOOR)
-
-        _, dm_in = jax.jvp(margin, (foot, b, speed), (dfoot, db, dspeed))
         # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . d(-target) (envelope).
         e, r = aux["e_out"], aux["r_out"]
         dp = (dfoot + aux["lam_out"] * db)
@@ -261,14 +289,6 @@ def _line_measures_jvp(robot, n_iv, surrogate, primals, tangents):
         dm_out = jnp.where(r > 0, -dr, 0.0)
         d_sur = jnp.where(aux["use_in"], dm_in, dm_out)
         d_sur = jnp.where(jnp.isfinite(d_sur), d_sur, 0.0)
-    # The window speed: its slowest point's vbar (the envelope theorem).
-    j = aux["j_w"]
-
-    def vbar_at(foot, b):
-        return _point_at(robot, limits, rot, seed, states.q[j], lam[j], foot, b).vbar
-
-    _, dv = jax.jvp(vbar_at, (foot, b), (dfoot, db))
-    d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
     return m, Measures(d_total, d_longest, d_sur, d_win)
 
 
@@ -284,6 +304,10 @@ UNITS = {"offset": "m", "height": "m", "direction": "rad", "pitch": "rad"}
 #: Grid points along each line during a search, and most intervals per line.
 SEARCH_GRID = 512
 SEARCH_INTERVALS = 8
+#: Bisection steps per root in a search: the grid spacing / 2^32, ~1e-12 m for a 1 m reach (the
+#: roots' derivatives need the root, not 1e-18 m of it). A line with more intervals than
+#: SEARCH_INTERVALS counts only the first ones (its length is underestimated, never over).
+SEARCH_BISECT = 32
 #: Adam's initial step, as a fraction of each bound's span (cosine-decayed to 1% of it).
 DEFAULT_STEP = 0.03
 
@@ -524,7 +548,7 @@ def eps_evaluations_per_line() -> int:
     computed: masked slots included), and the derivative passes at the roots, the surrogate's
     point and the window's point (about three evaluations' work each)."""
     slots = 2 * SEARCH_INTERVALS
-    return SEARCH_GRID + slots * _tracking.BISECT_STEPS + 3 * (slots + 2)
+    return SEARCH_GRID + slots * SEARCH_BISECT + 3 * (slots + 2)
 
 
 def dtl_length(layout: Layout, speed: float | None = None) -> float:

@@ -94,9 +94,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
 
 
 def default_chunk_points() -> int:
-    """Points per chunk: 2^16 on CPU (a few hundred MB of work space for a six-axis arm), 2^21
-    per accelerator (enough lines in flight to fill a GPU)."""
-    return 1 << 16 if jax.default_backend() == "cpu" else 1 << 21
+    """Points per chunk: 2^16 on CPU (a few hundred MB of work space for a six-axis arm), 2^23
+    per accelerator: the continuation is latency-bound, so a GPU needs thousands of lines in
+    flight (an H100 ran 10^7 UR5e points in one chunk; see BENCHMARKS.md)."""
+    return 1 << 16 if jax.default_backend() == "cpu" else 1 << 23
 
 
 def _sweep_lines(robot, limits, line, feet, dirs, lam, seed):

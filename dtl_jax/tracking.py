@@ -73,7 +73,7 @@ def _predicate(state: _ik.PointState, sp: _speed.PointSpeed, speed: jax.Array) -
     return state.valid & ((speed <= 0) | ((sp.vbar >= speed) & (sp.vmin <= speed)))
 
 
-def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array, max_intervals: int = MAX_INTERVALS) -> Intervals:
+def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array, max_intervals: int = MAX_INTERVALS, bisect_steps: int = BISECT_STEPS) -> Intervals:
     """Intervals of P on one line (see module docstring) from its grid evaluation.
 
     Args:
@@ -85,6 +85,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         states, speeds: ``speed.evaluate_line`` on that grid.
         speed: line speed v [m/s] for the DTL; 0 for the GTL.
         max_intervals: root slots / 2 (static): every slot is bisected, so fewer is cheaper.
+        bisect_steps: bisection steps per root (static).
     """
     p = _predicate(states, speeds, speed)
     N = lam.shape[0]
@@ -117,7 +118,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
             ok = _predicate(st, sp, speed)
             return jnp.where(ok, mid, a), jnp.where(ok, b, mid), jnp.where(ok & st.converged, st.q, q)
 
-        a, b, _ = jax.lax.fori_loop(0, BISECT_STEPS, step, (a_true, b_false, q_true))
+        a, b, _ = jax.lax.fori_loop(0, bisect_steps, step, (a_true, b_false, q_true))
         return 0.5 * (a + b)
 
     def singular_point(a, b, q, s):
@@ -130,7 +131,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
             same = st.converged & (st.sign == s)
             return jnp.where(same, mid, a), jnp.where(same, b, mid), jnp.where(same, st.q, q)
 
-        a, b, _ = jax.lax.fori_loop(0, BISECT_STEPS, step, (a, b, q))
+        a, b, _ = jax.lax.fori_loop(0, bisect_steps, step, (a, b, q))
         return 0.5 * (a + b)
 
     a = lam[true_i]

@@ -169,6 +169,10 @@ def test_placement_layout_geometry(paper_layout):
     # Height moves the origin along the plane's upward normal (against gravity: +z here).
     up = optimise.placement_layout(paper_layout, {"height": 0.25})
     np.testing.assert_allclose(up.conveyor.origin, [0.0, 0.0, 0.25], atol=1e-15)
+    # Pitch tilts b toward that normal; the normal keeps the yaw's turn.
+    tilt = optimise.placement_layout(paper_layout, {"direction": 0.3, "pitch": 0.2}).conveyor
+    np.testing.assert_allclose(tilt.direction, [np.cos(0.2) * np.cos(0.3), np.cos(0.2) * np.sin(0.3), np.sin(0.2)], atol=1e-15)
+    np.testing.assert_allclose(tilt.normal, [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-15)
 
 
 def test_cli_optimise_writes_layout_figure_and_json(paper_layout, tmp_path, capsys):
