@@ -16,6 +16,8 @@ EXAMPLES = {
     "profile": "example: dtl-jax profile layouts/paper_2link.toml --offset 1.3 --speed 0.4 --out profile.png --json profile.json",
     "contour": "example: dtl-jax contour layouts/paper_2link.toml --offsets 0.62:2:81 --lam=-2:2:201 --out contour.png --npz contour.npz",
     "dtl": "example: dtl-jax dtl layouts/paper_2link.toml --speed 0.7",
+    "sweep": "example: dtl-jax sweep layouts/ur5e_conveyor.toml --offsets 0.3:0.8:51 --lam=-0.8:0.8:401 --directions '0,1,0;0.2,0.98,0' --out sweep.npz\n"
+             "(Ctrl-C keeps the finished chunks in OUT.partial.npz; the same command with --resume continues)",
     "optimise": "examples:\n  dtl-jax optimise layouts/paper_2link.toml --speed 0.4 --vary offset --out best.toml --figure best.png\n"
                 "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height,direction --bounds height=-0.3:0.3 --out fast.toml",
 }
@@ -74,6 +76,16 @@ def _parser() -> argparse.ArgumentParser:
     dp.add_argument("--offset", type=float)
     dp.add_argument("--speed", type=float)
 
+    sw = add("sweep", "eps, vbar, v_min and the binding constraint over offsets x lam (and directions, origins), saved as NPZ.")
+    sw.add_argument("layout", type=Path)
+    sw.add_argument("--offsets", help="A:B:N offsets [m] (default: the layout's offset)")
+    sw.add_argument("--lam", help="A:B:N positions along the lines [m], e.g. --lam=-2:2:201 (default: the search range, 2048 points)")
+    sw.add_argument("--directions", help="belt directions 'x,y,z;x,y,z;...' (default: the layout's)")
+    sw.add_argument("--origins", help="conveyor origins 'x,y,z;...' [m] (default: the layout's)")
+    sw.add_argument("--chunk-points", type=int, help="points per chunk")
+    sw.add_argument("--out", required=True, type=Path, help="NPZ file (dtl_jax.load_sweep reads it)")
+    sw.add_argument("--resume", action="store_true", help="continue an interrupted sweep from OUT.partial.npz")
+
     op = add("optimise", "Place the conveyor for the longest DTL at a speed (--speed), or for the highest speed with a "
                          "tracking window (--window), by gradient search; write the best layout as TOML and a figure.")
     op.add_argument("layout", type=Path)
@@ -117,6 +129,8 @@ def _run(args) -> None:
         return
     if args.command == "optimise":
         return _optimise(args)
+    if args.command == "sweep":
+        return _sweep(args)
     lay = _layout(args)
     if args.command == "profile":
         if args.points < 2:
@@ -166,6 +180,41 @@ def _bounds(text: str) -> dict:
         except ValueError:
             raise UsageError(f"--bounds {part!r}: expected NAME=LO:HI, e.g. offset=0:2") from None
     return out
+
+
+def _vectors(text: str, name: str):
+    import numpy as np
+
+    try:
+        rows = [[float(x) for x in part.split(",")] for part in text.split(";") if part.strip()]
+        arr = np.array(rows, float)
+    except ValueError:
+        arr = np.zeros((0, 0))
+    if arr.ndim != 2 or arr.shape[0] == 0 or arr.shape[1] != 3 or not np.all(np.isfinite(arr)):
+        raise UsageError(f"--{name} {text!r}: expected 'x,y,z;x,y,z;...' (finite numbers, three per vector)")
+    return arr
+
+
+def _sweep(args) -> None:
+    import dtl_jax
+
+    lay = dtl_jax.load_layout(args.layout)
+    kw = dict(offsets=_axis(args.offsets, "offsets") if args.offsets else None, lam=_axis(args.lam, "lam") if args.lam else None,
+              directions=_vectors(args.directions, "directions") if args.directions else None,
+              origins=_vectors(args.origins, "origins") if args.origins else None, chunk_points=args.chunk_points)
+    if args.chunk_points is not None and args.chunk_points < 1:
+        raise UsageError("--chunk-points must be >= 1")
+    partial = args.out.with_name(args.out.name + ".partial.npz")
+    if not args.resume and partial.exists():
+        raise UsageError(f"{partial} holds an interrupted sweep: continue it with --resume, or delete it")
+    try:
+        s = dtl_jax.sweep(lay, checkpoint=partial, resume=args.resume, **kw)
+    except KeyboardInterrupt:
+        print(f"dtl-jax: interrupted; the finished chunks are in {partial}: run the same command with --resume to continue", file=sys.stderr)
+        raise SystemExit(130) from None
+    s.save(args.out)
+    partial.unlink(missing_ok=True)
+    print(f"wrote {args.out}: {'x'.join(map(str, s.shape))} points (origins x directions x offsets x lam)")
 
 
 def _optimise(args) -> None:

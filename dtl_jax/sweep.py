@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 import os
+import time
 from typing import Sequence
 
 import jax
@@ -145,6 +146,8 @@ def sweep(
     chunk_points: int | None = None,
     devices: Sequence[jax.Device] | None = None,
     progress: bool | None = None,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
 ) -> Sweep:
     """eps, vbar, v_min and the binding constraint over a product of conveyor lines and positions.
 
@@ -164,6 +167,10 @@ def sweep(
             the working memory, which is about 10 bytes per output point plus the chunk's.
         devices: devices to shard over (default all local devices of the default backend).
         progress: show a tqdm bar (default: when stderr is a terminal).
+        checkpoint: NPZ file for the finished chunks: written on Ctrl-C (KeyboardInterrupt, which
+            is then re-raised) and every ``CHECKPOINT_SECONDS``; left in place on success.
+        resume: continue from ``checkpoint`` if it exists (it must be of this same sweep: layout
+            file, axes, dtype and chunk size; else ValueError).
 
     Returns:
         Sweep in the JAX default float dtype (float32 unless the caller enabled x64).
@@ -208,26 +215,54 @@ def sweep(
     vmin = np.empty((L, N), dtype)
     binding = np.empty((L, N), np.int8)
     in_gtl = np.empty((L, N), bool)
+    arrays = (eps, vmin, binding, in_gtl)
 
     def store(i, out):
         lo, hi = i * lines_per_chunk, min(L, (i + 1) * lines_per_chunk)
-        for dst, x in zip((eps, vmin, binding, in_gtl), out):
+        for dst, x in zip(arrays, out):
             dst[lo:hi] = np.asarray(x)[: hi - lo]
+
+    # Checkpoint: the finished lines, written on Ctrl-C (and every CHECKPOINT_SECONDS), keyed by
+    # everything that decides the values, so that a resumed sweep equals an uninterrupted one.
+    key = _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk)
+    done = 0  # chunks finished
+    if checkpoint is not None and resume and os.path.exists(checkpoint):
+        done = _load_checkpoint(checkpoint, key, arrays, lines_per_chunk)
+
+    def save_checkpoint(n_done):
+        if checkpoint is not None:
+            _io.atomic_write(checkpoint, lambda f: np.savez(f, key=np.array(key), done=np.array(n_done), eps=eps, vmin=vmin, binding=binding, in_gtl=in_gtl))
 
     from tqdm.auto import tqdm
 
     show = progress if progress is not None else _stderr_is_tty()
     pending = None
+    last_save = time.monotonic()
     with tqdm(total=L * N, unit="pt", unit_scale=True, disable=not show, desc=layout.name) as bar:
-        for i in range(n_chunks):
-            idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
-            out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d)  # async dispatch
+        bar.update(min(L, done * lines_per_chunk) * N)
+        try:
+            for i in range(done, n_chunks):
+                idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
+                out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d)  # async dispatch
+                if pending is not None:
+                    store(*pending)
+                    done = pending[0] + 1
+                    bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
+                    if checkpoint is not None and time.monotonic() - last_save > CHECKPOINT_SECONDS:
+                        save_checkpoint(done)
+                        last_save = time.monotonic()
+                pending = (i, out)
             if pending is not None:
                 store(*pending)
+                done = pending[0] + 1
                 bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
-            pending = (i, out)
-        store(*pending)
-        bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
+        except KeyboardInterrupt:
+            if checkpoint is not None:
+                if pending is not None and pending[0] == done:  # dispatched before the interrupt: keep it
+                    store(*pending)
+                    done += 1
+                save_checkpoint(done)
+            raise
 
     shape = (O, K, D, N)
     meta = _io.metadata(layout)
@@ -240,6 +275,37 @@ def sweep(
         eps=eps.reshape(shape), vmin=vmin.reshape(shape), binding=binding.reshape(shape), in_gtl=in_gtl.reshape(shape),
         meta=meta,
     )
+
+
+#: Seconds between checkpoint writes during a sweep (it is also written on Ctrl-C).
+CHECKPOINT_SECONDS = 60.0
+
+
+def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    src = layout.source
+    h.update(src.read_bytes() if src is not None and src.is_file() else repr(layout).encode())
+    for a in (origins, directions, offsets, lam):
+        h.update(np.ascontiguousarray(a, np.float64).tobytes())
+    h.update(f"{np.dtype(dtype)} {lines_per_chunk}".encode())
+    return h.hexdigest()
+
+
+def _load_checkpoint(path, key, arrays, lines_per_chunk) -> int:
+    """Copy a checkpoint's finished lines into ``arrays``; returns the chunks finished."""
+    try:
+        with np.load(path) as z:
+            if str(z["key"]) != key:
+                raise ValueError(f"{path}: checkpoint of another sweep (layout, axes, dtype or chunk size differ): remove it or drop resume")
+            done = int(z["done"])
+            n = min(arrays[0].shape[0], done * lines_per_chunk)
+            for dst, name in zip(arrays, ("eps", "vmin", "binding", "in_gtl")):
+                dst[:n] = z[name][:n]
+    except (OSError, KeyError, EOFError) as exc:
+        raise ValueError(f"{path}: not a readable sweep checkpoint ({exc})") from None
+    return done
 
 
 def _stderr_is_tty() -> bool:

@@ -27,6 +27,8 @@ CASES = [(1.3, 0.0, 0.0), (1.3, 0.0, 0.4), (1.0, 0.0, 0.7), (0.7, 0.0, 0.7), (0.
 H = 1e-5
 SPEED = 0.4
 WINDOW = 1.0
+#: One pytest-xdist worker for the module: its tests share one compiled program.
+pytestmark = pytest.mark.xdist_group("optimise")
 
 
 @pytest.fixture(scope="module")

@@ -48,6 +48,7 @@ def test_bad_axes(paper_layout):
 S = np.sqrt(0.5)
 
 
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
 def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
     lam = np.linspace(-2.0, 2.0, 301)
     # 2 x 2 x 2 = 8 lines in chunks of 3: the last chunk is padded.
@@ -110,3 +111,60 @@ def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
     assert out["profile_gtl"] and out["profile_binding"]
     # float32: eps amplifies rounding through the IK map (cond ~1e2): 1e-4 of the peak speed.
     assert out["profile_rel"] < 1e-4
+
+
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
+def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, monkeypatch):
+    """Ctrl-C (KeyboardInterrupt) during a sweep keeps the finished chunks in the checkpoint;
+    resuming computes only the rest and gives the uninterrupted sweep's arrays exactly."""
+    import importlib
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")  # the module (dtl_jax.sweep is the function)
+    kw = dict(offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2.0, 2.0, 301), chunk_points=3 * 301, progress=False)
+    full = dtl_jax.sweep(paper_layout, **kw)  # 3 chunks of 3 lines
+    real, calls = sweep_mod._sweep_jit, []
+
+    def interrupted(*a):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*a)
+
+    ck = tmp_path / "s.partial.npz"
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        dtl_jax.sweep(paper_layout, checkpoint=ck, **kw)
+    with np.load(ck) as z:
+        assert int(z["done"]) == 2  # chunks 0 and 1 (dispatched before the interrupt) kept
+
+    def counted(*a):
+        calls.append(1)
+        return real(*a)
+
+    calls.clear()
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", counted)
+    back = dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **kw)
+    assert len(calls) == 1  # only the last chunk
+    for name in ("eps", "vmin", "binding", "in_gtl"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(full, name))
+    with pytest.raises(ValueError, match="checkpoint of another sweep"):
+        dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **dict(kw, offsets=np.linspace(0.8, 1.6, 9)))
+
+
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
+def test_cli_sweep_writes_npz_and_refuses_a_stale_checkpoint(paper_layout, tmp_path, capsys):
+    from dtl_jax import cli
+
+    out = tmp_path / "s.npz"
+    args = ["sweep", str(paper_layout.source), "--offsets", "0.8:1.6:8", "--lam=-2:2:301", "--chunk-points", str(3 * 301), "--out", str(out)]
+    assert cli.main(args) == 0
+    s = dtl_jax.load_sweep(out)
+    assert s.shape == (1, 1, 8, 301) and not (tmp_path / "s.npz.partial.npz").exists()
+    ref = dtl_jax.sweep(paper_layout, offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2, 2, 301), chunk_points=3 * 301, progress=False)
+    np.testing.assert_array_equal(s.eps, ref.eps)
+    (tmp_path / "s.npz.partial.npz").write_bytes(b"")
+    assert cli.main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert cli.main(args + ["--resume"]) == 2  # an unreadable checkpoint: a clear error, not a traceback
+    assert "not a readable sweep checkpoint" in capsys.readouterr().err
+    assert cli.main(["sweep", str(paper_layout.source), "--directions", "1,0", "--out", str(out)]) == 2
