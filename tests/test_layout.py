@@ -104,7 +104,11 @@ def test_missing_file(tmp_path):
         dtl_jax.load_layout(tmp_path / "none.toml")
 
 
-@pytest.mark.parametrize("path", sorted(LAYOUTS.glob("*.toml")), ids=lambda p: p.name)
+# The SCARA case runs beside test_properties' SCARA lines (one worker: one compile of its profile).
+SHIPPED = [pytest.param(p, marks=pytest.mark.xdist_group("scara")) if p.name == "scara_conveyor.toml" else p for p in sorted(LAYOUTS.glob("*.toml"))]
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_layouts_load_and_profile_without_nan(path):
     import numpy as np
 

@@ -9,6 +9,7 @@ error). The robots stay fixed, so every example runs the already compiled functi
 import dataclasses
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -54,6 +55,7 @@ def test_random_planar_lines(d, psi, v1, ratio):
     _check_line("paper_2link", d, psi, v1, v1 * ratio)
 
 
+@pytest.mark.xdist_group("scara")  # beside test_layout's SCARA case: one compile
 @SETTINGS
 @given(d=st.floats(-0.8, 0.8), psi=st.floats(-np.pi, np.pi), v1=st.floats(0.2, 3.0), ratio=st.floats(1.05, 3.0))
 @example(d=0.5, psi=0.0, v1=0.5, ratio=2.0).via("the shipped layout's line")
