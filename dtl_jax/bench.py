@@ -463,7 +463,7 @@ def _grid_search(lay, speed, vary, bounds, counts):
     dirs = np.cos(yaws)[:, None] * b0 + np.sin(yaws)[:, None] * n0
     # One lam axis for every line: each line's search range is centred on the base's projection,
     # (base - origin) . b (heights and offsets are perpendicular to b), within |base - origin|.
-    R = lay.robot.reach * 1.0001 + 1e-6
+    R = dtl_jax.tracking.search_half_width(lay.robot)
     far = float(np.linalg.norm(np.asarray(lay.robot.base) - org))
     spacing = 2 * R / (optimise.SEARCH_GRID - 1)
     lam = np.linspace(-R - far, R + far, int(round(2 * (R + far) / spacing)) + 1)

@@ -496,7 +496,7 @@ def _batch_args(layout, lo, hi, speeds, window):
     """The arguments of ``_objective_batch`` before x, for per-row speeds (S,) and a window (or None)."""
     dtype = jnp.result_type(float)
     rob = layout.robot
-    r = rob.reach * 1.0001 + 1e-6  # the search range's half-width (tracking.search_range)
+    r = _tracking.search_half_width(rob)
     half = jnp.linspace(-r, r, SEARCH_GRID, dtype=dtype)
     window_k = 0 if window is None else int(np.ceil(window / (2 * r / (SEARCH_GRID - 1)) - 1e-9))
     if window is not None and window_k + 1 > SEARCH_GRID:
@@ -566,10 +566,9 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
         raise ValueError(f"steps: must be >= 0, got {steps!r}")
     steps = int(steps)
     theta0, lo, hi = _starts(layout, vary, bounds, starts)
-    dtype = jnp.result_type(float)
     rob = layout.robot
     args = _batch_args(layout, lo, hi, np.full(theta0.shape[0], speed), window)
-    u = jnp.asarray((theta0 - lo) / (hi - lo), dtype)
+    u = jnp.asarray((theta0 - lo) / (hi - lo), jnp.result_type(float))
     opt = optimizer if optimizer is not None else optax.adam(optax.cosine_decay_schedule(DEFAULT_STEP, max(steps, 1), alpha=0.01))
     state = opt.init(u)
     update = jax.jit(opt.update)

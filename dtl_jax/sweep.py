@@ -186,7 +186,7 @@ def sweep(
     if lam is None:
         # Union of the lines' search ranges: the reach ball about the base, projected on each b.
         centers = ((rob.base[None, :] - origins[:, None, :]) * directions[None, :, :]).sum(-1)
-        r = rob.reach * 1.0001 + 1e-6
+        r = _tracking.search_half_width(rob)
         lam = np.linspace(centers.min() - r, centers.max() + r, _tracking.GRID)
     lam = _check_axis("lam", lam)
     if np.any(np.diff(lam) <= 0):
@@ -217,10 +217,13 @@ def sweep(
     in_gtl = np.empty((L, N), bool)
     arrays = (eps, vmin, binding, in_gtl)
 
-    def store(i, out):
+    def collect(i, out, bar):
+        """Copy chunk i's results into the arrays (waiting for them); returns the chunks done."""
         lo, hi = i * lines_per_chunk, min(L, (i + 1) * lines_per_chunk)
         for dst, x in zip(arrays, out):
             dst[lo:hi] = np.asarray(x)[: hi - lo]
+        bar.update((hi - lo) * N)
+        return i + 1
 
     # Checkpoint: the finished lines, written on Ctrl-C (and every CHECKPOINT_SECONDS), keyed by
     # everything that decides the values, so that a resumed sweep equals an uninterrupted one.
@@ -245,22 +248,17 @@ def sweep(
                 idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
                 out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d)  # async dispatch
                 if pending is not None:
-                    store(*pending)
-                    done = pending[0] + 1
-                    bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
+                    done = collect(*pending, bar)
                     if checkpoint is not None and time.monotonic() - last_save > CHECKPOINT_SECONDS:
                         save_checkpoint(done)
                         last_save = time.monotonic()
                 pending = (i, out)
             if pending is not None:
-                store(*pending)
-                done = pending[0] + 1
-                bar.update(min(lines_per_chunk, L - pending[0] * lines_per_chunk) * N)
+                done = collect(*pending, bar)
         except KeyboardInterrupt:
             if checkpoint is not None:
                 if pending is not None and pending[0] == done:  # dispatched before the interrupt: keep it
-                    store(*pending)
-                    done += 1
+                    done = collect(*pending, bar)
                 save_checkpoint(done)
             raise
 

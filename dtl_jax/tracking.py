@@ -64,8 +64,13 @@ def search_range(layout: Layout) -> tuple[float, float]:
     rob = layout.robot
     c = layout.conveyor
     center = float(np.dot(rob.base - c.foot, c.direction))
-    r = rob.reach * 1.0001 + 1e-6
+    r = search_half_width(rob)
     return center - r, center + r
+
+
+def search_half_width(robot: Robot) -> float:
+    """Half-width [m] of every line's search range: the reach, with a hair of margin."""
+    return robot.reach * 1.0001 + 1e-6
 
 
 def _predicate(state: _ik.PointState, sp: _speed.PointSpeed, speed: jax.Array) -> jax.Array:
