@@ -320,13 +320,13 @@ def _twolink_closed_form(prob: Problem, starts=None):
 # ---------------------------------------------------------------------------------------------
 
 
-def _ours(prob: Problem, chunk_points: int | None):
+def _ours(prob: Problem, chunk_points: int | None, stride: int | None = None):
     import jax
 
     import dtl_jax
     from dtl_jax.sweep import default_chunk_points
 
-    kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points)
+    kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points, stride=stride)
     lines_per_chunk = max(1, (chunk_points or default_chunk_points()) // prob.lam.size) * len(jax.local_devices())
     warm = dict(kw, offsets=prob.offsets[: min(prob.offsets.size, lines_per_chunk)])
     t0 = time.perf_counter()
@@ -347,7 +347,7 @@ PEERS = {
 }
 
 
-def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, out: str | os.PathLike | None = None) -> list[dict]:
+def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, strides=(None,), out: str | os.PathLike | None = None) -> list[dict]:
     """Measure eps throughput of ``dtl_jax.sweep`` and the peers; print a table, return its rows.
 
     Args:
@@ -356,6 +356,8 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         peers: names from ``PEERS`` to run beside dtl_jax.
         budget_s: a method is not run at a size its last measured speed says would take longer.
         chunk_points: passed to ``sweep``.
+        strides: IK continuation strides to time (``sweep``'s ``stride``; None: its default); the
+            first is the one the peers are compared with, the others are compared with it.
         out: also append the table (Markdown) to this file.
 
     Each row: layout, points, method, seconds, points_per_s, compile_s (dtl_jax), max relative
@@ -372,10 +374,20 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         speedest = {}
         for n in sizes:
             prob = _problem(lay, int(n))
-            eps_ours, t, comp = _ours(prob, chunk_points)
+            from dtl_jax.ik import default_stride
+
+            eps_ours = None
+            for stride in strides:
+                eps, t, comp = _ours(prob, chunk_points, stride)
+                rel, note = 0.0, ""
+                if eps_ours is None:
+                    eps_ours = eps
+                else:
+                    rel, note = _compare(eps, eps_ours), f"{int(np.sum(np.isfinite(eps) != np.isfinite(eps_ours)))} points differ in GTL/DTL membership"
+                label = f"dtl_jax sweep ({jax.default_backend()}, {eps.dtype}, stride {stride or default_stride(prob.lam.size)})"
+                rows.append(dict(layout=lay.name, points=prob.points, method=label, seconds=t, points_per_s=prob.points / t, compile_s=comp, rel_diff=rel, note=note))
+                print(_fmt(rows[-1]), flush=True)
             starts = _starts(prob)
-            rows.append(dict(layout=lay.name, points=prob.points, method=f"dtl_jax sweep ({jax.default_backend()}, {eps_ours.dtype})", seconds=t, points_per_s=prob.points / t, compile_s=comp, rel_diff=0.0, note=""))
-            print(_fmt(rows[-1]), flush=True)
             for name in peers:
                 if name == "numpy-closed-form" and lay.robot.n != 2:
                     continue
@@ -389,9 +401,7 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
                     rows.append(dict(layout=lay.name, points=prob.points, method=name, seconds=float("nan"), points_per_s=float("nan"), compile_s=None, rel_diff=None, note=f"not run: {e}"))
                     continue
                 speedest[name] = prob.points / t
-                both = np.isfinite(eps) & np.isfinite(eps_ours)
-                rel = float(np.max(np.abs(eps[both] - eps_ours[both]) / eps[both])) if both.any() else float("nan")
-                rows.append(dict(layout=lay.name, points=prob.points, method=name, seconds=t, points_per_s=prob.points / t, compile_s=None, rel_diff=rel, note=""))
+                rows.append(dict(layout=lay.name, points=prob.points, method=name, seconds=t, points_per_s=prob.points / t, compile_s=None, rel_diff=_compare(eps, eps_ours), note=""))
                 print(_fmt(rows[-1]), flush=True)
     header = f"{platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cores | jax {jax.__version__} on {jax.devices()[0].device_kind} | mujoco {mujoco.__version__} | {time.strftime('%Y-%m-%d')}"
     table = _table(rows, header)
@@ -400,6 +410,12 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         with open(out, "a") as f:
             f.write(table + "\n")
     return rows
+
+
+def _compare(eps, ref) -> float:
+    """Largest relative difference of eps from ref where both are finite (nan where none is)."""
+    both = np.isfinite(eps) & np.isfinite(ref)
+    return float(np.max(np.abs(eps[both] - ref[both]) / ref[both])) if both.any() else float("nan")
 
 
 def _fmt(r) -> str:

@@ -28,6 +28,10 @@ STEP_ITERS = 8
 HOMOTOPY_STEPS = 16
 HOMOTOPY_ITERS = 4
 
+#: Grid points, evenly spread, also solved from the seed in case the line's point nearest the
+#: seed is out of reach: the walk then starts at the nearest of them that converged.
+START_CANDIDATES = 8
+
 #: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
 MAX_STEP = 0.3
 
@@ -300,34 +304,74 @@ def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.Array
     return solve_ik(robot, goal, line.rot, q, STEP_ITERS)
 
 
-def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> PointState:
+def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Where a walk starts: the grid point nearest the seed's tool point projected on the line,
+    solved from the seed by homotopy; where that does not converge (the point is out of reach),
+    the nearest (in lam) of ``START_CANDIDATES`` evenly spread grid points that does, else the
+    first anyway (the walk then carries it until it meets the workspace).
+
+    Returns:
+        i0: grid index; q: (n,) its configuration.
+    """
+    N = lam.shape[0]
+    seed_pos, _ = _robot.site_pose(robot, seed)
+    i_near = jnp.argmin(jnp.abs(lam - jnp.dot(seed_pos - line.foot, line.direction)))
+    cand = jnp.concatenate([i_near[None], jnp.asarray(np.round(np.linspace(0, N - 1, min(N, START_CANDIDATES))).astype(np.int32))])
+    # All at once (one homotopy's sequential depth).
+    q = jax.vmap(lambda i: home(robot, line, lam[i], seed))(cand)
+    ok = jax.vmap(lambda i, qi: point_state(robot, line, lam[i], qi).converged)(cand, q)
+    dist = jnp.where(ok, jnp.abs(cand - i_near), N).at[0].set(jnp.where(ok[0], -1, N))
+    j = jnp.argmin(dist)  # 0 (the nearest point) when it converged or when nothing did
+    return cand[j], q[j]
+
+
+def default_stride(n_points: int) -> int:
+    """Continuation stride for an ``n_points`` grid: 1 on CPU (the walk visits every point in
+    turn), about sqrt(n_points) on accelerators, where the walk's sequential steps, not its
+    arithmetic, set the time (see :func:`ik_along_line` and BENCHMARKS.md)."""
+    if jax.default_backend() == "cpu" or n_points < 16:
+        return 1
+    return int(np.ceil(np.sqrt(n_points)))
+
+
+#: Two carried configurations are the same when they are of the same grid point and agree to
+#: this [rad or m]: Newton from either lands on the same solution (distinct branches are
+#: tenths of a radian or more apart).
+SAME_CARRY = 1e-3
+
+
+def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None) -> PointState:
     """IK at every lam of an ascending grid, on one branch, by continuation.
 
     Starts at the grid point nearest the seed's projection on the line (solved from the seed by
     homotopy) and walks outward in both directions, each point's Newton starting from its
     neighbour's solution plus a first-order predictor step along the branch (dq/dlam = J^-1 [b; 0]),
-    so that it stops after two or three iterations. A point where Newton does not converge is left out of the GTL and the walk carries the
-    last converged configuration.
+    so that it stops after two or three iterations. A point where Newton does not converge is left
+    out of the GTL and the walk carries the last converged configuration.
+
+    With ``stride`` s > 1 the same walk is computed with a sequential depth of about N/s + s per
+    pass instead of N (parareal-style): the walk is cut into segments of s points; a coarse walk
+    over the segments' first points guesses the configuration carried into each segment; then all
+    segments are walked point by point at once, each from its guess, and each segment's guess is
+    replaced by what its predecessor carried out, until no guess changes (``SAME_CARRY``). Every
+    pass makes at least one more segment exact, so the result is the one-level walk's; along one
+    smooth branch one pass after the coarse walk suffices, and a second confirms it.
 
     Args:
         robot: the arm (static).
         line: the conveyor line.
         lam: (N,) ascending positions along the line [m].
         seed: (n,) configuration on the wanted branch.
+        stride: segment length in grid points (static); default :func:`default_stride`.
 
     Returns:
         PointState with (N, ...) leaves.
     """
     N = lam.shape[0]
-    seed_pos, _ = _robot.site_pose(robot, seed)
-    i0 = jnp.argmin(jnp.abs(lam - jnp.dot(seed_pos - line.foot, line.direction)))
-    q_first = home(robot, line, lam[i0], seed)
-    k = jnp.arange(N)
-    n_fwd = N - i0
-    # Visit i0, i0+1, ..., N-1, then i0-1, ..., 0; restart from the first solution at the turn.
-    order = jnp.where(k < n_fwd, i0 + k, i0 - 1 - (k - n_fwd))
-    restart = k == n_fwd
-
+    s = default_stride(N) if stride is None else int(stride)
+    if s < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    i0, q_first = _start(robot, line, lam, seed)
     dtype = seed.dtype
     rhs = jnp.concatenate([line.direction, jnp.zeros(3, dtype)])[jnp.array(robot.task_rows)]
 
@@ -337,10 +381,10 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> 
         norm = jnp.linalg.norm(t)
         return jnp.where(jnp.all(jnp.isfinite(t)) & (norm < 1e6), t, 0.0)
 
-    def step(carry, inp):
-        prev, center = carry  # (q, dq/dlam, lam) of the last converged point, and of the first
-        idx, rs = inp
-        q_from, t_from, lam_from = jax.tree_util.tree_map(lambda a, b: jnp.where(rs, a, b), center, prev)
+    def advance(carry, idx, live):
+        """Solve point idx from carry = (q, dq/dlam, lam) of the last converged point; the carry
+        moves to idx where Newton converged there (and ``live``: a real point, not padding)."""
+        q_from, t_from, lam_from = carry
         # Predictor: a first-order step along the branch, capped like a Newton step.
         dq = (lam[idx] - lam_from) * t_from
         norm = jnp.linalg.norm(dq)
@@ -349,11 +393,95 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> 
         pose = _robot.site_pose_and_jacobian(robot, q_raw)
         st = _classify(robot, line, lam[idx], q_raw, *pose)
         # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
-        ok = st.converged
+        ok = st.converged & live
         nxt = (jnp.where(ok, q_raw, q_from), jnp.where(ok, tangent(pose[2]), t_from), jnp.where(ok, lam[idx], lam_from))
-        return (nxt, center), st
+        return nxt, st
+
+    def walk(center, order, restart, live):
+        """The sequential walk over ``order``, restarting from ``center`` where ``restart``.
+        Returns (states, carry into each point)."""
+
+        def step(prev, inp):
+            idx, rs, lv = inp
+            cin = jax.tree_util.tree_map(lambda a, b: jnp.where(rs, a, b), center, prev)
+            nxt, st = advance(cin, jnp.clip(idx, 0, N - 1), lv)
+            return nxt, (st, cin)
+
+        _, out = jax.lax.scan(step, center, (order, restart, live))
+        return out
 
     first = (q_first, tangent(_robot.site_jacobian(robot, q_first)), lam[i0])
-    _, states = jax.lax.scan(step, (first, first), (order, restart))
-    inv = jnp.zeros(N, dtype=order.dtype).at[order].set(k)
-    return jax.tree_util.tree_map(lambda x: x[inv], states)
+    if s == 1:
+        # Visit i0, i0+1, ..., N-1, then i0-1, ..., 0; restart from the first solution at the turn.
+        k = jnp.arange(N)
+        n_fwd = N - i0
+        order = jnp.where(k < n_fwd, i0 + k, i0 - 1 - (k - n_fwd))
+        states, _ = walk(first, order, k == n_fwd, jnp.ones(N, bool))
+        inv = jnp.zeros(N, dtype=k.dtype).at[order].set(k)
+        return jax.tree_util.tree_map(lambda x: x[inv], states)
+
+    # Segments in walk order: forward [i0 + s g, i0 + s g + s), then backward from i0 - 1 - s m
+    # down s points; F + B <= G (static) of them are real.
+    G = (N - 2) // s + 2
+    F = (N - i0 + s - 1) // s
+    B = (i0 + s - 1) // s
+    g = jnp.arange(G)
+    fwd = g < F
+    start = jnp.where(fwd, i0 + s * g, i0 - 1 - s * (g - F))
+    sign = jnp.where(fwd, 1, -1)
+    seg_live = fwd | (g - F < B)
+    restart = (g == 0) | (g == F)
+
+    def same(a, b):
+        """Carries of the same point that agree to SAME_CARRY."""
+        return (a[2] == b[2]) & (jnp.max(jnp.abs(a[0] - b[0])) <= SAME_CARRY)
+
+    def rewalk(c0, cout):
+        """Sequential over the segments: which segments' last fine walk was exact, and the carry
+        into each for the next. The carry into a segment is exact after exact segments (the
+        predecessor's carry out); a segment was exact when, from its exact carry in, the first
+        point yields the carry it yielded in the fine walk (``c0``); past a segment that was not,
+        the carries are guesses by a coarse step (the walk over segment starts)."""
+
+        def step(c, inp):
+            prev, exact = c
+            st, rs, lv, c0_g, cout_g = inp
+            cin = jax.tree_util.tree_map(lambda a, b: jnp.where(rs, a, b), first, prev)
+            exact = rs | exact
+            nxt, _ = advance(cin, jnp.clip(st, 0, N - 1), lv)
+            ok = exact & same(nxt, c0_g)
+            nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), cout_g, nxt)
+            return (nxt, ok), (cin, ok | ~lv)
+
+        _, (cin, ok) = jax.lax.scan(step, (first, jnp.asarray(True)), (start, restart, seg_live, c0, cout))
+        return cin, jnp.all(ok)
+
+    def fine(cin):
+        """All segments walked at once from their carries in: states (s, G), and the carries after
+        each segment's first point and its last (G,)."""
+
+        def step(carry, o):
+            idx = start + sign * o
+            lv = seg_live & (idx >= 0) & (idx < N)
+            nxt, st = jax.vmap(advance)(carry, jnp.clip(idx, 0, N - 1), lv)
+            return nxt, (st, jnp.where(lv, idx, N), nxt)  # index N: dropped by the scatter
+
+        cout, (st, idx, carries) = jax.lax.scan(step, cin, jnp.arange(s))
+        return (st, idx), jax.tree_util.tree_map(lambda c: c[0], carries), cout
+
+    # The coarse walk: no fine walk yet (a NaN position matches no carry).
+    none = (jnp.broadcast_to(first[0], (G,) + first[0].shape), jnp.broadcast_to(first[1], (G,) + first[1].shape), jnp.full(G, jnp.nan, dtype))
+    cin, _ = rewalk(none, none)
+
+    def body(c):
+        out, c0, cout = fine(c[0])
+        cin, done = rewalk(c0, cout)
+        return cin, out, done, c[3] + 1
+
+    out, c0, cout = fine(cin)
+    cin, done = rewalk(c0, cout)
+    # Each pass makes at least one more segment exact: at most G passes, typically one or two.
+    _, (states, idx), _, _ = jax.lax.while_loop(lambda c: ~c[2] & (c[3] < G), body, (cin, out, done, jnp.asarray(1)))
+    template = jax.tree_util.tree_map(lambda x: jnp.zeros((N,) + x.shape[2:], x.dtype), states)
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+    return jax.tree_util.tree_map(lambda z, x: z.at[flat(idx)].set(flat(x), mode="drop"), template, states)

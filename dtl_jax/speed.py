@@ -176,14 +176,16 @@ def point_speed(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, st
     )
 
 
-def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array):
-    """IK by continuation and speed quantities on an ascending grid (N,). Returns (states, speeds)."""
-    states = _ik.ik_along_line(robot, line, lam, seed)
+def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None):
+    """IK by continuation and speed quantities on an ascending grid (N,). Returns (states, speeds).
+
+    ``stride`` (static) is the continuation's, see ``ik.ik_along_line``."""
+    states = _ik.ik_along_line(robot, line, lam, seed, stride)
     speeds = jax.vmap(lambda l, s: point_speed(robot, limits, line, l, s, seed))(lam, states)
     return states, speeds
 
 
-evaluate_line_jit = jax.jit(evaluate_line, static_argnums=0)
+evaluate_line_jit = jax.jit(evaluate_line, static_argnums=(0, 5))
 
 
 @dataclasses.dataclass(frozen=True)

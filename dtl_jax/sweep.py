@@ -101,15 +101,15 @@ def default_chunk_points() -> int:
     return 1 << 16 if jax.default_backend() == "cpu" else 1 << 23
 
 
-def _sweep_lines(robot, limits, line, feet, dirs, lam, seed):
+def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride):
     def one(foot, b):
-        states, sp = _speed.evaluate_line(robot, limits, line._replace(foot=foot, direction=b), lam, seed)
+        states, sp = _speed.evaluate_line(robot, limits, line._replace(foot=foot, direction=b), lam, seed, stride)
         return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), states.valid
 
     return jax.vmap(one)(feet, dirs)
 
 
-_sweep_jit = jax.jit(_sweep_lines, static_argnums=0)
+_sweep_jit = jax.jit(_sweep_lines, static_argnums=(0, 7))
 
 
 def _vectors(name: str, x, unit: bool) -> np.ndarray:
@@ -148,6 +148,7 @@ def sweep(
     progress: bool | None = None,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
+    stride: int | None = None,
 ) -> Sweep:
     """eps, vbar, v_min and the binding constraint over a product of conveyor lines and positions.
 
@@ -171,6 +172,8 @@ def sweep(
             is then re-raised) and every ``CHECKPOINT_SECONDS``; left in place on success.
         resume: continue from ``checkpoint`` if it exists (it must be of this same sweep: layout
             file, axes, dtype and chunk size; else ValueError).
+        stride: the IK continuation's segment length (``ik.ik_along_line``; the same values
+            either way); default ``ik.default_stride``: 1 on CPU, about sqrt(N) on accelerators.
 
     Returns:
         Sweep in the JAX default float dtype (float32 unless the caller enabled x64).
@@ -246,7 +249,7 @@ def sweep(
         try:
             for i in range(done, n_chunks):
                 idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
-                out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d)  # async dispatch
+                out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d, stride)  # async dispatch
                 if pending is not None:
                     done = collect(*pending, bar)
                     if checkpoint is not None and time.monotonic() - last_save > CHECKPOINT_SECONDS:

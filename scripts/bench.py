@@ -18,7 +18,9 @@ p.add_argument("--layouts", help="layout files, comma-separated (default: paper_
 p.add_argument("--peers", default=",".join(bench.PEERS), help="peers to run beside dtl_jax")
 p.add_argument("--budget", type=float, default=60.0, help="skip a method where it would take longer [s]")
 p.add_argument("--chunk-points", type=int, help="points per sweep chunk")
+p.add_argument("--strides", default="default", help="IK continuation strides to time, comma-separated ('default': the sweep's)")
 p.add_argument("--out", help="append the Markdown table to this file")
 a = p.parse_args()
 bench.run(a.layouts.split(",") if a.layouts else bench.default_layouts(), [int(float(x)) for x in a.sizes.split(",")],
-          peers=[x for x in a.peers.split(",") if x], budget_s=a.budget, chunk_points=a.chunk_points, out=a.out)
+          peers=[x for x in a.peers.split(",") if x], budget_s=a.budget, chunk_points=a.chunk_points,
+          strides=[None if x == "default" else int(x) for x in a.strides.split(",")], out=a.out)

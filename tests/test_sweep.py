@@ -1,5 +1,7 @@
 """Contour maps and tracking regions equal their one-line counterparts."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -111,6 +113,27 @@ def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
     assert out["profile_gtl"] and out["profile_binding"]
     # float32: eps amplifies rounding through the IK map (cond ~1e2): 1e-4 of the peak speed.
     assert out["profile_rel"] < 1e-4
+
+
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
+def test_strided_continuation_and_a_far_seed_give_the_same_arrays(paper_layout):
+    """A seed whose tool point, (1.78, 0.86), projects out of reach on the lines at d > 0.91 finds
+    the layout seed's branch (the walk starts at another point, solved from the seed); and the
+    two-level walk (stride 7; the accelerators' default is about sqrt(N)) gives the one-level
+    walk's arrays. The lines through the base cross the singular point; d = 2.1 misses the
+    workspace, and d = -1.9 has no point with q2 in its range [0, 4 pi / 5]."""
+    far = dataclasses.replace(paper_layout, seed=(0.3, 0.3))
+    kw = dict(offsets=[-1.9, -1.0, -0.3, 0.0, 0.5, 1.0, 1.5, 1.95, 2.1], lam=np.linspace(-2.0, 2.0, 301), chunk_points=3 * 301)
+    ref = dtl_jax.sweep(paper_layout, stride=1, **kw)
+    one = dtl_jax.sweep(far, stride=1, **kw)
+    two = dtl_jax.sweep(far, stride=7, **kw)
+    np.testing.assert_array_equal(ref.in_gtl[0, 0].any(axis=1), [False] + [True] * 7 + [False])
+    # All walks stop Newton at 64 eps (1 + reach) of residual: q, and so eps, agree to ~1e-12.
+    for s in (one, two):
+        np.testing.assert_array_equal(s.in_gtl, ref.in_gtl)
+        np.testing.assert_array_equal(s.binding, ref.binding)
+        np.testing.assert_allclose(s.eps, ref.eps, rtol=1e-9)
+        np.testing.assert_allclose(s.vmin, ref.vmin, rtol=1e-9)
 
 
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
