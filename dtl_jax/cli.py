@@ -102,16 +102,43 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _writable(path: Path | None, flag: str, *, directory: bool = False) -> None:
+    """Check before any computation that ``path`` can be written (the missing directories are made
+    at writing time), so that a long run never ends without its result."""
+    if path is None:
+        return
+    if not directory and path.is_dir():
+        raise UsageError(f"{flag} {path}: is a directory; give a file name")
+    if directory and path.exists() and not path.is_dir():
+        raise UsageError(f"{flag} {path}: is a file; give a directory")
+    target = path if directory else path.parent
+    while not target.exists():
+        target = target.parent
+    if not target.is_dir():
+        raise UsageError(f"{flag} {path}: cannot create the directory, {target} is a file")
+    if not os.access(target, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {path}: the directory {target} is not writable")
+
+
+def _finite(value: float | None, flag: str, unit: str, *, positive: bool = False) -> None:
+    import math
+
+    if value is None:
+        return
+    if not math.isfinite(value) or (positive and not value > 0):
+        raise UsageError(f"{flag} {value}: must be a {'positive ' if positive else ''}finite number [{unit}]")
+
+
 def _layout(args):
     import dtl_jax
 
+    _finite(getattr(args, "offset", None), "--offset", "m")
+    _finite(getattr(args, "speed", None), "--speed", "m/s", positive=True)
     lay = dtl_jax.load_layout(args.layout)
     changes = {}
     if getattr(args, "offset", None) is not None:
         changes["offset"] = args.offset
     if getattr(args, "speed", None) is not None:
-        if not args.speed > 0:
-            raise UsageError(f"--speed {args.speed}: must be a positive speed in m/s")
         changes["speed"] = args.speed
     return lay.with_conveyor(**changes) if changes else lay
 
@@ -122,7 +149,11 @@ def _run(args) -> None:
     import dtl_jax
     from dtl_jax._io import atomic_write, metadata, write_json
 
+    for flag in ("out", "json", "npz", "figure"):
+        if args.command != "reproduce-paper":
+            _writable(getattr(args, flag, None), f"--{flag}")
     if args.command == "reproduce-paper":
+        _writable(args.out, "--out", directory=True)
         res = dtl_jax.reproduce_paper(args.out, args.layout)
         print(f"wrote {args.out}/fig2.png fig3.png fig4.png paper.json")
         print(f"GTL {res['gtl']}  DTL(0.4) {res['dtl_0.4']}  DTL(0.7) {res['dtl_0.7']}  max vbar {res['max_vbar_at_d_1.3']:.4f} m/s")
@@ -223,10 +254,8 @@ def _optimise(args) -> None:
     import dtl_jax
     from dtl_jax._io import metadata, write_json
 
-    if args.speed is not None and not args.speed > 0:
-        raise UsageError(f"--speed {args.speed}: must be a positive speed in m/s")
-    if args.window is not None and not args.window > 0:
-        raise UsageError(f"--window {args.window}: must be a positive length in m")
+    _finite(args.speed, "--speed", "m/s", positive=True)
+    _finite(args.window, "--window", "m", positive=True)
     if args.starts < 1 or args.steps < 0:
         raise UsageError("--starts must be >= 1 and --steps >= 0")
     lay = dtl_jax.load_layout(args.layout)
@@ -277,11 +306,16 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"dtl-jax: error: {exc}", file=sys.stderr)
         return 2
-    except ValueError as exc:  # bad numeric arguments (e.g. an empty axis) surface as ValueError
+    except (ValueError, OSError) as exc:  # bad numeric arguments (e.g. an empty axis); unreadable or unwritable files
         if args.debug:
             raise
         print(f"dtl-jax: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print("dtl-jax: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -7,6 +7,9 @@ import pytest
 import dtl_jax
 from twolink_reference import TwoLink, speed_band
 
+#: One pytest-xdist worker for the module: its tests share one robot, so one compile.
+pytestmark = pytest.mark.xdist_group("gravity")
+
 # Paper-sized links, vertical: joint axes along -y so the arm moves in the x-z plane under gravity.
 MJCF = """
 <mujoco>

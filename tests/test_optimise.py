@@ -8,6 +8,8 @@ own, ``optimise._objective_batch``) serves every test here, so the module compil
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
 from numpy.lib.stride_tricks import sliding_window_view
 
 import dtl_jax
@@ -106,6 +108,25 @@ def test_surrogate_beyond_reach_points_back(objective):
     e = np.array([H, 0.0])
     fd = (objective(theta + e, v).objective[7] - objective(theta - e, v).objective[7]) / (2 * H)
     np.testing.assert_allclose(g[0], fd, rtol=1e-4)
+
+
+_placements = st.lists(st.tuples(st.floats(-2.6, 2.6), st.floats(-np.pi, np.pi)), min_size=8, max_size=8)
+
+
+@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(theta=_placements, v=st.floats(0.05, 3.0))
+# Lines through the base (its singular point), touching the reach circle (a zero-length GTL) and
+# a hair either side of it, beyond reach, and q1's range end.
+@example(theta=[(0.0, 0.0), (0.0, 1.0), (2.0, 0.0), (2.0 - 1e-9, 0.3), (2.0 + 1e-9, -0.3), (-2.0, 2.0), (2.6, 0.0), (-1.5, 1.0566)], v=0.4)
+def test_objective_and_gradient_are_finite_everywhere(objective, theta, v):
+    """Value and gradient finite for any placement and speed, the DTL-length and the window
+    objective both; lengths >= 0 and the longest interval within the total."""
+    theta = np.array(theta)
+    for ev in (objective(theta, v), objective(theta, v, window=WINDOW)):
+        for x in ev:
+            assert np.all(np.isfinite(x)), ev
+        assert np.all(ev.length >= 0) and np.all(ev.longest <= ev.length + 1e-12)
+        assert np.all(ev.surrogate <= 0)
 
 
 def test_optimise_placement_reaches_dense_grid_optimum(paper_layout, dense, tmp_path):

@@ -1,6 +1,7 @@
 """Properties over random conveyor lines for a planar arm (the paper's two-link) and a SCARA
 (the shipped Cobra 600 model), by hypothesis: eps >= 0 and never NaN, DTLs sorted, disjoint,
-nested in the GTL and in each other, mirrored by reversing b, and vbar scaling with the limits.
+nested in the GTL and in each other, mirrored by reversing b, zero-length lines, and vbar scaling
+with the limits.
 
 Lines are drawn around the arm, many of them missing its workspace (an empty GTL and DTL, not an
 error). The robots stay fixed, so every example runs the already compiled functions.
@@ -21,6 +22,10 @@ from conftest import LAYOUTS
 MIRROR_TOL = 1e-7
 #: Scaling tolerance (relative): vbar is 1/eps with eps a max of square roots of the same ratios.
 SCALE_RTOL = 1e-12
+
+#: A point's eps reached by homotopy and by the walk (the same IK solution): Newton stops at
+#: 64 eps (1 + reach) of residual, ~1e-13 rad in q.
+ZERO_LENGTH_RTOL = 1e-9
 
 SETTINGS = settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -71,6 +76,16 @@ def _check_line(name, d, psi, v1, v2):
     prof = dtl_jax.speed_profile(lay, np.linspace(lo, hi, 2048))
     assert not np.any(np.isnan(prof.eps)) and np.all(prof.eps >= 0)
     assert not np.any(np.isnan(prof.vbar)) and not np.any(np.isnan(prof.vmin))
+
+    # A zero-length line (one point, twice): the same finite values at both copies. On the
+    # paper's arm the ranges leave one IK solution, so where both are in the GTL they agree.
+    inside = np.flatnonzero(prof.in_gtl)
+    j = inside[inside.size // 2] if inside.size else prof.lam.size // 2
+    pt = dtl_jax.speed_profile(lay, [prof.lam[j], prof.lam[j]])
+    assert not np.any(np.isnan(pt.eps)) and np.all(pt.eps >= 0) and not np.any(np.isnan(pt.vmin))
+    np.testing.assert_array_equal(pt.eps[0], pt.eps[1])
+    if name == "paper_2link" and pt.in_gtl[0] and prof.in_gtl[j]:
+        np.testing.assert_allclose(pt.eps[0], prof.eps[j], rtol=ZERO_LENGTH_RTOL)
 
     gtl = dtl_jax.geometric_tracking_line(lay)
     dtl1, dtl2 = dtl_jax.dynamic_tracking_line(lay, v1), dtl_jax.dynamic_tracking_line(lay, v2)

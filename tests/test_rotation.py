@@ -7,6 +7,9 @@ import pytest
 import dtl_jax
 from twolink_reference import TwoLink
 
+#: One pytest-xdist worker for the module: its tests share one robot, so one compile.
+pytestmark = pytest.mark.xdist_group("rotation")
+
 MJCF = """
 <mujoco>
   <compiler angle="radian"/>

@@ -1,0 +1,64 @@
+"""Every command's bad input: exit code 2, one line on stderr naming the culprit and what is
+allowed, no traceback, nothing written, and all of it found before any computation."""
+
+import pytest
+
+from conftest import LAYOUTS
+from dtl_jax import cli
+
+LAY = str(LAYOUTS / "paper_2link.toml")
+
+# (arguments, text the message must contain); {tmp} is the test's directory. Every output path
+# is under {tmp}/out, which must stay empty.
+CASES = [
+    (["profile", "{tmp}/missing.toml", "--out", "{tmp}/out/p.png"], "missing.toml"),
+    (["profile", LAY, "--speed", "-1", "--out", "{tmp}/out/p.png"], "--speed -1.0: must be a positive finite number [m/s]"),
+    (["profile", LAY, "--speed", "inf", "--out", "{tmp}/out/p.png"], "--speed inf"),
+    (["profile", LAY, "--offset", "nan", "--out", "{tmp}/out/p.png"], "--offset nan: must be a finite number [m]"),
+    (["profile", LAY, "--points", "1", "--out", "{tmp}/out/p.png"], "--points must be >= 2"),
+    (["profile", LAY, "--out", "{tmp}/out"], "is a directory"),
+    (["profile", LAY, "--out", "{tmp}/file/p.png"], "cannot create the directory"),
+    (["contour", LAY, "--offsets", "1:0:5", "--out", "{tmp}/out/c.png"], "A < B"),
+    (["contour", LAY, "--lam=-2:2", "--out", "{tmp}/out/c.png"], "--lam '-2:2': expected A:B:N"),
+    (["contour", LAY, "--out", "{tmp}/out/c.png", "--npz", "{tmp}/file/c.npz"], "--npz"),
+    (["dtl", LAY, "--speed", "0"], "--speed 0.0"),
+    (["dtl", LAY, "--offset", "inf"], "--offset inf"),
+    (["sweep", LAY, "--directions", "1,0", "--out", "{tmp}/out/s.npz"], "--directions '1,0': expected 'x,y,z;x,y,z;...'"),
+    (["sweep", LAY, "--directions", "0,1,0", "--out", "{tmp}/out/s.npz"], "parallel to the layout's conveyor.normal"),
+    (["sweep", LAY, "--directions", "2,0,0", "--out", "{tmp}/out/s.npz"], "unit vector"),
+    (["sweep", LAY, "--origins", "0,0,nan", "--out", "{tmp}/out/s.npz"], "--origins"),
+    (["sweep", LAY, "--lam=2:1:5", "--out", "{tmp}/out/s.npz"], "A < B"),
+    (["sweep", LAY, "--chunk-points", "0", "--out", "{tmp}/out/s.npz"], "--chunk-points must be >= 1"),
+    (["sweep", LAY, "--out", "{tmp}/file/s.npz"], "cannot create the directory"),
+    (["optimise", LAY, "--vary", "offset,yaw", "--out", "{tmp}/out/b.toml"], "yaw"),
+    (["optimise", LAY, "--bounds", "offset=2", "--out", "{tmp}/out/b.toml"], "--bounds 'offset=2': expected NAME=LO:HI"),
+    (["optimise", LAY, "--bounds", "offset=1:0", "--out", "{tmp}/out/b.toml"], "offset"),
+    (["optimise", LAY, "--speed", "nan", "--out", "{tmp}/out/b.toml"], "--speed nan"),
+    (["optimise", LAY, "--window", "0", "--out", "{tmp}/out/b.toml"], "--window 0.0: must be a positive finite number [m]"),
+    (["optimise", LAY, "--starts", "0", "--out", "{tmp}/out/b.toml"], "--starts must be >= 1"),
+    (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/file/b.png"], "--figure"),
+    (["reproduce-paper", "--layout", "{tmp}/missing.toml", "--out", "{tmp}/out/r"], "missing.toml"),
+    (["reproduce-paper", "--out", "{tmp}/file/r"], "cannot create the directory"),
+]
+
+
+@pytest.mark.parametrize("argv, expected", CASES, ids=[" ".join(a[:1] + a[2:4]) for a, _ in CASES])
+def test_bad_input_exits_2_with_one_clear_line(tmp_path, capsys, monkeypatch, argv, expected):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "file").write_text("a file where a directory is expected")
+
+    def no_computation(*a, **k):
+        raise AssertionError("computed before the input was checked")
+
+    import importlib
+
+    # Every jitted entry point of the package: a bad input must be refused before any of them.
+    for module, name in [("speed", "evaluate_line_jit"), ("sweep", "_sweep_jit"), ("sweep", "_region_jit"), ("tracking", "_refine_jit"), ("optimise", "_objective_batch")]:
+        monkeypatch.setattr(importlib.import_module(f"dtl_jax.{module}"), name, no_computation)
+    args = [a.format(tmp=tmp_path) for a in argv]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dtl-jax: error: ") and len(err.strip().splitlines()) == 1, err
+    assert expected in err, err
+    assert "Traceback" not in err
+    assert not any((tmp_path / "out").iterdir())
