@@ -324,10 +324,10 @@ def _ours(prob: Problem, chunk_points: int | None, stride: int | None = None):
     import jax
 
     import dtl_jax
-    from dtl_jax.sweep import default_chunk_points
+    from dtl_jax.sweep import _lines_per_chunk, default_chunk_points
 
     kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points, stride=stride)
-    lines_per_chunk = max(1, (chunk_points or default_chunk_points()) // prob.lam.size) * len(jax.local_devices())
+    lines_per_chunk = _lines_per_chunk(prob.offsets.size, max(1, (chunk_points or default_chunk_points()) // prob.lam.size), len(jax.local_devices()))
     warm = dict(kw, offsets=prob.offsets[: min(prob.offsets.size, lines_per_chunk)])
     t0 = time.perf_counter()
     dtl_jax.sweep(prob.layout, **warm)

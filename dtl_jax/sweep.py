@@ -153,7 +153,8 @@ def sweep(
     """eps, vbar, v_min and the binding constraint over a product of conveyor lines and positions.
 
     One jitted, vmapped computation per chunk of lines; chunks have one fixed shape (the last is
-    padded), so a sweep compiles once per robot, lam size and chunk size. Each chunk's lines are
+    padded), so a sweep compiles once per robot, lam size and chunk size (sweeps of at most
+    ``BALANCE_CHUNKS`` chunks are cut into equal, smaller chunks: a shape per size). Each chunk's lines are
     sharded over ``devices`` (``jax.sharding.NamedSharding`` on a 1-D mesh).
 
     Args:
@@ -202,7 +203,7 @@ def sweep(
     devices = list(jax.local_devices() if devices is None else devices)
     ndev = len(devices)
     per_dev = max(1, (default_chunk_points() if chunk_points is None else int(chunk_points)) // N)
-    lines_per_chunk = min(per_dev * ndev, ndev * math.ceil(L / ndev))
+    lines_per_chunk = _lines_per_chunk(L, per_dev, ndev)
     n_chunks = math.ceil(L / lines_per_chunk)
     mesh = jax.sharding.Mesh(np.array(devices), ("lines",))
     by_line = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("lines"))
@@ -276,6 +277,20 @@ def sweep(
         eps=eps.reshape(shape), vmin=vmin.reshape(shape), binding=binding.reshape(shape), in_gtl=in_gtl.reshape(shape),
         meta=meta,
     )
+
+
+#: Sweeps of up to this many full chunks are cut into equal chunks instead (a shape per sweep
+#: size, but no padded chunk: 100 lines in chunks of 65 computed 130); larger sweeps use full
+#: chunks, one compiled shape whatever their size, padding at most 1 / BALANCE_CHUNKS of it.
+BALANCE_CHUNKS = 4
+
+
+def _lines_per_chunk(L: int, per_dev: int, ndev: int) -> int:
+    """Lines per chunk (a multiple of the device count) for L lines, at most per_dev per device."""
+    n = math.ceil(L / (per_dev * ndev))
+    if n > BALANCE_CHUNKS:
+        return per_dev * ndev
+    return ndev * math.ceil(math.ceil(L / n) / ndev)
 
 
 #: Seconds between checkpoint writes during a sweep (it is also written on Ctrl-C).

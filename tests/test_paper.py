@@ -14,6 +14,10 @@ from twolink_reference import TwoLink, dtl_reference
 from conftest import LAYOUTS
 
 
+#: One worker for the module and test_sweep's map and regions: their 9 x 2048 programs compile once.
+pytestmark = pytest.mark.xdist_group("paper")
+
+
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
@@ -57,9 +61,9 @@ def test_cli_profile_and_contour(tmp_path, capsys):
     np.testing.assert_allclose(data["dtl"], dtl_reference(TwoLink(), 1.3, 0.7), atol=1e-9)
     assert data["layout"] == "paper-2link" and len(data["layout_sha256"]) == 64
     assert (tmp_path / "p.png").stat().st_size > 10_000
-    assert cli.main(["contour", lay, "--offsets", "0.7:1.9:5", "--lam=-2:2:2048", "--out", str(tmp_path / "c.png"), "--npz", str(tmp_path / "c.npz")]) == 0
+    assert cli.main(["contour", lay, "--offsets", "0.7:1.9:9", "--lam=-2:2:2048", "--out", str(tmp_path / "c.png"), "--npz", str(tmp_path / "c.npz")]) == 0
     with np.load(tmp_path / "c.npz") as z:
-        assert z["vbar"].shape == (5, 2048)
+        assert z["vbar"].shape == (9, 2048)
         assert json.loads(str(z["meta"]))["units"]["vbar"] == "m/s"
     assert cli.main(["contour", lay, "--offsets", "1:0:5", "--out", str(tmp_path / "c.png")]) == 2
     assert "A < B" in capsys.readouterr().err

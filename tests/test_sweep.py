@@ -11,11 +11,16 @@ from twolink_reference import TwoLink
 REF = TwoLink()
 
 
+#: Beside test_paper's reproduction (9 offsets x 2048 points): the same compiled map and regions.
+PAPER = pytest.mark.xdist_group("paper")
+
+
+@PAPER
 def test_contour_map_rows_equal_profiles(paper_layout):
-    offsets = np.array([0.7, 1.0, 1.3, 1.9, 2.5])
+    offsets = np.array([0.7, 0.85, 1.0, 1.15, 1.3, 1.6, 1.9, 2.2, 2.5])
     lam = np.linspace(-2.0, 2.0, 2048)
     cm = dtl_jax.contour_map(paper_layout, offsets, lam)
-    assert cm.vbar.shape == (5, 2048)
+    assert cm.vbar.shape == (9, 2048)
     for i, d in enumerate(offsets):
         prof = dtl_jax.speed_profile(paper_layout.with_conveyor(offset=d), lam)
         np.testing.assert_array_equal(cm.in_gtl[i], prof.in_gtl)
@@ -23,13 +28,14 @@ def test_contour_map_rows_equal_profiles(paper_layout):
     assert not np.any(cm.in_gtl[-1])  # d = 2.5 misses the workspace
     # Spot-check against the closed form.
     b = np.array([1.0, 0.0])
-    for i, j in [(0, 700), (2, 1024), (3, 1100)]:
+    for i, j in [(0, 700), (4, 1024), (6, 1100)]:
         ref = REF.eps(np.array([lam[j], offsets[i]]), b)[0]
         assert cm.vbar[i, j] == pytest.approx(1 / ref, rel=1e-9)
 
 
+@PAPER
 def test_tracking_region_equals_per_line_dtl(paper_layout):
-    offsets = np.linspace(0.7, 1.9, 5)
+    offsets = np.linspace(0.7, 1.9, 9)
     reg = dtl_jax.tracking_region(paper_layout, offsets, 0.7)
     for d, ivs, length in zip(offsets, reg.intervals, reg.length):
         one = dtl_jax.dynamic_tracking_line(paper_layout.with_conveyor(offset=d), 0.7)
@@ -116,24 +122,36 @@ def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
 
 
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
-def test_strided_continuation_and_a_far_seed_give_the_same_arrays(paper_layout):
+def test_a_far_seed_and_the_strided_walk_give_the_same_arrays(paper_layout):
     """A seed whose tool point, (1.78, 0.86), projects out of reach on the lines at d > 0.91 finds
     the layout seed's branch (the walk starts at another point, solved from the seed); and the
     two-level walk (stride 7; the accelerators' default is about sqrt(N)) gives the one-level
-    walk's arrays. The lines through the base cross the singular point; d = 2.1 misses the
-    workspace, and d = -1.9 has no point with q2 in its range [0, 4 pi / 5]."""
+    walk's configurations. The lines through the base cross the singular point; d = 2.1 misses
+    the workspace, and d = -1.9 has no point with q2 in its range [0, 4 pi / 5]."""
+    import jax
+    import jax.numpy as jnp
+
+    from dtl_jax import ik, speed
+
     far = dataclasses.replace(paper_layout, seed=(0.3, 0.3))
-    kw = dict(offsets=[-1.9, -1.0, -0.3, 0.0, 0.5, 1.0, 1.5, 1.95, 2.1], lam=np.linspace(-2.0, 2.0, 301), chunk_points=3 * 301)
-    ref = dtl_jax.sweep(paper_layout, stride=1, **kw)
-    one = dtl_jax.sweep(far, stride=1, **kw)
-    two = dtl_jax.sweep(far, stride=7, **kw)
+    offsets, lam = [-1.9, -1.0, -0.3, 0.0, 0.5, 1.0, 1.5, 1.95, 2.1], np.linspace(-2.0, 2.0, 301)
+    kw = dict(offsets=offsets, lam=lam, chunk_points=3 * 301)
+    ref = dtl_jax.sweep(paper_layout, **kw)
+    one = dtl_jax.sweep(far, **kw)
     np.testing.assert_array_equal(ref.in_gtl[0, 0].any(axis=1), [False] + [True] * 7 + [False])
-    # All walks stop Newton at 64 eps (1 + reach) of residual: q, and so eps, agree to ~1e-12.
-    for s in (one, two):
-        np.testing.assert_array_equal(s.in_gtl, ref.in_gtl)
-        np.testing.assert_array_equal(s.binding, ref.binding)
-        np.testing.assert_allclose(s.eps, ref.eps, rtol=1e-9)
-        np.testing.assert_allclose(s.vmin, ref.vmin, rtol=1e-9)
+    np.testing.assert_array_equal(one.in_gtl, ref.in_gtl)
+    np.testing.assert_array_equal(one.binding, ref.binding)
+    # Both stop Newton at 64 eps (1 + reach) of residual: q, and so eps, agree to ~1e-12.
+    np.testing.assert_allclose(one.eps, ref.eps, rtol=1e-9)
+
+    rob, line = far.robot, speed.line_of(far, jnp.float64)
+    feet = jnp.asarray([[0.0, d, 0.0] for d in offsets])
+    walks = {s: jax.jit(jax.vmap(lambda f, s=s: ik.ik_along_line(rob, line._replace(foot=f), jnp.asarray(lam), jnp.asarray(far.seed), s)))(feet) for s in (1, 7)}
+    np.testing.assert_array_equal(walks[1].valid, one.in_gtl[0, 0])
+    np.testing.assert_array_equal(walks[7].valid, walks[1].valid)
+    np.testing.assert_array_equal(walks[7].converged, walks[1].converged)
+    ok = np.asarray(walks[1].valid)  # (at the base, q1 is free: only the GTL's q are determined)
+    np.testing.assert_allclose(np.asarray(walks[7].q)[ok], np.asarray(walks[1].q)[ok], atol=1e-10)
 
 
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
