@@ -99,8 +99,18 @@ def test_sweep_rejects_bad_axes(paper_layout):
         dtl_jax.sweep(paper_layout, origins=[[0, 0]])
 
 
-def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
-    """4 forced CPU devices in a fresh process (the flag must precede JAX's start), no x64."""
+#: float32 against float64 away from the GTL ends (2 grid points and more): vbar's rounding is
+#: float32's (1.2e-7) amplified through the IK map's derivatives (f_lamlam holds J^-1 twice; the
+#: worst seen, 5e-5, is a line 0.2 m inside the reach circle, where cond(J) grows), and the
+#: membership and the binding constraint (but at its switches) do not change.
+F32_RTOL = 1e-4
+
+
+@pytest.mark.xdist_group("sweep-301")  # the float64 side runs the group's 3 x 301 program
+def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_layout, tmp_path):
+    """4 forced CPU devices in a fresh process (the flag must precede JAX's start), no x64: the
+    sweep is float32, equal bit for bit on 4 devices and on one, and agrees with this process's
+    float64 sweep of the same lines to float32 precision away from the GTL ends."""
     import json
     import os
     import subprocess
@@ -109,7 +119,7 @@ def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
 
     here = Path(__file__).resolve().parent
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(here.parent / "layouts" / "paper_2link.toml")],
+    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(paper_layout.source), str(tmp_path / "f32.npz")],
                          capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
@@ -119,6 +129,27 @@ def test_sharded_sweep_equals_one_device_and_defaults_to_float32():
     assert out["profile_gtl"] and out["profile_binding"]
     # float32: eps amplifies rounding through the IK map (cond ~1e2): 1e-4 of the peak speed.
     assert out["profile_rel"] < 1e-4
+
+    f32 = dtl_jax.load_sweep(tmp_path / "f32.npz")
+    f64 = dtl_jax.sweep(paper_layout, offsets=f32.offsets.astype(float), lam=f32.lam.astype(float), directions=f32.directions.astype(float), chunk_points=3 * 301)
+    assert f32.eps.dtype == np.float32 and f64.eps.dtype == np.float64
+    ends = np.diff(f64.in_gtl.astype(np.int8), axis=-1) != 0  # between points j and j+1
+    near = np.zeros_like(f64.in_gtl)
+    for k in (0, 1):  # within 2 points of an end
+        near[..., : near.shape[-1] - 1 - k] |= ends[..., k:]
+        near[..., 1 + k :] |= ends[..., : ends.shape[-1] - k]
+    away = ~near
+    assert f64.in_gtl[away].sum() > 1000 and (~f64.in_gtl[away]).sum() > 500
+    np.testing.assert_array_equal(f32.in_gtl[away], f64.in_gtl[away])
+    inside = away & f64.in_gtl
+    # The binding constraint, except next to a switch (a tie there goes either way in float32).
+    switch = np.diff(f64.binding, axis=-1) != 0
+    steady = inside.copy()
+    steady[..., :-1] &= ~switch
+    steady[..., 1:] &= ~switch
+    np.testing.assert_array_equal(f32.binding[steady], f64.binding[steady])
+    np.testing.assert_allclose(f32.vbar[inside], f64.vbar[inside], rtol=F32_RTOL)
+    np.testing.assert_allclose(f32.vmin[inside], f64.vmin[inside], rtol=F32_RTOL)
 
 
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
