@@ -3,7 +3,9 @@
 import os
 
 # MJX on CPU compiles and runs far faster without the fusion emitters; set before JAX starts.
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+# The suite is compile-bound: LLVM's -O0 cuts its compile time by about a sixth (same semantics,
+# no fast-math either way). Test-only: the library and the CLI leave LLVM at its default.
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0")
 
 import jax  # noqa: E402
 

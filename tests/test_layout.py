@@ -104,8 +104,9 @@ def test_missing_file(tmp_path):
         dtl_jax.load_layout(tmp_path / "none.toml")
 
 
-# The SCARA case runs beside test_properties' SCARA lines (one worker: one compile of its profile).
-GROUPS = {"scara_conveyor.toml": "scara"}
+# The SCARA case runs beside test_properties' SCARA lines, the UR5e's beside test_shipped_robots'
+# wrist-singularity line (one worker each: one compile of their 2048-point profile).
+GROUPS = {"scara_conveyor.toml": "scara", "ur5e_conveyor.toml": "ur5e"}
 SHIPPED = [pytest.param(p, marks=pytest.mark.xdist_group(GROUPS[p.name])) if p.name in GROUPS else p for p in sorted(LAYOUTS.glob("*.toml"))]
 
 

@@ -132,6 +132,7 @@ S = np.sqrt(0.5)
 
 # The along-axis case runs the same code (a det J sign change bisected inside a grid cell) as the
 # generic diagonal one; it is kept out of the default run for CI time (pytest -m slow runs it).
+@pytest.mark.xdist_group("ur5e")  # beside test_layout's UR5e case: one compile of its profile
 @pytest.mark.parametrize("direction", [pytest.param((0.0, 1.0, 0.0), marks=pytest.mark.slow), (S, S, 0.0)], ids=["along-tool-axis", "diagonal"])
 def test_wrist_singularity_inside_the_line_splits_the_gtl(direction):
     """UR5e, flange z held along +y, line through (0.4, 0, 0.3).

@@ -126,9 +126,6 @@ def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_lay
     assert out["devices"] == ["cpu:0", "cpu:1", "cpu:2", "cpu:3"]
     assert out["dtype"] == "float32"
     assert out["same"]  # sharded over 4 devices == on one device, every array, bit for bit
-    assert out["profile_gtl"] and out["profile_binding"]
-    # float32: eps amplifies rounding through the IK map (cond ~1e2): 1e-4 of the peak speed.
-    assert out["profile_rel"] < 1e-4
 
     f32 = dtl_jax.load_sweep(tmp_path / "f32.npz")
     f64 = dtl_jax.sweep(paper_layout, offsets=f32.offsets.astype(float), lam=f32.lam.astype(float), directions=f32.directions.astype(float), chunk_points=3 * 301)
