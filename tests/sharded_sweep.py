@@ -1,7 +1,8 @@
 """Run by test_sweep.py in a fresh process: 4 forced CPU devices, JAX defaults (float32).
 
 Prints JSON: the dtype, the devices used, and whether the sharded and the one-device sweep are
-equal; saves the sweep to argv[2] (test_sweep compares it with a float64 sweep).
+equal; saves the sweep to argv[2], and a SCARA sweep (argv[3]) to argv[4] (test_sweep compares
+both with float64 sweeps).
 """
 
 import os, sys, json
@@ -22,4 +23,11 @@ b = dtl_jax.sweep(lay, devices=jax.devices()[:1], **(kw | {"chunk_points": 2 * 3
 out = {"dtype": str(a.eps.dtype), "devices": a.meta["devices"],
        "same": all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("eps", "vmin", "binding", "in_gtl"))}
 a.save(sys.argv[2])
+# The shipped SCARA on random lines (seed 0; yaw within 1.2 rad, so the layout's normal stays
+# usable), one device: saved to argv[4] for the same comparison.
+scara = dtl_jax.load_layout(sys.argv[3])
+rng = np.random.default_rng(0)
+psi = rng.uniform(-1.2, 1.2, 2)
+dtl_jax.sweep(scara, offsets=rng.uniform(-0.7, 0.7, 6), lam=np.linspace(*dtl_jax.search_range(scara), 301),
+              directions=np.stack([-np.sin(psi), np.cos(psi), 0 * psi], 1), devices=jax.devices()[:1], chunk_points=3 * 301).save(sys.argv[4])
 print(json.dumps(out))

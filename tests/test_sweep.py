@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import dtl_jax
+from conftest import LAYOUTS
 from twolink_reference import TwoLink
 
 REF = TwoLink()
@@ -100,17 +101,19 @@ def test_sweep_rejects_bad_axes(paper_layout):
 
 
 #: float32 against float64 away from the GTL ends (2 grid points and more): vbar's rounding is
-#: float32's (1.2e-7) amplified through the IK map's derivatives (f_lamlam holds J^-1 twice; the
-#: worst seen, 5e-5, is a line 0.2 m inside the reach circle, where cond(J) grows), and the
-#: membership and the binding constraint (but at its switches) do not change.
-F32_RTOL = 1e-4
+#: float32's (1.2e-7) amplified through the IK map's derivatives (f_lamlam holds J^-1 twice, so
+#: up to ~cond(J)^2, a few 1e3 near the reach limits); worst seen: 5e-5 on the planar arm (a
+#: line 0.2 m inside its reach circle), 1.04e-4 on the SCARA. The membership and the binding
+#: constraint (but at its switches) do not change.
+F32_RTOL = 3e-4
 
 
 @pytest.mark.xdist_group("sweep-301")  # the float64 side runs the group's 3 x 301 program
 def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_layout, tmp_path):
     """4 forced CPU devices in a fresh process (the flag must precede JAX's start), no x64: the
     sweep is float32, equal bit for bit on 4 devices and on one, and agrees with this process's
-    float64 sweep of the same lines to float32 precision away from the GTL ends."""
+    float64 sweep of the same lines to float32 precision away from the GTL ends; so does a
+    float32 sweep of the shipped SCARA over random lines."""
     import json
     import os
     import subprocess
@@ -119,7 +122,8 @@ def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_lay
 
     here = Path(__file__).resolve().parent
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(paper_layout.source), str(tmp_path / "f32.npz")],
+    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(paper_layout.source), str(tmp_path / "f32.npz"),
+                          str(LAYOUTS / "scara_conveyor.toml"), str(tmp_path / "scara32.npz")],
                          capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
@@ -127,8 +131,13 @@ def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_lay
     assert out["dtype"] == "float32"
     assert out["same"]  # sharded over 4 devices == on one device, every array, bit for bit
 
-    f32 = dtl_jax.load_sweep(tmp_path / "f32.npz")
-    f64 = dtl_jax.sweep(paper_layout, offsets=f32.offsets.astype(float), lam=f32.lam.astype(float), directions=f32.directions.astype(float), chunk_points=3 * 301)
+    for name, lay in (("f32.npz", paper_layout), ("scara32.npz", dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml"))):
+        f32 = dtl_jax.load_sweep(tmp_path / name)
+        f64 = dtl_jax.sweep(lay, offsets=f32.offsets.astype(float), lam=f32.lam.astype(float), directions=f32.directions.astype(float), chunk_points=3 * 301)
+        _agree_to_float32(f32, f64)
+
+
+def _agree_to_float32(f32, f64):
     assert f32.eps.dtype == np.float32 and f64.eps.dtype == np.float64
     ends = np.diff(f64.in_gtl.astype(np.int8), axis=-1) != 0  # between points j and j+1
     near = np.zeros_like(f64.in_gtl)
@@ -136,7 +145,7 @@ def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_lay
         near[..., : near.shape[-1] - 1 - k] |= ends[..., k:]
         near[..., 1 + k :] |= ends[..., : ends.shape[-1] - k]
     away = ~near
-    assert f64.in_gtl[away].sum() > 1000 and (~f64.in_gtl[away]).sum() > 500
+    assert f64.in_gtl[away].sum() > 300 and (~f64.in_gtl[away]).sum() > 100  # not vacuous
     np.testing.assert_array_equal(f32.in_gtl[away], f64.in_gtl[away])
     inside = away & f64.in_gtl
     # The binding constraint, except next to a switch (a tie there goes either way in float32).
