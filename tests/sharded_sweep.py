@@ -1,7 +1,7 @@
 """Run by test_sweep.py in a fresh process: 4 forced CPU devices, JAX defaults (float32).
 
 Prints JSON: the dtype, the devices used, and whether the sharded and the one-device sweep are
-equal; saves the sweep to argv[2], and a SCARA sweep (argv[3]) to argv[4] (test_sweep compares
+equal; saves the sweep to argv[2], and (if given) a SCARA sweep (argv[3]) to argv[4] (test_sweep compares
 both with float64 sweeps).
 """
 
@@ -25,9 +25,10 @@ out = {"dtype": str(a.eps.dtype), "devices": a.meta["devices"],
 a.save(sys.argv[2])
 # The shipped SCARA on random lines (seed 0; yaw within 1.2 rad, so the layout's normal stays
 # usable), one device: saved to argv[4] for the same comparison.
-scara = dtl_jax.load_layout(sys.argv[3])
-rng = np.random.default_rng(0)
-psi = rng.uniform(-1.2, 1.2, 2)
-dtl_jax.sweep(scara, offsets=rng.uniform(-0.7, 0.7, 6), lam=np.linspace(*dtl_jax.search_range(scara), 301),
-              directions=np.stack([-np.sin(psi), np.cos(psi), 0 * psi], 1), devices=jax.devices()[:1], chunk_points=3 * 301).save(sys.argv[4])
+if len(sys.argv) > 4:
+    scara = dtl_jax.load_layout(sys.argv[3])
+    rng = np.random.default_rng(0)
+    psi = rng.uniform(-1.2, 1.2, 2)
+    dtl_jax.sweep(scara, offsets=rng.uniform(-0.7, 0.7, 6), lam=np.linspace(*dtl_jax.search_range(scara), 301),
+                  directions=np.stack([-np.sin(psi), np.cos(psi), 0 * psi], 1), devices=jax.devices()[:1], chunk_points=3 * 301).save(sys.argv[4])
 print(json.dumps(out))

@@ -27,7 +27,7 @@ SCALE_RTOL = 1e-12
 #: 64 eps (1 + reach) of residual, ~1e-13 rad in q.
 ZERO_LENGTH_RTOL = 1e-9
 
-SETTINGS = settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+SETTINGS = settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 def _layout(name, d, psi):

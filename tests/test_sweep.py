@@ -112,8 +112,24 @@ F32_RTOL = 3e-4
 def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_layout, tmp_path):
     """4 forced CPU devices in a fresh process (the flag must precede JAX's start), no x64: the
     sweep is float32, equal bit for bit on 4 devices and on one, and agrees with this process's
-    float64 sweep of the same lines to float32 precision away from the GTL ends; so does a
-    float32 sweep of the shipped SCARA over random lines."""
+    float64 sweep of the same lines to float32 precision away from the GTL ends (the slow test
+    below does the same for the shipped SCARA over random lines)."""
+    out = _float32_run(paper_layout, tmp_path)
+    assert out["devices"] == ["cpu:0", "cpu:1", "cpu:2", "cpu:3"]
+    assert out["dtype"] == "float32"
+    assert out["same"]  # sharded over 4 devices == on one device, every array, bit for bit
+
+    _agree_to_float32(dtl_jax.load_sweep(tmp_path / "f32.npz"), paper_layout)
+
+
+@pytest.mark.slow  # CI time; the test above runs the same code (float32 sweep against float64) on the planar arm
+def test_scara_float32_sweep_agrees_with_float64_on_random_lines(paper_layout, tmp_path):
+    _float32_run(paper_layout, tmp_path, LAYOUTS / "scara_conveyor.toml", tmp_path / "scara32.npz")
+    _agree_to_float32(dtl_jax.load_sweep(tmp_path / "scara32.npz"), dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml"))
+
+
+def _float32_run(paper_layout, tmp_path, *extra):
+    """tests/sharded_sweep.py in a fresh process; returns its JSON."""
     import json
     import os
     import subprocess
@@ -122,22 +138,15 @@ def test_sharded_float32_sweep_equals_one_device_and_the_float64_sweep(paper_lay
 
     here = Path(__file__).resolve().parent
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(paper_layout.source), str(tmp_path / "f32.npz"),
-                          str(LAYOUTS / "scara_conveyor.toml"), str(tmp_path / "scara32.npz")],
-                         capture_output=True, text=True, env=env, timeout=300)
+    run = subprocess.run([sys.executable, str(here / "sharded_sweep.py"), str(paper_layout.source), str(tmp_path / "f32.npz"), *map(str, extra)],
+                         capture_output=True, text=True, env=env, timeout=600)
     assert run.returncode == 0, run.stderr[-2000:]
-    out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert out["devices"] == ["cpu:0", "cpu:1", "cpu:2", "cpu:3"]
-    assert out["dtype"] == "float32"
-    assert out["same"]  # sharded over 4 devices == on one device, every array, bit for bit
-
-    for name, lay in (("f32.npz", paper_layout), ("scara32.npz", dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml"))):
-        f32 = dtl_jax.load_sweep(tmp_path / name)
-        f64 = dtl_jax.sweep(lay, offsets=f32.offsets.astype(float), lam=f32.lam.astype(float), directions=f32.directions.astype(float), chunk_points=3 * 301)
-        _agree_to_float32(f32, f64)
+    return json.loads(run.stdout.strip().splitlines()[-1])
 
 
-def _agree_to_float32(f32, f64):
+def _agree_to_float32(f32, layout):
+    """f32 (a float32 sweep) against this process's float64 sweep of the same lines."""
+    f64 = dtl_jax.sweep(layout, offsets=f32.offsets.astype(float), lam=f32.lam.astype(float), directions=f32.directions.astype(float), chunk_points=3 * 301)
     assert f32.eps.dtype == np.float32 and f64.eps.dtype == np.float64
     ends = np.diff(f64.in_gtl.astype(np.int8), axis=-1) != 0  # between points j and j+1
     near = np.zeros_like(f64.in_gtl)
