@@ -352,10 +352,12 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     With ``stride`` s > 1 the same walk is computed with a sequential depth of about N/s + s per
     pass instead of N (parareal-style): the walk is cut into segments of s points; a coarse walk
     over the segments' first points guesses the configuration carried into each segment; then all
-    segments are walked point by point at once, each from its guess, and each segment's guess is
-    replaced by what its predecessor carried out, until no guess changes (``SAME_CARRY``). Every
-    pass makes at least one more segment exact, so the result is the one-level walk's; along one
-    smooth branch one pass after the coarse walk suffices, and a second confirms it.
+    segments are walked point by point at once, each from its guess; a sequential re-walk over the
+    segments then marks a segment exact where, from its exact carry in (its predecessor's carry
+    out), its first point reaches the solution the fine walk reached (``SAME_CARRY``), and guesses
+    anew past the first inexact one. Passes repeat until every segment is exact; each makes at
+    least one more exact, so the result is the one-level walk's. Along one smooth branch one fine
+    pass suffices; a GTL end or a newly found workspace piece takes a second.
 
     Args:
         robot: the arm (static).
@@ -397,26 +399,19 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         nxt = (jnp.where(ok, q_raw, q_from), jnp.where(ok, tangent(pose[2]), t_from), jnp.where(ok, lam[idx], lam_from))
         return nxt, st
 
-    def walk(center, order, restart, live):
-        """The sequential walk over ``order``, restarting from ``center`` where ``restart``.
-        Returns (states, carry into each point)."""
-
-        def step(prev, inp):
-            idx, rs, lv = inp
-            cin = jax.tree_util.tree_map(lambda a, b: jnp.where(rs, a, b), center, prev)
-            nxt, st = advance(cin, jnp.clip(idx, 0, N - 1), lv)
-            return nxt, (st, cin)
-
-        _, out = jax.lax.scan(step, center, (order, restart, live))
-        return out
-
     first = (q_first, tangent(_robot.site_jacobian(robot, q_first)), lam[i0])
     if s == 1:
         # Visit i0, i0+1, ..., N-1, then i0-1, ..., 0; restart from the first solution at the turn.
         k = jnp.arange(N)
         n_fwd = N - i0
         order = jnp.where(k < n_fwd, i0 + k, i0 - 1 - (k - n_fwd))
-        states, _ = walk(first, order, k == n_fwd, jnp.ones(N, bool))
+        restart = k == n_fwd
+
+        def step(prev, inp):
+            idx, rs = inp
+            return advance(jax.tree_util.tree_map(lambda a, b: jnp.where(rs, a, b), first, prev), idx, True)
+
+        _, states = jax.lax.scan(step, first, (order, restart))
         inv = jnp.zeros(N, dtype=k.dtype).at[order].set(k)
         return jax.tree_util.tree_map(lambda x: x[inv], states)
 
