@@ -18,6 +18,7 @@ Peers (float64, this machine's CPU):
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 import platform
 import time
@@ -347,7 +348,7 @@ PEERS = {
 }
 
 
-def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, strides=(None,), out: str | os.PathLike | None = None) -> list[dict]:
+def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, strides=(None,), newtons=("while",), out: str | os.PathLike | None = None) -> list[dict]:
     """Measure eps throughput of ``dtl_jax.sweep`` and the peers; print a table, return its rows.
 
     Args:
@@ -358,6 +359,7 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         chunk_points: passed to ``sweep``.
         strides: IK continuation strides to time (``sweep``'s ``stride``; None: its default); the
             first is the one the peers are compared with, the others are compared with it.
+        newtons: Newton loops to time with each stride (``ik.NEWTON_LOOP``: "while", "fixed").
         out: also append the table (Markdown) to this file.
 
     Each row: layout, points, method, seconds, points_per_s, compile_s (dtl_jax), max relative
@@ -374,17 +376,20 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         speedest = {}
         for n in sizes:
             prob = _problem(lay, int(n))
-            from dtl_jax.ik import default_stride
+            from dtl_jax import ik
 
             eps_ours = None
-            for stride in strides:
+            for stride, newton in itertools.product(strides, newtons):
+                if ik.NEWTON_LOOP != newton:
+                    ik.NEWTON_LOOP = newton
+                    jax.clear_caches()  # the loop is chosen at trace time
                 eps, t, comp = _ours(prob, chunk_points, stride)
                 rel, note = 0.0, ""
                 if eps_ours is None:
                     eps_ours = eps
                 else:
                     rel, note = _compare(eps, eps_ours), f"{int(np.sum(np.isfinite(eps) != np.isfinite(eps_ours)))} points differ in GTL/DTL membership"
-                label = f"dtl_jax sweep ({jax.default_backend()}, {eps.dtype}, stride {stride or default_stride(prob.lam.size)})"
+                label = f"dtl_jax sweep ({jax.default_backend()}, {eps.dtype}, stride {stride or ik.default_stride(prob.lam.size)}, newton {newton})"
                 rows.append(dict(layout=lay.name, points=prob.points, method=label, seconds=t, points_per_s=prob.points / t, compile_s=comp, rel_diff=rel, note=note))
                 print(_fmt(rows[-1]), flush=True)
             starts = _starts(prob)

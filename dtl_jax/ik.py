@@ -35,6 +35,13 @@ START_CANDIDATES = 8
 #: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
 MAX_STEP = 0.3
 
+#: How Newton's iterations run: "while" (a ``while_loop`` that stops once every batch member has
+#: converged: two or three iterations with the walk's predictor) or "fixed" (all ``iters``
+#: iterations unrolled, those after convergence masked to no-ops: more arithmetic, no loop and no
+#: loop condition, which on a GPU goes back to the host every iteration). Both give the same q.
+#: Read when a program is traced: after changing it, ``jax.clear_caches()``.
+NEWTON_LOOP = "while"
+
 
 def converge_tol(robot: Robot) -> float:
     """Residual [m] below which Newton has converged: 1e-2 sqrt(eps) (1 + reach)."""
@@ -126,7 +133,12 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
 
     # Under vmap this runs until every batch member has stopped (or ``iters``): with the
     # continuation's predictor that is two or three iterations instead of ``iters``.
-    q, _, _ = jax.lax.while_loop(lambda c: (c[1] < iters) & ~c[2], body, (q, jnp.asarray(0), jnp.asarray(False)))
+    init = (q, jnp.asarray(0), jnp.asarray(False))
+    if NEWTON_LOOP == "fixed":
+        return jax.lax.fori_loop(0, iters, lambda _, c: body(c), init, unroll=True)[0]
+    if NEWTON_LOOP != "while":
+        raise ValueError(f"ik.NEWTON_LOOP must be 'while' or 'fixed', got {NEWTON_LOOP!r}")
+    q, _, _ = jax.lax.while_loop(lambda c: (c[1] < iters) & ~c[2], body, init)
     return q
 
 

@@ -19,8 +19,10 @@ p.add_argument("--peers", default=",".join(bench.PEERS), help="peers to run besi
 p.add_argument("--budget", type=float, default=60.0, help="skip a method where it would take longer [s]")
 p.add_argument("--chunk-points", type=int, help="points per sweep chunk")
 p.add_argument("--strides", default="default", help="IK continuation strides to time, comma-separated ('default': the sweep's)")
+p.add_argument("--newtons", default="while", help="Newton loops to time with each stride, comma-separated (while, fixed)")
 p.add_argument("--out", help="append the Markdown table to this file")
 a = p.parse_args()
 bench.run(a.layouts.split(",") if a.layouts else bench.default_layouts(), [int(float(x)) for x in a.sizes.split(",")],
           peers=[x for x in a.peers.split(",") if x], budget_s=a.budget, chunk_points=a.chunk_points,
-          strides=[None if x == "default" else int(x) for x in a.strides.split(",")], out=a.out)
+          strides=[None if x == "default" else int(x) for x in a.strides.split(",")],
+          newtons=a.newtons.split(","), out=a.out)

@@ -114,3 +114,29 @@ def test_small_solve_matches_numpy(n):
     assert float(linalg.det(jnp.zeros((n, n)))) == 0.0
     P = np.eye(n)[::-1]  # a permutation: det = +-1 exactly, exercising the pivot-swap sign
     assert float(linalg.det(jnp.asarray(P))) == np.linalg.det(P)
+
+
+def test_unrolled_newton_gives_the_while_loops_solutions(paper_layout, monkeypatch):
+    """``ik.NEWTON_LOOP = "fixed"`` (the accelerators' choice: no loop condition) runs all
+    iterations with those after convergence masked to no-ops: the while loop's solutions wherever
+    either converges, for targets that converge in a few iterations, in nearly ``STEP_ITERS``, never
+    (out of reach) and from a singular start (the stretched arm). (Where Newton does not converge its iterate is no
+    result: the walk leaves the point out and carries the last converged one.)"""
+    rob = paper_layout.robot
+    rng = np.random.default_rng(0)
+    targets = np.concatenate([rng.uniform(-2.2, 2.2, (60, 2)), [[3.0, 0.0], [0.0, 1.0]]])
+    q0 = np.concatenate([REF.ik(np.array([0.8, 1.3]))[None].repeat(61, 0), [[0.3, 0.0]]])
+    eye = jnp.eye(3)
+
+    def newton():  # a fresh jit: traced with the current NEWTON_LOOP
+        f = jax.jit(jax.vmap(lambda t, q: ik.solve_ik(rob, jnp.append(t, 0.0), eye, q, ik.STEP_ITERS)))
+        q = np.asarray(f(jnp.asarray(targets), jnp.asarray(q0)))
+        return q, np.linalg.norm(np.stack([REF.fk(x) for x in q]) - targets, axis=1) < ik.converge_tol(rob)
+
+    q_while, ok_while = newton()
+    monkeypatch.setattr(ik, "NEWTON_LOOP", "fixed")
+    q_fixed, ok_fixed = newton()
+    np.testing.assert_array_equal(ok_fixed, ok_while)
+    np.testing.assert_allclose(q_fixed[ok_while], q_while[ok_while], rtol=0, atol=Q_TOL)
+    assert 10 < ok_while.sum() < len(targets) - 2  # both kinds are in the batch
+    assert not ok_while[-2] and np.all(np.isfinite(q_fixed))  # out of reach; and no NaN anywhere
