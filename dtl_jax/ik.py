@@ -316,6 +316,30 @@ def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.Array
     return solve_ik(robot, goal, line.rot, q, STEP_ITERS)
 
 
+def _nearest(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.Array:
+    """Index of the grid point nearest the seed's tool point projected on the line."""
+    seed_pos, _ = _robot.site_pose(robot, seed)
+    return jnp.argmin(jnp.abs(lam - jnp.dot(seed_pos - line.foot, line.direction)))
+
+
+def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """:func:`_start` for a batch of lines (leading axis L), skipping the ``START_CANDIDATES``
+    homotopies where every line's nearest point converges (under ``vmap`` a per-line ``cond``
+    would run both branches; here the condition is one for the batch).
+
+    Returns:
+        i0: (L,) grid indices; q: (L, n) their configurations; the same as ``vmap(_start)``.
+    """
+
+    def nearest(line):
+        i = _nearest(robot, line, lam, seed)
+        q = home(robot, line, lam[i], seed)
+        return i, q, point_state(robot, line, lam[i], q).converged
+
+    i0, q, ok = jax.vmap(nearest)(lines)
+    return jax.lax.cond(jnp.all(ok), lambda: (i0, q), lambda: jax.vmap(lambda ln: _start(robot, ln, lam, seed))(lines))
+
+
 def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Where a walk starts: the grid point nearest the seed's tool point projected on the line,
     solved from the seed by homotopy; where that does not converge (the point is out of reach),
@@ -326,8 +350,7 @@ def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[j
         i0: grid index; q: (n,) its configuration.
     """
     N = lam.shape[0]
-    seed_pos, _ = _robot.site_pose(robot, seed)
-    i_near = jnp.argmin(jnp.abs(lam - jnp.dot(seed_pos - line.foot, line.direction)))
+    i_near = _nearest(robot, line, lam, seed)
     cand = jnp.concatenate([i_near[None], jnp.asarray(np.round(np.linspace(0, N - 1, min(N, START_CANDIDATES))).astype(np.int32))])
     # All at once (one homotopy's sequential depth).
     q = jax.vmap(lambda i: home(robot, line, lam[i], seed))(cand)
@@ -352,7 +375,7 @@ def default_stride(n_points: int) -> int:
 SAME_CARRY = 1e-3
 
 
-def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None) -> PointState:
+def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start: tuple[jax.Array, jax.Array] | None = None) -> PointState:
     """IK at every lam of an ascending grid, on one branch, by continuation.
 
     Starts at the grid point nearest the seed's projection on the line (solved from the seed by
@@ -377,6 +400,8 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         lam: (N,) ascending positions along the line [m].
         seed: (n,) configuration on the wanted branch.
         stride: segment length in grid points (static); default :func:`default_stride`.
+        start: (grid index, (n,) configuration) where the walk starts, from :func:`walk_starts`;
+            default: found here (``_start``).
 
     Returns:
         PointState with (N, ...) leaves.
@@ -385,7 +410,7 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     s = default_stride(N) if stride is None else int(stride)
     if s < 1:
         raise ValueError(f"stride must be >= 1, got {stride}")
-    i0, q_first = _start(robot, line, lam, seed)
+    i0, q_first = _start(robot, line, lam, seed) if start is None else start
     dtype = seed.dtype
     rhs = jnp.concatenate([line.direction, jnp.zeros(3, dtype)])[jnp.array(robot.task_rows)]
 

@@ -176,11 +176,11 @@ def point_speed(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, st
     )
 
 
-def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None):
+def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start=None):
     """IK by continuation and speed quantities on an ascending grid (N,). Returns (states, speeds).
 
-    ``stride`` (static) is the continuation's, see ``ik.ik_along_line``."""
-    states = _ik.ik_along_line(robot, line, lam, seed, stride)
+    ``stride`` (static) and ``start`` are the continuation's, see ``ik.ik_along_line``."""
+    states = _ik.ik_along_line(robot, line, lam, seed, stride, start)
     speeds = jax.vmap(lambda l, s: point_speed(robot, limits, line, l, s, seed))(lam, states)
     return states, speeds
 

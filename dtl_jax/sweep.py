@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dtl_jax import _io
+from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.layout import UNIT_TOL, Layout
@@ -102,11 +103,14 @@ def default_chunk_points() -> int:
 
 
 def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride):
-    def one(foot, b):
-        states, sp = _speed.evaluate_line(robot, limits, line._replace(foot=foot, direction=b), lam, seed, stride)
+    lines = jax.vmap(lambda foot, b: line._replace(foot=foot, direction=b))(feet, dirs)
+    starts = _ik.walk_starts(robot, lines, lam, seed)  # once for the chunk: see its docstring
+
+    def one(ln, start):
+        states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed, stride, start)
         return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), states.valid
 
-    return jax.vmap(one)(feet, dirs)
+    return jax.vmap(one)(lines, starts)
 
 
 _sweep_jit = jax.jit(_sweep_lines, static_argnums=(0, 7))
