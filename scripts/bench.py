@@ -20,9 +20,10 @@ p.add_argument("--budget", type=float, default=60.0, help="skip a method where i
 p.add_argument("--chunk-points", type=int, help="points per sweep chunk")
 p.add_argument("--strides", default="default", help="IK continuation strides to time, comma-separated ('default': the sweep's)")
 p.add_argument("--newtons", default="while", help="Newton loops to time with each stride, comma-separated (while, fixed)")
+p.add_argument("--devices", default="all", help="shard over the first k local devices, for each k, comma-separated ('all')")
 p.add_argument("--out", help="append the Markdown table to this file")
 a = p.parse_args()
 bench.run(a.layouts.split(",") if a.layouts else bench.default_layouts(), [int(float(x)) for x in a.sizes.split(",")],
           peers=[x for x in a.peers.split(",") if x], budget_s=a.budget, chunk_points=a.chunk_points,
           strides=[None if x == "default" else int(x) for x in a.strides.split(",")],
-          newtons=a.newtons.split(","), out=a.out)
+          newtons=a.newtons.split(","), device_counts=[None if x == "all" else int(x) for x in a.devices.split(",")], out=a.out)
