@@ -151,7 +151,7 @@ class Measures(NamedTuple):
 
     total: jax.Array  # [m] total length of DTL(v) (the GTL for v = 0)
     longest: jax.Array  # [m] its longest interval
-    surrogate: jax.Array  # [m] <= 0, see the module docstring (0 when not asked for)
+    surrogate: jax.Array  # [m] <= 0, see the module docstring
     window_speed: jax.Array  # [m/s] highest speed with a window of window_k grid cells in the DTL (0 when not asked for)
 
 
@@ -172,7 +172,7 @@ def _window_reduce(x, m, op, pad):
     return jnp.where(i + m <= N, out, pad)
 
 
-def _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, foot, b):
+def _evaluate(robot, n_iv, limits, rot, seed, lam, speed, window_k, foot, b):
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     line = _ik.Line(foot, b, rot)
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed)
@@ -180,25 +180,22 @@ def _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, f
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
     i_long = jnp.argmax(lengths)
-    zero = jnp.zeros((), foot.dtype)
     aux = dict(iv=iv, states=states, i_long=i_long)
-    s_val = w_val = zero
-    if surrogate:
-        # Inside the GTL: reach * (speed margin) / FLOOR at every grid point, in [-reach, 0];
-        # outside: -reach - (distance to the reachable set), on every REACH_STRIDE-th grid point.
-        # The surrogate is the best of them: metres, like the length it stands in for.
-        R = robot.reach
-        m_in = jnp.where(states.valid, jax.vmap(lambda p: _speed_margin(p, speed))(sp) * (R / SURROGATE_FLOOR), -jnp.inf)
-        sub = lam[::REACH_STRIDE]
-        q_lm = jax.vmap(lambda l: _ik.nearest_reachable(robot, line.point(l), rot, seed, REACH_ITERS))(sub)
-        e = jax.vmap(lambda q, l: _ik.residual(robot, *_robot.site_pose(robot, q), line.point(l), rot))(q_lm, sub)
-        viol = jax.vmap(lambda q: _ik.range_violation(robot, q))(q_lm)
-        r = jnp.sqrt(jnp.sum(e**2, axis=-1) + robot.reach**2 * jnp.sum(viol**2, axis=-1))
-        m_out = -R - r
-        i_in, i_out = jnp.argmax(m_in), jnp.argmax(m_out)
-        use_in = m_in[i_in] >= m_out[i_out]
-        s_val = jnp.where(use_in, m_in[i_in], m_out[i_out])
-        aux.update(i_in=i_in, use_in=use_in, e_out=e[i_out], r_out=r[i_out], lam_out=sub[i_out])
+    # Inside the GTL: reach * (speed margin) / FLOOR at every grid point, in [-reach, 0];
+    # outside: -reach - (distance to the reachable set), on every REACH_STRIDE-th grid point.
+    # The surrogate is the best of them: metres, like the length it stands in for.
+    R = robot.reach
+    m_in = jnp.where(states.valid, jax.vmap(lambda p: _speed_margin(p, speed))(sp) * (R / SURROGATE_FLOOR), -jnp.inf)
+    sub = lam[::REACH_STRIDE]
+    q_lm = jax.vmap(lambda l: _ik.nearest_reachable(robot, line.point(l), rot, seed, REACH_ITERS))(sub)
+    e = jax.vmap(lambda q, l: _ik.residual(robot, *_robot.site_pose(robot, q), line.point(l), rot))(q_lm, sub)
+    viol = jax.vmap(lambda q: _ik.range_violation(robot, q))(q_lm)
+    r = jnp.sqrt(jnp.sum(e**2, axis=-1) + robot.reach**2 * jnp.sum(viol**2, axis=-1))
+    m_out = -R - r
+    i_in, i_out = jnp.argmax(m_in), jnp.argmax(m_out)
+    use_in = m_in[i_in] >= m_out[i_out]
+    s_val = jnp.where(use_in, m_in[i_in], m_out[i_out])
+    aux.update(i_in=i_in, use_in=use_in, e_out=e[i_out], r_out=r[i_out], lam_out=sub[i_out])
     # The best window of window_k cells (window_k + 1 points), by its slowest point; 0 where the
     # window leaves the GTL, crosses a singular split or has v_min above that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
@@ -220,15 +217,14 @@ def _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, f
     return m, aux
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
-def line_measures(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, foot, b) -> Measures:
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def line_measures(robot, n_iv, limits, rot, seed, lam, speed, window_k, foot, b) -> Measures:
     """DTL(v) measures of the line foot + lam b: jax functions, differentiable (forward mode) in
     speed, foot and b; the other arguments are held constant (their tangents are ignored).
 
     Args:
         robot: the arm (static).
         n_iv: most intervals per line (static).
-        surrogate: compute ``surrogate`` (static).
         limits: joint limits.
         rot: (3, 3) the held tool orientation.
         seed: (n,) IK seed.
@@ -241,14 +237,14 @@ def line_measures(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_
     Returns:
         Measures (total and longest length [m], surrogate, window speed [m/s]).
     """
-    return _evaluate(robot, n_iv, surrogate, limits, rot, seed, lam, speed, window_k, foot, b)[0]
+    return _evaluate(robot, n_iv, limits, rot, seed, lam, speed, window_k, foot, b)[0]
 
 
 @line_measures.defjvp
-def _line_measures_jvp(robot, n_iv, surrogate, primals, tangents):
+def _line_measures_jvp(robot, n_iv, primals, tangents):
     limits, rot, seed, lam, speed, window_k, foot, b = primals
     dspeed, dfoot, db = tangents[4], tangents[6], tangents[7]
-    m, aux = _evaluate(robot, n_iv, surrogate, *primals)
+    m, aux = _evaluate(robot, n_iv, *primals)
     iv, states = aux["iv"], aux["states"]
     real = jnp.arange(n_iv) < iv.count
     roots = jnp.concatenate([iv.start, iv.end])
@@ -263,11 +259,9 @@ def _line_measures_jvp(robot, n_iv, surrogate, primals, tangents):
     tan = jnp.where(mask & ~at_grid_end, tan, 0.0)
     d_total = jnp.sum(sign * tan)
     d_longest = jnp.where(iv.count > 0, tan[n_iv + aux["i_long"]] - tan[aux["i_long"]], 0.0)
-    zero = jnp.zeros_like(d_total)
     # The surrogate's best point inside the GTL (its speed margin) and the window's slowest
     # point (its vbar): both derivatives from one vmapped pass over the two points.
-    i = aux["i_in"] if surrogate else jnp.asarray(0)
-    pts = jnp.stack([i, aux["j_w"]])
+    pts = jnp.stack([aux["i_in"], aux["j_w"]])
 
     def at_points(foot, b, v):
         def one(k):
@@ -279,16 +273,14 @@ def _line_measures_jvp(robot, n_iv, surrogate, primals, tangents):
     _, d_pts = jax.jvp(at_points, (foot, b, speed), (dfoot, db, dspeed))
     dm_in, dv = d_pts[0, 0], d_pts[1, 1]
     d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
-    d_sur = zero
-    if surrogate:
-        # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . d(-target) (envelope).
-        e, r = aux["e_out"], aux["r_out"]
-        dp = (dfoot + aux["lam_out"] * db)
-        dp_task = jnp.concatenate([dp, jnp.zeros(3, dp.dtype)])[jnp.array(robot.task_rows)]
-        dr = -jnp.dot(e, dp_task) / jnp.where(r > 0, r, 1.0)
-        dm_out = jnp.where(r > 0, -dr, 0.0)
-        d_sur = jnp.where(aux["use_in"], dm_in, dm_out)
-        d_sur = jnp.where(jnp.isfinite(d_sur), d_sur, 0.0)
+    # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . d(-target) (envelope).
+    e, r = aux["e_out"], aux["r_out"]
+    dp = (dfoot + aux["lam_out"] * db)
+    dp_task = jnp.concatenate([dp, jnp.zeros(3, dp.dtype)])[jnp.array(robot.task_rows)]
+    dr = -jnp.dot(e, dp_task) / jnp.where(r > 0, r, 1.0)
+    dm_out = jnp.where(r > 0, -dr, 0.0)
+    d_sur = jnp.where(aux["use_in"], dm_in, dm_out)
+    d_sur = jnp.where(jnp.isfinite(d_sur), d_sur, 0.0)
     return m, Measures(d_total, d_longest, d_sur, d_win)
 
 
@@ -398,7 +390,7 @@ def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed,
         foot, b, _ = placement_line(frame, full)
         center = jax.lax.stop_gradient(jnp.dot(jnp.asarray(robot.base, foot.dtype) - foot, b))
         v = jnp.where(for_speed, 0.0, v)  # the window search works on the GTL
-        m = line_measures(robot, SEARCH_INTERVALS, True, limits, rot, seed, center + half, v, jnp.where(for_speed, window_k, 0), foot, b)
+        m = line_measures(robot, SEARCH_INTERVALS, limits, rot, seed, center + half, v, jnp.where(for_speed, window_k, 0), foot, b)
         # Infeasible placements score below 0, in metres, so that their gradients are of the size
         # of the feasible ones' (Adam's step memory carries over when a start crosses over).
         short = m.longest - window  # in (-window, 0): a GTL interval, too short
