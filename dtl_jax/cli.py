@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 
 EXAMPLES = {
     "reproduce-paper": "example: dtl-jax reproduce-paper --out results/",
     "profile": "example: dtl-jax profile layouts/paper_2link.toml --offset 1.3 --speed 0.4 --out profile.png --json profile.json",
-    "contour": "example: dtl-jax contour layouts/paper_2link.toml --offsets 0.62:2:81 --lam=-2:2:201 --out contour.png --npz contour.npz",
+    "contour": "example: dtl-jax contour layouts/paper_2link.toml --offsets 0.62:2:81 --lam -2:2:201 --out contour.png --npz contour.npz",
     "dtl": "example: dtl-jax dtl layouts/paper_2link.toml --speed 0.7",
-    "sweep": "example: dtl-jax sweep layouts/ur5e_conveyor.toml --offsets 0.3:0.8:51 --lam=-0.8:0.8:401 --directions '0,1,0;0.2,0.98,0' --out sweep.npz\n"
+    "sweep": "example: dtl-jax sweep layouts/ur5e_conveyor.toml --offsets 0.3:0.8:51 --lam -0.8:0.8:401 --directions '0,1,0;0.2,0.98,0' --out sweep.npz\n"
              "(Ctrl-C keeps the finished chunks in OUT.partial.npz; the same command with --resume continues)",
     "optimise": "examples:\n  dtl-jax optimise layouts/paper_2link.toml --speed 0.4 --vary offset --out best.toml --figure best.png\n"
                 "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height,direction --bounds height=-0.3:0.3 --out fast.toml",
@@ -67,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     cp = add("contour", "Contour map of vbar over (offset, lam).")
     cp.add_argument("layout", type=Path)
     cp.add_argument("--offsets", help="A:B:N offsets [m] (default: 81 around the layout's offset, +- reach)")
-    cp.add_argument("--lam", help="A:B:N positions along the line [m], e.g. --lam=-2:2:201 (write = before a negative start); default: the search range, 201 points")
+    cp.add_argument("--lam", help="A:B:N positions along the line [m], e.g. --lam -2:2:201; default: the search range, 201 points")
     cp.add_argument("--out", required=True, type=Path, help="PNG file")
     cp.add_argument("--npz", type=Path, help="also write the arrays as NPZ")
 
@@ -79,7 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     sw = add("sweep", "eps, vbar, v_min and the binding constraint over offsets x lam (and directions, origins), saved as NPZ.")
     sw.add_argument("layout", type=Path)
     sw.add_argument("--offsets", help="A:B:N offsets [m] (default: the layout's offset)")
-    sw.add_argument("--lam", help="A:B:N positions along the lines [m], e.g. --lam=-2:2:201 (default: the search range, 2048 points)")
+    sw.add_argument("--lam", help="A:B:N positions along the lines [m], e.g. --lam -2:2:201 (default: the search range, 2048 points)")
     sw.add_argument("--directions", help="belt directions 'x,y,z;x,y,z;...' (default: the layout's)")
     sw.add_argument("--origins", help="conveyor origins 'x,y,z;...' [m] (default: the layout's)")
     sw.add_argument("--chunk-points", type=int, help="points per chunk")
@@ -287,8 +288,26 @@ def _optimise(args) -> None:
     print(f"best: {params}; DTL({res.speed:.6g}) {[(round(a, 6), round(b, 6)) for a, b in res.dtl]} = {res.dtl_length:.6g} m; wrote {args.out}")
 
 
+#: Flags whose value may start with '-' (a negative range start or vector component), which
+#: argparse would otherwise take for an option: "--lam -2:2:201" is read as "--lam=-2:2:201".
+_SIGNED_VALUE_FLAGS = ("--offsets", "--lam", "--directions", "--origins")
+
+
+def _join_signed_values(argv: list[str]) -> list[str]:
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a in _SIGNED_VALUE_FLAGS and i + 1 < len(argv) and re.match(r"-[\d.]", argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(a)
+            i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_join_signed_values(sys.argv[1:] if argv is None else list(argv)))
     # MJX on CPU compiles and runs much faster without XLA's fusion emitters; the CLI is an
     # application, so it may choose (the library never does). Must precede JAX's backend start.
     flags = os.environ.get("XLA_FLAGS", "")

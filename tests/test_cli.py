@@ -20,10 +20,12 @@ CASES = [
     (["profile", LAY, "--out", "{tmp}/file/p.png"], "cannot create the directory"),
     (["contour", LAY, "--offsets", "1:0:5", "--out", "{tmp}/out/c.png"], "A < B"),
     (["contour", LAY, "--lam=-2:2", "--out", "{tmp}/out/c.png"], "--lam '-2:2': expected A:B:N"),
+    (["contour", LAY, "--lam", "-2:2", "--out", "{tmp}/out/c.png"], "--lam '-2:2': expected A:B:N"),  # a negative value after a space
     (["contour", LAY, "--out", "{tmp}/out/c.png", "--npz", "{tmp}/file/c.npz"], "--npz"),
     (["dtl", LAY, "--speed", "0"], "--speed 0.0"),
     (["dtl", LAY, "--offset", "inf"], "--offset inf"),
     (["sweep", LAY, "--directions", "1,0", "--out", "{tmp}/out/s.npz"], "--directions '1,0': expected 'x,y,z;x,y,z;...'"),
+    (["sweep", LAY, "--directions", "-1,0", "--out", "{tmp}/out/s.npz"], "--directions '-1,0': expected"),
     (["sweep", LAY, "--directions", "0,1,0", "--out", "{tmp}/out/s.npz"], "parallel to the layout's conveyor.normal"),
     (["sweep", LAY, "--directions", "2,0,0", "--out", "{tmp}/out/s.npz"], "unit vector"),
     (["sweep", LAY, "--origins", "0,0,nan", "--out", "{tmp}/out/s.npz"], "--origins"),
@@ -62,3 +64,12 @@ def test_bad_input_exits_2_with_one_clear_line(tmp_path, capsys, monkeypatch, ar
     assert expected in err, err
     assert "Traceback" not in err
     assert not any((tmp_path / "out").iterdir())
+
+
+def test_values_starting_with_minus_need_no_equals_sign():
+    """argparse takes "-2:2:201" for an option; the CLI reads "--lam -2:2:201" as "--lam=-2:2:201"
+    (also --offsets, --directions, --origins), and leaves a following option alone."""
+    argv = ["sweep", LAY, "--lam", "-2:2:201", "--offsets", "-.5:1:3", "--directions", "-1,0,0", "--origins", "0,0,0", "--out", "s.npz"]
+    args = cli._parser().parse_args(cli._join_signed_values(argv))
+    assert (args.lam, args.offsets, args.directions, args.origins) == ("-2:2:201", "-.5:1:3", "-1,0,0", "0,0,0")
+    assert cli._join_signed_values(["sweep", LAY, "--lam", "--out", "s.npz"]) == ["sweep", LAY, "--lam", "--out", "s.npz"]
