@@ -325,7 +325,8 @@ def _nearest(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.A
 def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
     """:func:`_start` for a batch of lines (leading axis L), skipping the ``START_CANDIDATES``
     homotopies where every line's nearest point converges (under ``vmap`` a per-line ``cond``
-    would run both branches; here the condition is one for the batch).
+    would run both branches; here the condition is one for the batch). Where some line's does not,
+    only the spread candidates are solved next: the nearest points' solutions are reused.
 
     Returns:
         i0: (L,) grid indices; q: (L, n) their configurations; the same as ``vmap(_start)``.
@@ -336,8 +337,33 @@ def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> t
         q = home(robot, line, lam[i], seed)
         return i, q, point_state(robot, line, lam[i], q).converged
 
+    def spread(line, i, q, ok):
+        cand, q_c, ok_c = _solve_candidates(robot, line, lam, seed, _spread_indices(lam.shape[0]))
+        return _choose(i, jnp.concatenate([i[None], cand]), jnp.concatenate([q[None], q_c]), jnp.concatenate([ok[None], ok_c]), lam.shape[0])
+
     i0, q, ok = jax.vmap(nearest)(lines)
-    return jax.lax.cond(jnp.all(ok), lambda: (i0, q), lambda: jax.vmap(lambda ln: _start(robot, ln, lam, seed))(lines))
+    return jax.lax.cond(jnp.all(ok), lambda: (i0, q), lambda: jax.vmap(spread)(lines, i0, q, ok))
+
+
+def _spread_indices(N: int) -> jax.Array:
+    """(min(N, START_CANDIDATES),) evenly spread grid indices."""
+    return jnp.asarray(np.round(np.linspace(0, N - 1, min(N, START_CANDIDATES))).astype(np.int32))
+
+
+def _solve_candidates(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, cand: jax.Array):
+    """The grid points ``cand`` solved from the seed by homotopy, all at once (one homotopy's
+    sequential depth). Returns cand, their configurations and whether each converged."""
+    q = jax.vmap(lambda i: home(robot, line, lam[i], seed))(cand)
+    ok = jax.vmap(lambda i, qi: point_state(robot, line, lam[i], qi).converged)(cand, q)
+    return cand, q, ok
+
+
+def _choose(i_near, cand, q, ok, N: int):
+    """Of the candidates (the nearest point first), the nearest point where it converged, else the
+    converged candidate nearest it (in lam), else the nearest point anyway."""
+    dist = jnp.where(ok, jnp.abs(cand - i_near), N).at[0].set(jnp.where(ok[0], -1, N))
+    j = jnp.argmin(dist)  # 0 (the nearest point) when it converged or when nothing did
+    return cand[j], q[j]
 
 
 def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -351,13 +377,7 @@ def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[j
     """
     N = lam.shape[0]
     i_near = _nearest(robot, line, lam, seed)
-    cand = jnp.concatenate([i_near[None], jnp.asarray(np.round(np.linspace(0, N - 1, min(N, START_CANDIDATES))).astype(np.int32))])
-    # All at once (one homotopy's sequential depth).
-    q = jax.vmap(lambda i: home(robot, line, lam[i], seed))(cand)
-    ok = jax.vmap(lambda i, qi: point_state(robot, line, lam[i], qi).converged)(cand, q)
-    dist = jnp.where(ok, jnp.abs(cand - i_near), N).at[0].set(jnp.where(ok[0], -1, N))
-    j = jnp.argmin(dist)  # 0 (the nearest point) when it converged or when nothing did
-    return cand[j], q[j]
+    return _choose(i_near, *_solve_candidates(robot, line, lam, seed, jnp.concatenate([i_near[None], _spread_indices(N)])), N)
 
 
 def default_stride(n_points: int) -> int:

@@ -120,8 +120,8 @@ def test_unrolled_newton_gives_the_while_loops_solutions(paper_layout, monkeypat
     """``ik.NEWTON_LOOP = "fixed"`` (the accelerators' choice: no loop condition) runs all
     iterations with those after convergence masked to no-ops: the while loop's solutions wherever
     either converges, for targets that converge in a few iterations, in nearly ``STEP_ITERS``, never
-    (out of reach) and from a singular start (the stretched arm). (Where Newton does not converge its iterate is no
-    result: the walk leaves the point out and carries the last converged one.)"""
+    (out of reach) and from a singular start (the stretched arm). (Where Newton does not converge
+    its iterate is no result: the walk leaves the point out and carries the last converged one.)"""
     rob = paper_layout.robot
     rng = np.random.default_rng(0)
     targets = np.concatenate([rng.uniform(-2.2, 2.2, (60, 2)), [[3.0, 0.0], [0.0, 1.0]]])
