@@ -191,6 +191,13 @@ def get_robot(mjcf: str | os.PathLike, site: str, task: tuple[str, ...], payload
 
 # ----------------------------------------------------------------------------------------------
 # One configuration at a time.
+#
+# The public functions below are jitted with the robot static. Not for dispatch (callers jit and
+# vmap at the edge; a nested jit is inlined by XLA) but as a trace cache: a search program calls
+# them at dozens of places under vmap and jvp, and MJX's kinematics costs about a second of
+# Python to trace each time. A jitted function is traced once per robot and argument shape, and
+# its transformed (batched, differentiated) jaxprs are cached too.
+_traced_once = functools.partial(jax.jit, static_argnums=0)
 
 
 def _data(robot: Robot, q: jax.Array, qd: jax.Array | None = None) -> mjx.Data:
@@ -207,6 +214,7 @@ def kinematics(robot: Robot, q: jax.Array) -> mjx.Data:
     return mjx.com_pos(robot.model, d)
 
 
+@_traced_once
 def site_pose(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Site position ((3,) in m) and rotation matrix ((3, 3), world from site) at q."""
     d = kinematics(robot, q)
@@ -218,11 +226,13 @@ def _site_jacobian(robot: Robot, d: mjx.Data) -> jax.Array:
     return jnp.concatenate([jacp.T, jacr.T], axis=0)  # mjx.jac is (nv, 3): transpose to C layout
 
 
+@_traced_once
 def site_jacobian(robot: Robot, q: jax.Array) -> jax.Array:
     """Stacked site Jacobian ``[jacp; jacr]``, (6, n): world-frame linear [m/rad] and angular rows."""
     return _site_jacobian(robot, kinematics(robot, q))
 
 
+@_traced_once
 def site_pose_and_jacobian(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Site position (3,), rotation (3, 3) and Jacobian (6, n) from one kinematics pass."""
     d = kinematics(robot, q)
@@ -235,6 +245,7 @@ def _bias(robot: Robot, d: mjx.Data, qd: jax.Array) -> jax.Array:
     return mjx.rne(robot.model, d).qfrc_bias
 
 
+@_traced_once
 def dynamics(robot: Robot, q: jax.Array, qd: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Joint-space dynamics at (q, qd) from one kinematics / CRB pass.
 
