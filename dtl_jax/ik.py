@@ -332,17 +332,17 @@ def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> t
         i0: (L,) grid indices; q: (L, n) their configurations; the same as ``vmap(_start)``.
     """
 
-    def nearest(line):
-        i = _nearest(robot, line, lam, seed)
-        q = home(robot, line, lam[i], seed)
-        return i, q, point_state(robot, line, lam[i], q).converged
+    N = lam.shape[0]
 
-    def spread(line, i, q, ok):
-        cand, q_c, ok_c = _solve_candidates(robot, line, lam, seed, _spread_indices(lam.shape[0]))
-        return _choose(i, jnp.concatenate([i[None], cand]), jnp.concatenate([q[None], q_c]), jnp.concatenate([ok[None], ok_c]), lam.shape[0])
+    def nearest(line):  # (1,)-arrays: the nearest point as a candidate list of one
+        return _solve_candidates(robot, line, lam, seed, _nearest(robot, line, lam, seed)[None])
 
-    i0, q, ok = jax.vmap(nearest)(lines)
-    return jax.lax.cond(jnp.all(ok), lambda: (i0, q), lambda: jax.vmap(spread)(lines, i0, q, ok))
+    def spread(line, near):
+        far = _solve_candidates(robot, line, lam, seed, _spread_indices(N))
+        return _choose(near[0][0], *(jnp.concatenate([a, b]) for a, b in zip(near, far)), N)
+
+    near = jax.vmap(nearest)(lines)
+    return jax.lax.cond(jnp.all(near[2]), lambda: (near[0][:, 0], near[1][:, 0]), lambda: jax.vmap(spread)(lines, near))
 
 
 def _spread_indices(N: int) -> jax.Array:
