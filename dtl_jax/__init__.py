@@ -4,6 +4,7 @@ The public API is re-exported here. Nothing in it changes global JAX settings: e
 ``jax.config.update("jax_enable_x64", True)`` before calling, if you want it.
 """
 
+from dtl_jax.cache import cache_info, clear_cache, disable_cache, enable_cache
 from dtl_jax.layout import Conveyor, Layout, LayoutError, load_layout, save_layout
 from dtl_jax.optimise import PlacementResult, dtl_length, max_line_speed, optimise_placement, placement_objective
 from dtl_jax.paper import reproduce_paper
@@ -24,9 +25,13 @@ __all__ = [
     "SpeedProfile",
     "Sweep",
     "TrackingRegion",
+    "cache_info",
+    "clear_cache",
     "contour_map",
+    "disable_cache",
     "dtl_length",
     "dynamic_tracking_line",
+    "enable_cache",
     "geometric_tracking_line",
     "load_layout",
     "load_sweep",

@@ -19,6 +19,7 @@ EXAMPLES = {
     "dtl": "example: dtl-jax dtl layouts/paper_2link.toml --speed 0.7",
     "sweep": "example: dtl-jax sweep layouts/ur5e_conveyor.toml --offsets 0.3:0.8:51 --lam -0.8:0.8:401 --directions '0,1,0;0.2,0.98,0' --out sweep.npz\n"
              "(Ctrl-C keeps the finished chunks in OUT.partial.npz; the same command with --resume continues)",
+    "cache": "examples:\n  dtl-jax cache            # where the program cache is, and its size\n  dtl-jax cache --clear    # delete its entries",
     "optimise": "examples:\n  dtl-jax optimise layouts/paper_2link.toml --speed 0.4 --vary offset --out best.toml --figure best.png\n"
                 "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height,direction --bounds height=-0.3:0.3 --out fast.toml",
 }
@@ -45,12 +46,16 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dtl-jax", description="Dynamic tracking lines of robot arms on conveyors (JAX + MuJoCo MJX).")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.add_argument("--float32", action="store_true", help="compute in float32 (default: float64)")
+    p.add_argument("--cache-dir", type=Path, help=f"keep compiled programs here (default: ${{DTL_JAX_CACHE_DIR}}, else the user cache folder)")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write compiled programs (also: DTL_JAX_CACHE_DIR=off)")
     sub = p.add_subparsers(dest="command", required=True)
 
     def add(name, help_):
         sp = sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name], formatter_class=argparse.RawDescriptionHelpFormatter)
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
         sp.add_argument("--float32", action="store_true", default=argparse.SUPPRESS, help="compute in float32")
+        sp.add_argument("--cache-dir", type=Path, default=argparse.SUPPRESS, help="keep compiled programs here")
+        sp.add_argument("--no-cache", action="store_true", default=argparse.SUPPRESS, help="neither read nor write compiled programs")
         return sp
 
     rp = add("reproduce-paper", "Reproduce Section IV of the paper: fig2-4 and paper.json.")
@@ -100,6 +105,8 @@ def _parser() -> argparse.ArgumentParser:
     op.add_argument("--out", required=True, type=Path, help="TOML file for the best layout")
     op.add_argument("--figure", type=Path, help="PNG: convergence of each start, and the chosen line with its DTL")
     op.add_argument("--json", type=Path, help="also write the result (parameters, DTL, history) as JSON")
+    ca = add("cache", "Show where compiled programs are kept and their size, or clear them.")
+    ca.add_argument("--clear", action="store_true", help="delete the cache's entries")
     return p
 
 
@@ -159,6 +166,8 @@ def _run(args) -> None:
         print(f"wrote {args.out}/fig2.png fig3.png fig4.png paper.json")
         print(f"GTL {res['gtl']}  DTL(0.4) {res['dtl_0.4']}  DTL(0.7) {res['dtl_0.7']}  max vbar {res['max_vbar_at_d_1.3']:.4f} m/s")
         return
+    if args.command == "cache":
+        return _cache(args)
     if args.command == "optimise":
         return _optimise(args)
     if args.command == "sweep":
@@ -200,6 +209,21 @@ def _run(args) -> None:
 
         print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed,
                           "gtl": dtl_jax.geometric_tracking_line(lay), "dtl": dtl_jax.dynamic_tracking_line(lay)}))
+
+
+def _cache(args) -> None:
+    from dtl_jax import cache
+
+    info = cache.cache_info()
+    if info.path is None:
+        print(f"the program cache is off ({cache.ENV_DIR}=off)")
+        return
+    if args.clear:
+        n = cache.clear_cache(info.path)
+        print(f"removed {n} entries ({info.bytes / 1e6:.1f} MB) from {info.path}")
+        return
+    state = "off for this command (--no-cache)" if args.no_cache else "on"
+    print(f"program cache: {info.path} ({state})\n{info.entries} entries, {info.bytes / 1e6:.1f} MB")
 
 
 def _bounds(text: str) -> dict:
@@ -316,7 +340,14 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)
+    from dtl_jax import cache
     from dtl_jax.layout import LayoutError
+
+    # Compiled programs persist across runs (an application's choice; the library's default is off).
+    if args.no_cache:
+        cache.disable_cache()
+    else:
+        cache.enable_cache(args.cache_dir)
 
     try:
         _run(args)

@@ -48,6 +48,7 @@ from dtl_jax import linalg
 from dtl_jax import robot as _robot
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
+from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 
 __all__ = ["PARAMS", "Evaluation", "PlacementResult", "default_bounds", "dtl_length", "eps_evaluations_per_line", "line_measures", "placement_objective", "max_line_speed", "optimise_placement", "placement_layout", "placement_line"]
@@ -372,7 +373,6 @@ def default_bounds(layout: Layout) -> dict[str, tuple[float, float]]:
     return {"offset": (cn - R, cn + R), "height": (ch - R, ch + R), "direction": (-np.pi / 2, np.pi / 2), "pitch": (-np.pi / 4, np.pi / 4)}
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
 def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed, window, window_k, x):
     """Objective, its derivative in x and the line measures for a batch x (S, P) in [0, 1].
 
@@ -404,6 +404,9 @@ def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed,
         return aux[0], dJ, aux[1], aux[2]
 
     return jax.vmap(one)(x, speed)
+
+
+_objective_batch = Program(_objective_batch, static_argnums=(0, 1))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 
 from dtl_jax import robot as _robot
 from dtl_jax._io import atomic_write
+from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.speed import BINDING_NAMES, SpeedProfile
 from dtl_jax.sweep import ContourMap, TrackingRegion
@@ -94,7 +95,7 @@ def _site_positions(rob: _robot.Robot, q: jax.Array) -> jax.Array:
     return jax.vmap(lambda x: _robot.site_pose(rob, x)[0])(q)
 
 
-_site_positions = jax.jit(_site_positions, static_argnums=0)
+_site_positions = Program(_site_positions, static_argnums=(0,))
 
 
 def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion], title: str = "") -> Figure:

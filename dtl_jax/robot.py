@@ -73,6 +73,21 @@ class Robot:
     def dtype(self):
         return self.model.body_mass.dtype
 
+    @functools.cached_property
+    def _fingerprint(self) -> str:
+        import hashlib
+
+        buf = np.zeros(mujoco.mj_sizeModel(self.mj_model), np.uint8)
+        mujoco.mj_saveModel(self.mj_model, None, buf)
+        h = hashlib.sha256(buf.tobytes())
+        h.update(f"{self.site} {self.task_rows} {np.dtype(self.dtype)}".encode())
+        return h.hexdigest()
+
+    def cache_fingerprint(self) -> str:
+        """A hash of everything a traced program takes from this robot (the compiled MuJoCo
+        model's MJB bytes, the site, the task and the dtype): the program cache's key part."""
+        return self._fingerprint
+
 
 class RobotLoadError(ValueError):
     """The MJCF cannot be used as a non-redundant arm (message says why)."""

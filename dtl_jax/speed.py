@@ -26,6 +26,7 @@ import numpy as np
 
 from dtl_jax import ik as _ik
 from dtl_jax import robot as _robot
+from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.robot import Robot
 
@@ -185,7 +186,7 @@ def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, 
     return states, speeds
 
 
-evaluate_line_jit = jax.jit(evaluate_line, static_argnums=(0, 5))
+evaluate_line_jit = Program(evaluate_line, static_argnums=(0, 5))
 
 
 @dataclasses.dataclass(frozen=True)

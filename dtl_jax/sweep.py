@@ -23,6 +23,7 @@ from dtl_jax import _io
 from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
+from dtl_jax.cache import Program
 from dtl_jax.layout import UNIT_TOL, Layout
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
@@ -113,7 +114,7 @@ def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride):
     return jax.vmap(one)(lines, starts)
 
 
-_sweep_jit = jax.jit(_sweep_lines, static_argnums=(0, 7))
+_sweep_jit = Program(_sweep_lines, static_argnums=(0, 7))
 
 
 def _vectors(name: str, x, unit: bool) -> np.ndarray:
@@ -418,7 +419,7 @@ def _region(robot, limits, line, feet, lam, seed, speed):
     return jax.vmap(one)(feet)
 
 
-_region_jit = jax.jit(_region, static_argnums=0)
+_region_jit = Program(_region, static_argnums=(0,))
 
 
 def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> TrackingRegion:

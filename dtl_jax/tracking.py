@@ -21,6 +21,7 @@ import numpy as np
 
 from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
+from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.robot import Robot
 
@@ -158,7 +159,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     )
 
 
-_refine_jit = jax.jit(refine_intervals, static_argnums=0)
+_refine_jit = Program(refine_intervals, static_argnums=(0,))
 
 
 def _line_intervals(layout: Layout, speed: float, grid: int) -> list[tuple[float, float]]:

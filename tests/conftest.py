@@ -7,6 +7,10 @@ import os
 # no fast-math either way). Test-only: the library and the CLI leave LLVM at its default.
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0")
 
+# dtl_jax's program cache stays off (the CLI would turn it on): every test compiles what it runs,
+# as CI does from an empty cache; tests/test_cache.py turns it on in its own folders.
+os.environ["DTL_JAX_CACHE_DIR"] = "off"
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)

@@ -1,0 +1,359 @@
+"""Compiled programs kept across processes: the program cache.
+
+dtl_jax's jitted entry points (:class:`Program`) are traced and compiled once per robot, dtype and
+argument shapes; tracing MJX and compiling take seconds to minutes where running takes
+milliseconds. With the cache on, each compiled executable is also written to a folder and the
+next process loads it instead of tracing and compiling again.
+
+- The CLI uses the cache by default (``dtl-jax --no-cache`` or ``--cache-dir`` to change that);
+  API users turn it on with one call, :func:`enable_cache`. Neither touches JAX's configuration:
+  the cache is dtl_jax's own (``jax.experimental.serialize_executable``).
+- Where: ``$DTL_JAX_CACHE_DIR`` if set (``off`` turns the cache off), else the platform's user
+  cache folder (``$XDG_CACHE_HOME/dtl_jax``, ``~/.cache/dtl_jax``, ``~/Library/Caches/dtl_jax``,
+  ``%LOCALAPPDATA%\\dtl_jax\\Cache``).
+- An entry is keyed by a hash of everything its program depends on: the entry point, the
+  compiled MuJoCo model (its MJB bytes), the site and task, the arguments' shapes, dtypes and
+  shardings, the static arguments, dtl_jax's own source and settings, the JAX, jaxlib, MuJoCo
+  and MJX versions, the backend and devices, and ``XLA_FLAGS``.
+- Every entry carries its key and a SHA-256 of its contents: a stale, truncated, corrupt or
+  foreign entry is detected (a :class:`CacheWarning`), rebuilt and replaced, never used.
+- Entries are written to a temporary file and renamed into place, so processes writing the same
+  folder at once never see or leave a partial entry. A folder that cannot be written (read-only,
+  full) gives one :class:`CacheWarning` and the answer as without the cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import inspect
+import os
+import pickle
+import struct
+import sys
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+from typing import Any, Callable, NamedTuple
+
+import jax
+
+__all__ = ["CacheInfo", "CacheWarning", "Program", "cache_dir", "cache_info", "clear_cache", "default_cache_dir", "disable_cache", "enable_cache"]
+
+#: Environment variable that moves the cache folder (or turns the cache off: "off").
+ENV_DIR = "DTL_JAX_CACHE_DIR"
+#: File name suffix of entries (``clear_cache`` removes only these).
+SUFFIX = ".dtlx"
+_MAGIC = b"DTLJAX-PROGRAM-1"
+_HEADER = struct.Struct(f"<{len(_MAGIC)}s32s32sQ")  # magic, sha256(key), sha256(payload), payload length
+
+
+class CacheWarning(UserWarning):
+    """The program cache could not be used for one entry or folder (the answer is unaffected)."""
+
+
+_lock = threading.Lock()
+_dir: Path | None = None
+_warned: set[str] = set()
+
+
+def default_cache_dir() -> Path | None:
+    """The folder the cache uses by default: ``$DTL_JAX_CACHE_DIR`` (None if it is "off"), else
+    the platform's user cache folder."""
+    env = os.environ.get(ENV_DIR)
+    if env is not None and env.strip():
+        return None if env.strip().lower() in ("off", "none", "0", "false") else Path(env).expanduser()
+    if sys.platform == "win32":
+        base = Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local")
+        return base / "dtl_jax" / "Cache"
+    if sys.platform == "darwin":
+        return Path.home() / "Library" / "Caches" / "dtl_jax"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache") / "dtl_jax"
+
+
+def enable_cache(path: str | os.PathLike | None = None) -> Path | None:
+    """Keep compiled programs in ``path`` (default :func:`default_cache_dir`) from now on.
+
+    The one call an API user needs; it changes no JAX setting. Returns the folder (None where
+    ``$DTL_JAX_CACHE_DIR`` is "off" and no path is given)."""
+    global _dir
+    _dir = Path(path).expanduser() if path is not None else default_cache_dir()
+    return _dir
+
+
+def disable_cache() -> None:
+    """Stop reading and writing the cache (programs compiled in this process stay in memory)."""
+    global _dir
+    _dir = None
+
+
+def cache_dir() -> Path | None:
+    """The folder in use, or None when the cache is off."""
+    return _dir
+
+
+class CacheInfo(NamedTuple):
+    path: Path | None
+    entries: int
+    bytes: int
+
+
+def _entries(path: Path | None) -> list[Path]:
+    if path is None or not path.is_dir():
+        return []
+    return sorted(p for p in path.iterdir() if p.name.endswith(SUFFIX) and p.is_file())
+
+
+def cache_info(path: str | os.PathLike | None = None) -> CacheInfo:
+    """Entries and their total size in ``path`` (default: the folder in use, else the default)."""
+    p = Path(path) if path is not None else (_dir or default_cache_dir())
+    files = _entries(p)
+    return CacheInfo(p, len(files), sum(f.stat().st_size for f in files))
+
+
+def clear_cache(path: str | os.PathLike | None = None) -> int:
+    """Delete the cache's entries (only dtl_jax's files) in ``path``; returns how many."""
+    p = Path(path) if path is not None else (_dir or default_cache_dir())
+    n = 0
+    for f in _entries(p):
+        try:
+            f.unlink()
+            n += 1
+        except FileNotFoundError:  # another process cleared it first
+            pass
+    return n
+
+
+def _warn_once(kind: str, message: str) -> None:
+    if kind not in _warned:
+        _warned.add(kind)
+        warnings.warn(message, CacheWarning, stacklevel=4)
+
+
+# ---------------------------------------------------------------------------------------------
+# Keys
+
+
+@functools.lru_cache(maxsize=1)
+def _source_digest() -> str:
+    """SHA-256 of dtl_jax's own source files: any code change gives new keys."""
+    h = hashlib.sha256()
+    pkg = Path(__file__).resolve().parent
+    for f in sorted(pkg.rglob("*.py")):
+        h.update(f.relative_to(pkg).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _versions() -> str:
+    import importlib.metadata as md
+
+    import jaxlib
+    import mujoco
+
+    try:
+        mjx = md.version("mujoco-mjx")
+    except md.PackageNotFoundError:
+        mjx = "?"
+    return f"python {sys.version_info[:3]} jax {jax.__version__} jaxlib {jaxlib.__version__} mujoco {mujoco.__version__} mjx {mjx}"
+
+
+#: The modules whose settings a traced program reads.
+_TRACED_MODULES = ("dtl_jax.robot", "dtl_jax.linalg", "dtl_jax.ik", "dtl_jax.speed", "dtl_jax.tracking", "dtl_jax.sweep", "dtl_jax.optimise", "dtl_jax.plots")
+
+
+def _settings() -> str:
+    """The settings read when a program is traced: dtl_jax's module constants (UPPER_CASE names,
+    which a user may change), the JAX options that change a trace, and ``XLA_FLAGS``."""
+    import importlib
+
+    parts = []
+    for name in _TRACED_MODULES:
+        mod = importlib.import_module(name)
+        for k, v in sorted(vars(mod).items()):
+            text = _stable(v) if k.isupper() and not k.startswith("_") else None
+            if text is not None:
+                parts.append(f"{name}.{k}={text}")
+    cfg = jax.config
+    parts.append(f"x64={cfg.jax_enable_x64} matmul={cfg.jax_default_matmul_precision}")
+    parts.append(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}")
+    return "\n".join(parts)
+
+
+def _stable(v) -> str | None:
+    """repr of a setting that is the same in every process (None for other kinds of value)."""
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return repr(v)
+    if isinstance(v, tuple):
+        parts = [_stable(x) for x in v]
+        return None if None in parts else "(" + ",".join(parts) + ")"
+    if isinstance(v, dict):
+        parts = sorted((str(k), _stable(x)) for k, x in v.items())
+        return None if any(p[1] is None for p in parts) else "{" + ",".join(f"{k}:{x}" for k, x in parts) + "}"
+    return None
+
+
+def _devices(leaves) -> str:
+    """The backend and the devices the program runs on (shardings of committed arrays, else the
+    default device)."""
+    dev = jax.devices()[0]
+    out = [f"{dev.platform} {dev.client.platform_version} {dev.device_kind} x{jax.device_count()}"]
+    for x in leaves:
+        if isinstance(x, jax.Array):
+            out.append(str(x.sharding))
+    return "\n".join(out)
+
+
+def _fingerprint(x: Any) -> str | None:
+    """A stable text for a static argument, or None if it has none (then no disk cache)."""
+    fp = getattr(x, "cache_fingerprint", None)
+    if callable(fp):
+        return fp()
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return repr(x)
+    if isinstance(x, tuple):
+        parts = [_fingerprint(v) for v in x]
+        return None if any(p is None for p in parts) else "(" + ",".join(parts) + ")"
+    return None
+
+
+def _aval(x) -> str:
+    t = jax.typeof(x)
+    return f"{t.str_short()}{'~' if getattr(t, 'weak_type', False) else ''}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Entries
+
+
+def _read(path: Path, key_digest: bytes):
+    """The payload of an entry, or None if there is none; raises ValueError where it is corrupt."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    if len(data) < _HEADER.size:
+        raise ValueError("truncated header")
+    magic, kd, pd, n = _HEADER.unpack_from(data)
+    if magic != _MAGIC:
+        raise ValueError("not a dtl_jax program entry")
+    if kd != key_digest:
+        raise ValueError("entry of another program")
+    payload = data[_HEADER.size :]
+    if len(payload) != n:
+        raise ValueError(f"truncated ({len(payload)} of {n} bytes)")
+    if hashlib.sha256(payload).digest() != pd:
+        raise ValueError("checksum mismatch")
+    return payload
+
+
+def _write(path: Path, key_digest: bytes, payload: bytes) -> None:
+    """Write an entry atomically (a temporary file renamed into place)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = _HEADER.pack(_MAGIC, key_digest, hashlib.sha256(payload).digest(), len(payload))
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=SUFFIX + ".part")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(header)
+            f.write(payload)
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide a shared cache from its other users
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+@dataclasses.dataclass
+class Stats:
+    """What a :class:`Program` did in this process (for tests and benchmarks)."""
+
+    compiled: int = 0  # traced and compiled here
+    loaded: int = 0  # loaded from the cache folder
+    rebuilt: int = 0  # entries found corrupt or foreign and replaced
+    write_failed: int = 0
+
+
+class Program:
+    """A jitted entry point whose compiled executables persist in the cache folder when it is on.
+
+    Called like the function (static arguments included). With the cache off, or when called
+    with tracers (under another transformation), it is exactly ``jax.jit(fun, static_argnums)``.
+
+    Args:
+        fun: the function.
+        static_argnums: its static arguments (each needs a stable fingerprint for the disk
+            cache: a ``cache_fingerprint()`` method, or a number, string, None or a tuple of them).
+        name: the entry point's name in keys (default ``module.qualname``).
+    """
+
+    def __init__(self, fun: Callable, static_argnums: tuple[int, ...] = (), name: str | None = None):
+        self.fun = fun
+        self.static_argnums = tuple(static_argnums)
+        self.jit = jax.jit(fun, static_argnums=self.static_argnums)
+        self.name = name or f"{fun.__module__}.{fun.__qualname__}"
+        self._memory: dict = {}
+        self._signature = inspect.signature(fun)
+        self.stats = Stats()
+        functools.update_wrapper(self, fun)
+
+    def lower(self, *args, **kwargs):
+        return self.jit.lower(*args, **kwargs)
+
+    def __call__(self, *args):
+        folder = _dir
+        if folder is None:
+            return self.jit(*args)
+        if self.static_argnums and len(args) <= max(self.static_argnums):  # static defaults, as arguments
+            params = list(self._signature.parameters.values())
+            args = args + tuple(p.default for p in params[len(args) : max(self.static_argnums) + 1])
+        statics = tuple(args[i] for i in self.static_argnums)
+        dynamic = tuple(a for i, a in enumerate(args) if i not in self.static_argnums)
+        leaves, treedef = jax.tree_util.tree_flatten(dynamic)
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            return self.jit(*args)
+        sig = (treedef, tuple(_aval(x) for x in leaves), _devices(leaves))
+        mem_key = (tuple(id(s) for s in statics), sig)
+        hit = self._memory.get(mem_key)
+        if hit is not None and all(a is b for a, b in zip(hit[0], statics)):
+            return hit[1](*dynamic)
+        fps = [_fingerprint(s) for s in statics]
+        if any(f is None for f in fps):
+            return self.jit(*args)
+        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings()])
+        compiled = self._load_or_compile(folder, key, args)
+        with _lock:
+            self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
+        return compiled(*dynamic)
+
+    def _load_or_compile(self, folder: Path, key: str, args):
+        from jax.experimental import serialize_executable as se
+
+        kd = hashlib.sha256(key.encode()).digest()
+        path = folder / (kd.hex()[:40] + SUFFIX)
+        try:
+            payload = _read(path, kd)
+            if payload is not None:
+                blob, in_tree, out_tree = pickle.loads(payload)
+                compiled = se.deserialize_and_load(blob, in_tree, out_tree)
+                self.stats.loaded += 1
+                return compiled
+        except OSError as exc:  # e.g. a folder we may not read
+            _warn_once(str(folder), f"dtl_jax: cannot use the program cache in {folder} ({exc}); continuing without it")
+        except Exception as exc:  # noqa: BLE001 - any unreadable entry is rebuilt, never used
+            self.stats.rebuilt += 1
+            warnings.warn(f"dtl_jax: program cache entry {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
+        compiled = self.jit.lower(*args).compile()
+        self.stats.compiled += 1
+        try:
+            blob, in_tree, out_tree = se.serialize(compiled)
+            _write(path, kd, pickle.dumps((blob, in_tree, out_tree), protocol=pickle.HIGHEST_PROTOCOL))
+        except OSError as exc:
+            self.stats.write_failed += 1
+            _warn_once(str(folder), f"dtl_jax: cannot use the program cache in {folder} ({exc}); continuing without it")
+        return compiled

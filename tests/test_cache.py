@@ -1,0 +1,231 @@
+"""The program cache (``dtl_jax.cache``): compiled programs persist across processes, every entry
+is checked before use (a corrupt, truncated or foreign one is rebuilt, never used), concurrent
+writers lose nothing, and an unwritable folder costs one warning, never the answer."""
+
+import errno
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import LAYOUTS, ROOT
+from dtl_jax import cache, cli
+
+
+def _f(k, x):
+    return jnp.sin(x) * k, jnp.cumsum(x)
+
+
+def _program():
+    """A fresh entry point (no programs in memory), as in a new process."""
+    return cache.Program(_f, static_argnums=(0,), name="tests.toy")
+
+
+X = jnp.linspace(0.0, 1.0, 7)
+
+
+@pytest.fixture
+def folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(cache, "_dir", None)
+    monkeypatch.setattr(cache, "_warned", set())
+    path = tmp_path / "cache"
+    cache.enable_cache(path)
+    return path
+
+
+def _same(a, b):
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_an_entry_is_loaded_instead_of_compiled(folder):
+    ref = _f(3, X)
+    p = _program()
+    _same(p(3, X), ref)
+    assert (p.stats.compiled, p.stats.loaded) == (1, 0)
+    assert cache.cache_info(folder).entries == 1
+    q = _program()
+    _same(q(3, X), ref)
+    assert (q.stats.compiled, q.stats.loaded) == (0, 1)
+    # Another static value, another shape: new programs; the same again: from memory.
+    q(4, X)
+    q(3, X[:5])
+    q(3, X)
+    assert (q.stats.compiled, q.stats.loaded) == (2, 1)
+    assert cache.cache_info(folder).entries == 3
+
+
+def test_off_is_plain_jit(folder):
+    cache.disable_cache()
+    p = _program()
+    _same(p(3, X), _f(3, X))
+    assert p.stats.compiled == 0 and cache.cache_info(folder).entries == 0
+
+
+def _corrupt_flip(path, other):
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def _corrupt_truncate(path, other):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _corrupt_header(path, other):
+    path.write_bytes(path.read_bytes()[:10])
+
+
+def _corrupt_empty(path, other):
+    path.write_bytes(b"")
+
+
+def _foreign(path, other):
+    path.write_bytes(other.read_bytes())  # a valid entry of another program, under this name
+
+
+@pytest.mark.parametrize("damage", [_corrupt_flip, _corrupt_truncate, _corrupt_header, _corrupt_empty, _foreign])
+def test_a_damaged_entry_is_rebuilt_never_used(folder, damage):
+    ref = _f(3, X)
+    _program()(3, X)
+    (entry,) = cache._entries(folder)
+    _program()(5, X)  # another entry, for the foreign case
+    other = next(e for e in cache._entries(folder) if e != entry)
+    damage(entry, other)
+    p = _program()
+    with pytest.warns(cache.CacheWarning, match="unusable"):
+        out = p(3, X)
+    _same(out, ref)
+    assert (p.stats.rebuilt, p.stats.compiled, p.stats.loaded) == (1, 1, 0)
+    q = _program()  # the rebuilt entry is good again
+    _same(q(3, X), ref)
+    assert (q.stats.compiled, q.stats.loaded) == (0, 1)
+
+
+def test_an_unwritable_folder_warns_once_and_answers(tmp_path, monkeypatch):
+    monkeypatch.setattr(cache, "_warned", set())
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    cache.enable_cache(blocker / "cache")  # cannot be created: its parent is a file
+    try:
+        p = _program()
+        with pytest.warns(cache.CacheWarning, match="cannot use the program cache") as record:
+            _same(p(3, X), _f(3, X))
+        assert len(record) == 1, [str(w.message) for w in record]
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no second warning
+            _same(_program()(4, X), _f(4, X))
+    finally:
+        cache.disable_cache()
+
+
+def test_a_full_disk_warns_and_answers(folder, monkeypatch):
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(cache, "_write", full)
+    p = _program()
+    with pytest.warns(cache.CacheWarning, match="No space left"):
+        _same(p(3, X), _f(3, X))
+    assert p.stats.write_failed == 1 and cache.cache_info(folder).entries == 0
+
+
+WRITER = textwrap.dedent("""
+    import sys, json
+    sys.path.insert(0, {tests!r})
+    import jax.numpy as jnp
+    from dtl_jax import cache
+    import test_cache
+    cache.enable_cache({folder!r})
+    p = test_cache._program()
+    out = p(3, test_cache.X)
+    print(json.dumps(dict(compiled=p.stats.compiled, loaded=p.stats.loaded, rebuilt=p.stats.rebuilt, sum=float(out[1].sum()))))
+""")
+
+
+def test_concurrent_writers_lose_nothing(tmp_path):
+    folder = tmp_path / "cache"
+    code = WRITER.format(tests=str(ROOT / "tests"), folder=str(folder))
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) for _ in range(4)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (out, err) in zip(procs, outs):
+        assert p.returncode == 0, err
+    results = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+    assert all(r["rebuilt"] == 0 for r in results), results  # nobody read a partial entry
+    assert cache.cache_info(folder).entries == 1
+    assert not [f for f in folder.iterdir() if not f.name.endswith(cache.SUFFIX)]  # no temporary files left
+    after = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout.strip().splitlines()[-1])
+    assert (after["compiled"], after["loaded"]) == (0, 1)
+    assert len({r["sum"] for r in results + [after]}) == 1
+
+
+QUERY = textwrap.dedent("""
+    import json, sys
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import dtl_jax
+    from dtl_jax import cache, speed, tracking
+    cache.enable_cache(sys.argv[1])
+    lay = dtl_jax.load_layout(sys.argv[2])
+    out = dict(gtl=dtl_jax.geometric_tracking_line(lay), dtl=dtl_jax.dynamic_tracking_line(lay, 0.7))
+    progs = (speed.evaluate_line_jit, tracking._refine_jit)
+    out.update(compiled=sum(p.stats.compiled for p in progs), loaded=sum(p.stats.loaded for p in progs))
+    print(json.dumps(out))
+""")
+
+
+def test_a_second_process_loads_and_gives_the_same_numbers(tmp_path):
+    """The real entry points (the IK walk, eps, the root refinement) across processes: the second
+    traces and compiles nothing and its tracking lines equal the first's bit for bit."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    run = lambda: json.loads(subprocess.run([sys.executable, "-c", QUERY, str(tmp_path / "c"), str(LAYOUTS / "paper_2link.toml")],  # noqa: E731
+                                            capture_output=True, text=True, env=env, check=True).stdout.strip().splitlines()[-1])
+    first, second = run(), run()
+    assert (first["compiled"], first["loaded"]) == (2, 0)
+    assert (second["compiled"], second["loaded"]) == (0, 2)
+    assert (first["gtl"], first["dtl"]) == (second["gtl"], second["dtl"])
+    # And the numbers are the paper's: the GTL of eq. (38), sqrt(4 - 1.3^2) (tests/test_paper.py checks the rest).
+    assert abs(second["gtl"][0][1] - np.sqrt(4 - 1.3**2)) < 5e-9
+
+
+def test_cli_cache_command_shows_and_clears(folder, capsys, monkeypatch):
+    _program()(3, X)
+    _program()(4, X)
+    assert cli.main(["--cache-dir", str(folder), "cache"]) == 0
+    out = capsys.readouterr().out
+    assert str(folder) in out and "2 entries" in out
+    assert cli.main(["--cache-dir", str(folder), "cache", "--clear"]) == 0
+    assert "removed 2 entries" in capsys.readouterr().out
+    assert cache.cache_info(folder).entries == 0
+    monkeypatch.setenv(cache.ENV_DIR, "off")
+    assert cli.main(["cache"]) == 0
+    assert "off" in capsys.readouterr().out
+
+
+def test_cli_no_cache_and_env_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(cache, "_dir", None)
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path / "env"))
+    assert cache.default_cache_dir() == tmp_path / "env"
+    cli.main(["--no-cache", "cache"])
+    assert cache.cache_dir() is None
+    cli.main(["cache"])
+    assert cache.cache_dir() == tmp_path / "env"
+    cache.disable_cache()
+
+
+def test_default_folder_follows_the_platform(monkeypatch, tmp_path):
+    monkeypatch.delenv(cache.ENV_DIR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    if sys.platform.startswith("linux"):
+        assert cache.default_cache_dir() == tmp_path / "dtl_jax"
+    monkeypatch.setenv(cache.ENV_DIR, "OFF")
+    assert cache.default_cache_dir() is None
