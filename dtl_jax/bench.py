@@ -191,7 +191,7 @@ def _starts(prob: Problem) -> np.ndarray:
     rob = lay.robot
     dtype = jnp.result_type(float)
     line, feet = _lines(lay, prob.offsets, dtype)
-    f = jax.jit(jax.vmap(lambda foot: ik.home(rob, line._replace(foot=foot), jnp.asarray(prob.lam[0], dtype), jnp.asarray(speed.seed_of(lay, rob), dtype))))
+    f = jax.jit(jax.vmap(lambda foot: ik.home(rob, line._replace(foot=foot), jnp.asarray(prob.lam[0], dtype), jnp.asarray(speed.seed_of(lay, rob), dtype))[0]))
     return np.asarray(f(feet), float)
 
 
@@ -284,7 +284,14 @@ def _batch_peer(prob: Problem, starts: np.ndarray):
 # Peer: closed-form two-link (horizontal, point masses or rods: inertia from the MJCF)
 
 
-def _twolink_closed_form(prob: Problem, starts=None):
+def _twolink_closed_form(prob: Problem, starts=None, rcond_min: float = 1e-4):
+    """eps over the problem's (offset, lam) grid in closed form, vectorised in numpy (float64).
+
+    Everything a user of the paper's formulas would compute: IK on the seed's elbow branch, the
+    joint ranges (q1 wrapped), reach and the singular set (the task Jacobian's reciprocal
+    Frobenius condition number below ``rcond_min``, dtl_jax's float32 threshold) give inf, and
+    elsewhere f_lam, f_lamlam by the explicit 2x2 inverse, M and the Coriolis terms, then eps.
+    """
     lay = prob.layout
     m = lay.robot.mj_model
     l1 = float(m.body_pos[2][0])
@@ -292,30 +299,51 @@ def _twolink_closed_form(prob: Problem, starts=None):
     m1, m2 = float(m.body_mass[1]), float(m.body_mass[2])
     c1, c2 = float(m.body_ipos[1][0]), float(m.body_ipos[2][0])
     I1, I2 = float(m.body_inertia[1][2]), float(m.body_inertia[2][2])
+    lo, hi = lay.robot.q_lower, lay.robot.q_upper
     origin, normal, b, _ = _targets(lay)
     seed = np.asarray(lay.seed if lay.seed is not None else (0.0, 1.0))
     elbow = np.sign(seed[1]) or 1.0
     P = origin[None, None, :2] + prob.offsets[:, None, None] * normal[None, None, :2] + prob.lam[None, :, None] * b[None, None, :2]
     x, y = P[..., 0], P[..., 1]
     c = (x**2 + y**2 - l1**2 - l2**2) / (2 * l1 * l2)
+    reach = np.abs(c) <= 1
     q2 = elbow * np.arccos(np.clip(c, -1, 1))
     q1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+    q1 = np.where(np.isfinite(lo[0]), lo[0] + np.mod(q1 - np.nan_to_num(lo[0]), 2 * np.pi), q1)
+    in_range = (q1 >= lo[0]) & (q1 <= hi[0]) & (q2 >= lo[1]) & (q2 <= hi[1])
     s1, k1, s12, k12 = np.sin(q1), np.cos(q1), np.sin(q1 + q2), np.cos(q1 + q2)
-    J = np.stack([np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1), np.stack([l1 * k1 + l2 * k12, l2 * k12], -1)], -2)
-    bb = np.broadcast_to(b[:2], J.shape[:-1])
-    fl = np.linalg.solve(J, bb[..., None])[..., 0]
-    w1, w12 = fl[..., 0], fl[..., 0] + fl[..., 1]
+    j11, j12, j21, j22 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * k1 + l2 * k12, l2 * k12
+    det = j11 * j22 - j12 * j21
+    fro2 = j11**2 + j12**2 + j21**2 + j22**2
+    ok = reach & in_range & (np.abs(det) > rcond_min * fro2)  # 2x2: 1 / (|J| |J^-1|) = |det| / |J|^2
+    inv = 1.0 / np.where(ok, det, 1.0)
+
+    def solve(r1, r2):
+        return (j22 * r1 - j12 * r2) * inv, (j11 * r2 - j21 * r1) * inv
+
+    f1, f2 = solve(b[0], b[1])
+    w1, w12 = f1, f1 + f2
     # J-dot f_lam: the centripetal terms of the two links.
-    jdot = np.stack([-l1 * k1 * w1**2 - l2 * k12 * w12**2, -l1 * s1 * w1**2 - l2 * s12 * w12**2], -1)
-    fll = np.linalg.solve(J, -jdot[..., None])[..., 0]
+    g1, g2 = solve(l1 * k1 * w1**2 + l2 * k12 * w12**2, l1 * s1 * w1**2 + l2 * s12 * w12**2)
     k2, s2 = np.cos(q2), np.sin(q2)
     a = m1 * c1**2 + I1 + m2 * (l1**2 + c2**2 + 2 * l1 * c2 * k2) + I2
     bm = m2 * (c2**2 + l1 * c2 * k2) + I2
-    dm = np.full_like(a, m2 * c2**2 + I2)
-    M = np.stack([np.stack([a, bm], -1), np.stack([bm, dm], -1)], -2)
+    dm = m2 * c2**2 + I2
     hh = m2 * l1 * c2 * s2
-    bias = np.stack([-hh * (2 * fl[..., 0] * fl[..., 1] + fl[..., 1] ** 2), hh * fl[..., 0] ** 2], -1)
-    return eps_numpy(fl, fll, M, bias, np.zeros_like(bias), _limits(lay))
+    h1 = a * g1 + bm * g2 - hh * (2 * f1 * f2 + f2**2)
+    h2 = bm * g1 + dm * g2 + hh * f1**2
+    (V1, V2), (A1, A2), (T1, T2) = _limits(lay)
+    # No gravity in the plane (g = 0): eps = max(|f_lam| / V, sqrt(|f_lamlam| / A), sqrt(|h| / T)).
+    e = np.maximum.reduce([np.abs(f1) / V1, np.abs(f2) / V2, np.sqrt(np.abs(g1) / A1), np.sqrt(np.abs(g2) / A2), np.sqrt(np.abs(h1) / T1), np.sqrt(np.abs(h2) / T2)])
+    return np.where(ok, e, np.inf)
+
+
+def contour_problem(layout, n: int) -> Problem:
+    """The paper's Fig. 4 grid at n x n points: offsets over [d_min, reach] (eq. (37): where the
+    line meets the workspace), lam over [-reach, reach]: the whole workspace, a quarter of the
+    points beyond reach."""
+    R = float(layout.robot.reach)
+    return Problem(layout, np.linspace(0.31 * R, R, n), np.linspace(-R, R, n))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -428,6 +456,105 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         with open(out, "a") as f:
             f.write(table + "\n")
     return rows
+
+
+def run_contour(layout, n: int = 512, *, repeats: int = 3, out: str | os.PathLike | None = None) -> dict:
+    """The paper arm's full-workspace contour map (``contour_problem``: n x n points, a quarter
+    beyond reach) by ``dtl_jax.contour_map`` (the JAX default dtype) against the closed form in
+    numpy (float64), best of ``repeats`` runs each, in this process. Returns and prints a row:
+    seconds of each, their ratio, compile seconds, and the agreement (GTL membership, eps)."""
+    import jax
+
+    import dtl_jax
+
+    lay = dtl_jax.load_layout(layout)
+    prob = contour_problem(lay, n)
+    kw = dict(progress=False)
+    t0 = time.perf_counter()
+    cm = dtl_jax.contour_map(lay, prob.offsets, prob.lam, **kw)
+    first = time.perf_counter() - t0
+    ours, ref = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        cm = dtl_jax.contour_map(lay, prob.offsets, prob.lam, **kw)
+        ours.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        eps_ref = _twolink_closed_form(prob)
+        ref.append(time.perf_counter() - t0)
+    both = np.isfinite(cm.eps) & np.isfinite(eps_ref)
+    rel = np.abs(cm.eps[both] - eps_ref[both]) / eps_ref[both]
+    row = dict(layout=lay.name, points=prob.points, dtype=str(cm.eps.dtype), dtl_jax_s=min(ours), numpy_s=min(ref), ratio=min(ours) / min(ref),
+               compile_s=first - min(ours), membership_differs=int(np.sum(np.isfinite(cm.eps) != np.isfinite(eps_ref))),
+               median_rel_diff=float(np.median(rel)), rel_diff_above_1e_3=int(np.sum(rel > 1e-3)),
+               xla_flags=os.environ.get("XLA_FLAGS", ""), backend=jax.default_backend())
+    text = (f"\n{time.strftime('%Y-%m-%d')} | {platform.processor() or platform.machine()} | {os.cpu_count()} cores | jax {jax.__version__} | XLA_FLAGS={row['xla_flags']!r}\n\n"
+            "| layout | points | dtl_jax contour_map [s] | closed-form numpy [s] | ratio | compile [s] | GTL membership differs | eps rel. diff: median, points > 1e-3 |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---|\n"
+            f"| {row['layout']} ({row['dtype']}) | {row['points']} | {row['dtl_jax_s']:.3f} | {row['numpy_s']:.3f} | {row['ratio']:.2f}x | {row['compile_s']:.1f} | "
+            f"{row['membership_differs']} | {row['median_rel_diff']:.1e}, {row['rel_diff_above_1e_3']} |")
+    print(text)
+    if out is not None:
+        with open(out, "a") as f:
+            f.write(text + "\n")
+    return row
+
+
+#: The CLI queries of issue 16, run as new processes (each as a user types it).
+ANSWER_QUERIES = {
+    "dtl two-link": ["dtl", "{layouts}/paper_2link.toml", "--speed", "0.7"],
+    "profile UR5e": ["profile", "{layouts}/ur5e_conveyor.toml", "--out", "{tmp}/p.png"],
+    "optimise two-link": ["optimise", "{layouts}/paper_2link.toml", "--speed", "0.4", "--out", "{tmp}/best.toml"],
+}
+
+
+def run_answers(queries=None, *, repeats: int = 2, out: str | os.PathLike | None = None) -> list[dict]:
+    """Wall time of CLI queries as new processes: with an empty program cache (the first run) and
+    with the cache it left (warm runs, best of ``repeats``), each as a multiple of the time to
+    import dtl_jax, jax and mujoco.mjx measured in the same run (best of three)."""
+    import subprocess
+    import sys
+    import tempfile
+
+    layouts = Path(__file__).resolve().parent.parent / "layouts"
+    env = dict(os.environ)
+
+    def timed(argv, cache_dir):
+        t0 = time.perf_counter()
+        subprocess.run(argv, check=True, capture_output=True, env=dict(env, DTL_JAX_CACHE_DIR=str(cache_dir)))
+        return time.perf_counter() - t0
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        imp = min(timed([sys.executable, "-c", "import dtl_jax, jax, mujoco.mjx"], tmp) for _ in range(3))
+        for name, args in (queries or ANSWER_QUERIES).items():
+            cache_dir = Path(tmp) / name.replace(" ", "_")
+            argv = [sys.executable, "-m", "dtl_jax.cli"] + [a.format(layouts=layouts, tmp=tmp) for a in args]
+            first = timed(argv, cache_dir)
+            warm = min(timed(argv, cache_dir) for _ in range(repeats))
+            rows.append(dict(query=name, first_s=first, warm_s=warm, import_s=imp, first_x=first / imp, warm_x=warm / imp))
+            print(rows[-1], flush=True)
+    text = [f"\n{time.strftime('%Y-%m-%d')} | {platform.processor() or platform.machine()} | {os.cpu_count()} cores | import of dtl_jax, jax, mujoco.mjx: {imp:.2f} s\n",
+            "| query (new process) | first run [s] | × import | warm run [s] | × import |", "|---|---:|---:|---:|---:|"]
+    text += [f"| `dtl-jax {' '.join(ANSWER_QUERIES.get(r['query'], [r['query']])[:2])}`... ({r['query']}) | {r['first_s']:.1f} | {r['first_x']:.1f} | {r['warm_s']:.2f} | {r['warm_x']:.2f} |" for r in rows]
+    table = "\n".join(text)
+    print(table)
+    if out is not None:
+        with open(out, "a") as f:
+            f.write(table + "\n")
+    return rows
+
+
+def placement_compile_seconds(layout, vary=("offset", "direction"), starts: int = 8) -> float:
+    """Seconds to trace and compile the placement program (``optimise_placement`` at 0 steps, in
+    this process, program cache off): the first-compile cost a new robot or parameter set pays."""
+    import dtl_jax
+    from dtl_jax import cache
+
+    cache.disable_cache()
+    lay = dtl_jax.load_layout(layout)
+    t0 = time.perf_counter()
+    dtl_jax.optimise_placement(lay, vary=vary, starts=starts, steps=0, progress=False)
+    return time.perf_counter() - t0
 
 
 def _compare(eps, ref) -> float:

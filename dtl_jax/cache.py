@@ -279,11 +279,21 @@ class Stats:
     write_failed: int = 0
 
 
+def compiler_options() -> dict:
+    """XLA options for dtl_jax's programs on the current backend: on CPU, no fusion emitters
+    (MJX's programs compile about a third faster and run 10-15% faster so; measured in
+    BENCHMARKS.md), unless ``XLA_FLAGS`` sets that option itself. Per program: nothing global."""
+    if jax.default_backend() != "cpu" or "xla_cpu_use_fusion_emitters" in os.environ.get("XLA_FLAGS", ""):
+        return {}
+    return {"xla_cpu_use_fusion_emitters": False}
+
+
 class Program:
     """A jitted entry point whose compiled executables persist in the cache folder when it is on.
 
     Called like the function (static arguments included). With the cache off, or when called
-    with tracers (under another transformation), it is exactly ``jax.jit(fun, static_argnums)``.
+    with tracers (under another transformation), it is ``jax.jit(fun, static_argnums)`` with
+    :func:`compiler_options`.
 
     Args:
         fun: the function.
@@ -295,12 +305,21 @@ class Program:
     def __init__(self, fun: Callable, static_argnums: tuple[int, ...] = (), name: str | None = None):
         self.fun = fun
         self.static_argnums = tuple(static_argnums)
-        self.jit = jax.jit(fun, static_argnums=self.static_argnums)
+        self._jits: dict = {}
         self.name = name or f"{fun.__module__}.{fun.__qualname__}"
         self._memory: dict = {}
         self._signature = inspect.signature(fun)
         self.stats = Stats()
         functools.update_wrapper(self, fun)
+
+    @property
+    def jit(self):
+        """``jax.jit`` of the function with this backend's :func:`compiler_options`."""
+        opts = compiler_options()
+        key = tuple(sorted(opts.items()))
+        if key not in self._jits:
+            self._jits[key] = jax.jit(self.fun, static_argnums=self.static_argnums, compiler_options=opts or None)
+        return self._jits[key]
 
     def lower(self, *args, **kwargs):
         return self.jit.lower(*args, **kwargs)
@@ -325,7 +344,7 @@ class Program:
         fps = [_fingerprint(s) for s in statics]
         if any(f is None for f in fps):
             return self.jit(*args)
-        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings()])
+        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options().items()))])
         compiled = self._load_or_compile(folder, key, args)
         with _lock:
             self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs

@@ -332,11 +332,6 @@ def _join_signed_values(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(_join_signed_values(sys.argv[1:] if argv is None else list(argv)))
-    # MJX on CPU compiles and runs much faster without XLA's fusion emitters; the CLI is an
-    # application, so it may choose (the library never does). Must precede JAX's backend start.
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_use_fusion_emitters=false").strip()
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)

@@ -79,6 +79,11 @@ class Line(NamedTuple):
         return self.foot + lam * self.direction
 
 
+def line_rhs(robot: Robot, line: Line) -> jax.Array:
+    """(n,) the held task coordinates' rate along the line per unit lam: [b; 0] (eq. (7))."""
+    return jnp.concatenate([line.direction, jnp.zeros(3, line.direction.dtype)])[jnp.array(robot.task_rows)]
+
+
 def rotation_error(rot: jax.Array, target_rot: jax.Array) -> jax.Array:
     """(3,) rotation vector phi = log(R R0^T) [rad], world frame; finite gradients at phi = 0.
 
@@ -109,18 +114,34 @@ def task_jacobian(robot: Robot, jac6: jax.Array) -> jax.Array:
     return jac6[jnp.array(robot.task_rows)]
 
 
-def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array, iters: int) -> jax.Array:
-    """At most ``iters`` damped Newton steps; stops once the residual is below ``stop_tol``."""
+def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array, iters, max_iters: int | None = None) -> tuple[jax.Array, tuple[jax.Array, jax.Array, jax.Array]]:
+    """At most ``iters`` damped Newton steps; stops once the residual is below ``stop_tol``.
+
+    ``iters`` may be traced when ``max_iters`` (static, >= iters) bounds it.
+
+    Returns q and the site pose and Jacobian at q (position, rotation, (6, n) Jacobian): each
+    iteration evaluates the kinematics at its q before stepping, and the last one does not step,
+    so the pose needs no second kinematics pass.
+    """
     n = robot.n
-    if iters == 0:
-        return q
     tol = stop_tol(robot)
+    max_iters = iters if max_iters is None else max_iters
+    # A target farther (in the held position coordinates) from the first joint than the reach
+    # bound plus the tolerance cannot be reached: one evaluation, no steps.
+    pos_rows = [r for r in robot.task_rows if r < 3]
+    if pos_rows:
+        base = jnp.asarray(robot.base, target.dtype)
+        gap = jnp.linalg.norm((target - base)[jnp.array(pos_rows)])
+        hopeless = gap > robot.reach + converge_tol(robot)
+    else:
+        hopeless = jnp.asarray(False)
 
     def body(c):
-        q, k, _ = c
-        pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
+        q, k, _, _ = c
+        pose = _robot.site_pose_and_jacobian(robot, q)
+        pos, rot, jac6 = pose
         r = residual(robot, pos, rot, target, target_rot)
-        done = jnp.linalg.norm(r) < tol
+        done = (jnp.linalg.norm(r) < tol) | (k >= iters) | hopeless
         J = task_jacobian(robot, jac6)
         JtJ = J.T @ J
         # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
@@ -129,17 +150,19 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
         dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
-        return q - dq, k + 1, done
+        return q - dq, k + 1, done, pose
 
     # Under vmap this runs until every batch member has stopped (or ``iters``): with the
     # continuation's predictor that is two or three iterations instead of ``iters``.
-    init = (q, jnp.asarray(0), jnp.asarray(False))
+    pose0 = (jnp.zeros(3, q.dtype), jnp.eye(3, dtype=q.dtype), jnp.zeros((6, n), q.dtype))
+    init = (q, jnp.asarray(0), jnp.asarray(False), pose0)
     if NEWTON_LOOP == "fixed":
-        return jax.lax.fori_loop(0, iters, lambda _, c: body(c), init, unroll=True)[0]
+        q, _, _, pose = jax.lax.fori_loop(0, max_iters + 1, lambda _, c: body(c), init, unroll=True)
+        return q, pose
     if NEWTON_LOOP != "while":
         raise ValueError(f"ik.NEWTON_LOOP must be 'while' or 'fixed', got {NEWTON_LOOP!r}")
-    q, _, _ = jax.lax.while_loop(lambda c: (c[1] < iters) & ~c[2], body, init)
-    return q
+    q, _, _, pose = jax.lax.while_loop(lambda c: ~c[2], body, init)
+    return q, pose
 
 
 def range_end_distances(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -233,7 +256,7 @@ def solve_ik(robot: Robot, target: jax.Array, target_rot: jax.Array, q0: jax.Arr
     Returns:
         (n,) joint configuration.
     """
-    return _newton(robot, target, target_rot, q0, iters)
+    return q0 if iters == 0 else _newton(robot, target, target_rot, q0, iters)[0]
 
 
 @solve_ik.defjvp
@@ -299,26 +322,35 @@ def _classify(robot: Robot, line: Line, lam, q, pos, rot, jac6) -> PointState:
 
 def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS) -> PointState:
     """Newton from q_start to p(lam), classified."""
-    q = solve_ik(robot, line.point(lam), line.rot, q_start, iters)
-    return point_state(robot, line, lam, q)
+    q, pose = _newton(robot, line.point(lam), line.rot, q_start, iters)
+    return _classify(robot, line, lam, q, *pose)
 
 
-def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.Array:
-    """Solve p(lam) from the seed by homotopy: targets moved in steps from FK(seed) to p(lam)."""
-    start, _ = _robot.site_pose(robot, seed)
+def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    """Solve p(lam) from the seed by homotopy: targets moved in ``HOMOTOPY_STEPS`` steps from
+    FK(seed) (``seed_pos``, if known) to p(lam), ``HOMOTOPY_ITERS`` Newton iterations each, then
+    ``STEP_ITERS`` at p(lam) (one Newton loop in the program: its iteration count is traced).
+
+    Returns:
+        q: (n,) configuration; converged: bool, the residual at p(lam) below ``converge_tol``.
+    """
+    start = _robot.site_pose(robot, seed)[0] if seed_pos is None else seed_pos
     goal = line.point(lam)
 
-    def step(q, s):
-        return solve_ik(robot, start + s * (goal - start), line.rot, q, HOMOTOPY_ITERS), None
+    def step(c, x):
+        s, iters = x
+        q, pose = _newton(robot, start + s * (goal - start), line.rot, c[0], iters, max(HOMOTOPY_ITERS, STEP_ITERS))
+        return (q, pose), None
 
-    fracs = jnp.linspace(0.0, 1.0, HOMOTOPY_STEPS + 1, dtype=seed.dtype)[1:]
-    q, _ = jax.lax.scan(step, seed, fracs)
-    return solve_ik(robot, goal, line.rot, q, STEP_ITERS)
+    fracs = jnp.concatenate([jnp.linspace(0.0, 1.0, HOMOTOPY_STEPS + 1, dtype=seed.dtype)[1:], jnp.ones(1, seed.dtype)])
+    iters = jnp.asarray([HOMOTOPY_ITERS] * HOMOTOPY_STEPS + [STEP_ITERS])
+    pose0 = (jnp.zeros(3, seed.dtype), jnp.eye(3, dtype=seed.dtype), jnp.zeros((6, robot.n), seed.dtype))
+    (q, pose), _ = jax.lax.scan(step, (seed, pose0), (fracs, iters))
+    return q, _classify(robot, line, lam, q, *pose).converged
 
 
-def _nearest(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> jax.Array:
-    """Index of the grid point nearest the seed's tool point projected on the line."""
-    seed_pos, _ = _robot.site_pose(robot, seed)
+def _nearest(robot: Robot, line: Line, lam: jax.Array, seed_pos: jax.Array) -> jax.Array:
+    """Index of the grid point nearest the seed's tool point (``seed_pos``) projected on the line."""
     return jnp.argmin(jnp.abs(lam - jnp.dot(seed_pos - line.foot, line.direction)))
 
 
@@ -333,12 +365,13 @@ def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> t
     """
 
     N = lam.shape[0]
+    seed_pos = _robot.site_pose(robot, seed)[0]
 
     def nearest(line):  # (1,)-arrays: the nearest point as a candidate list of one
-        return _solve_candidates(robot, line, lam, seed, _nearest(robot, line, lam, seed)[None])
+        return _solve_candidates(robot, line, lam, seed, seed_pos, _nearest(robot, line, lam, seed_pos)[None])
 
     def spread(line, near):
-        far = _solve_candidates(robot, line, lam, seed, _spread_indices(N))
+        far = _solve_candidates(robot, line, lam, seed, seed_pos, _spread_indices(N))
         return _choose(near[0][0], *(jnp.concatenate([a, b]) for a, b in zip(near, far)), N)
 
     near = jax.vmap(nearest)(lines)
@@ -350,11 +383,10 @@ def _spread_indices(N: int) -> jax.Array:
     return jnp.asarray(np.round(np.linspace(0, N - 1, min(N, START_CANDIDATES))).astype(np.int32))
 
 
-def _solve_candidates(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, cand: jax.Array):
+def _solve_candidates(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array, cand: jax.Array):
     """The grid points ``cand`` solved from the seed by homotopy, all at once (one homotopy's
     sequential depth). Returns cand, their configurations and whether each converged."""
-    q = jax.vmap(lambda i: home(robot, line, lam[i], seed))(cand)
-    ok = jax.vmap(lambda i, qi: point_state(robot, line, lam[i], qi).converged)(cand, q)
+    q, ok = jax.vmap(lambda i: home(robot, line, lam[i], seed, seed_pos))(cand)
     return cand, q, ok
 
 
@@ -376,8 +408,9 @@ def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[j
         i0: grid index; q: (n,) its configuration.
     """
     N = lam.shape[0]
-    i_near = _nearest(robot, line, lam, seed)
-    return _choose(i_near, *_solve_candidates(robot, line, lam, seed, jnp.concatenate([i_near[None], _spread_indices(N)])), N)
+    seed_pos = _robot.site_pose(robot, seed)[0]
+    i_near = _nearest(robot, line, lam, seed_pos)
+    return _choose(i_near, *_solve_candidates(robot, line, lam, seed, seed_pos, jnp.concatenate([i_near[None], _spread_indices(N)])), N)
 
 
 def default_stride(n_points: int) -> int:
@@ -432,7 +465,7 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         raise ValueError(f"stride must be >= 1, got {stride}")
     i0, q_first = _start(robot, line, lam, seed) if start is None else start
     dtype = seed.dtype
-    rhs = jnp.concatenate([line.direction, jnp.zeros(3, dtype)])[jnp.array(robot.task_rows)]
+    rhs = line_rhs(robot, line)
 
     def tangent(jac6):
         """dq/dlam = J^-1 [b; 0] (zero where it is not finite: no prediction)."""
@@ -448,8 +481,8 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         dq = (lam[idx] - lam_from) * t_from
         norm = jnp.linalg.norm(dq)
         q_pred = q_from + dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
-        q_raw = solve_ik(robot, line.point(lam[idx]), line.rot, q_pred, STEP_ITERS)
-        pose = _robot.site_pose_and_jacobian(robot, q_raw)
+        # No derivative is taken through the walk (point_speed attaches the IK map's own).
+        q_raw, pose = _newton(robot, line.point(lam[idx]), line.rot, q_pred, STEP_ITERS)
         st = _classify(robot, line, lam[idx], q_raw, *pose)
         # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
         ok = st.converged & live

@@ -63,29 +63,40 @@ REACH_ITERS = 32
 REACH_STRIDE = 16
 
 
-def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot, db, dspeed):
-    """d lam_r for tangents (dfoot, db, dspeed) at one root (see the module docstring)."""
+def _point_tangents(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot, db, dspeed):
+    """At a point lam_r of the line (Newton from q_near), for tangents (dfoot, db, dspeed): the
+    root's d lam_r where lam_r is a root (see the module docstring), and at fixed lam_r the
+    derivatives of the surrogate's speed margin and of vbar. One function for the roots and the
+    surrogate's and window's points: one copy of the differentiated speed in the program."""
     line = _ik.Line(foot, b, rot)
-    q_r = _ik.solve_ik(robot, line.point(lam_r), rot, q_near, _ik.STEP_ITERS)
-    q_r = jax.lax.stop_gradient(q_r)
-
-    def ik_map(lam, foot, b):
-        return _ik.solve_ik(robot, foot + lam * b, rot, q_r, 0)
-
-    def eps_parts(lam, foot, b, v):
-        # q_r carries no tangent: point_speed's IK map (solve_ik at zero iterations) supplies
-        # dq/d(lam, foot, b) by the implicit function theorem on the moved target.
-        sp = _point_at(robot, limits, rot, seed, q_r, lam, foot, b)
-        return sp.eps * v - 1.0, sp.vmin - v
-
-    # Which condition holds at the root: the one closest to equality, each measured relative to its scale.
-    (f_eps, f_vmin) = eps_parts(lam_r, foot, b, speed)
+    q_r = jax.lax.stop_gradient(_ik.solve_ik(robot, line.point(lam_r), rot, q_near, _ik.STEP_ITERS))
     lo, hi = jnp.asarray(robot.q_lower, q_r.dtype), jnp.asarray(robot.q_upper, q_r.dtype)
     # On the circle: the bisected root may sit a hair past the range end.
     d_lo, d_hi = _ik.range_end_distances(robot, q_r)
     dist = jnp.minimum(d_lo, d_hi)
     d_joint, joint_i = jnp.min(dist), jnp.argmin(dist)
     at_hi = d_hi[joint_i] < d_lo[joint_i]
+    lim = jnp.where(at_hi, hi[joint_i], lo[joint_i])
+
+    def conditions(lam, foot, b, v):
+        # q_r carries no tangent: point_speed's IK map (solve_ik at zero iterations) supplies
+        # dq/d(lam, foot, b) by the implicit function theorem on the moved target; the joint and
+        # det J conditions read that q and its Jacobian from the same kinematics pass.
+        sp, q, jac6 = _point_at(robot, limits, rot, seed, q_r, lam, foot, b)
+        J = _ik.task_jacobian(robot, jac6)
+        margin = _speed_margin(sp, v) * (robot.reach / SURROGATE_FLOOR)
+        return jnp.stack([sp.eps * v - 1.0, sp.vmin - v, q[joint_i] - lim, linalg.det(J), margin, sp.vbar]), linalg.rcond(J)
+
+    # One vmapped forward pass gives every condition's value and its derivatives along the
+    # tangents and along lam (one copy of the computation to compile).
+    primals = (lam_r, foot, b, speed)
+    z = jnp.zeros_like
+    tangents = (jnp.stack([z(lam_r), jnp.ones_like(lam_r)]), jnp.stack([dfoot, z(foot)]), jnp.stack([db, z(b)]), jnp.stack([dspeed, z(speed)]))
+    (vals, rc), (d, _) = jax.vmap(lambda t: jax.jvp(conditions, primals, t))(tangents)
+    f_eps, f_vmin, rc = vals[0, 0], vals[0, 1], rc[0]
+    d_th, d_lam = d[0], d[1]
+
+    # Which condition holds at the root: the one closest to equality, each measured relative to its scale.
     tol = jnp.sqrt(jnp.finfo(q_r.dtype).eps)
     moving = speed > 0  # speed 0 (the GTL) has no speed roots
     score = jnp.stack([
@@ -95,39 +106,18 @@ def _root_tangent(robot, limits, rot, seed, speed, lam_r, q_near, foot, b, dfoot
     ])
     # Near a singular configuration the boundary is the singular surface (a joint range ending at
     # the same place, as q2 = 0 at the two-link's outer edge, has an ill-conditioned derivative).
-    J = _ik.task_jacobian(robot, _robot.site_jacobian(robot, q_r))
-    near_singular = linalg.rcond(J) < 10 * _ik.singular_rcond(robot)
+    near_singular = rc < 10 * _ik.singular_rcond(robot)
     kind = jnp.where((jnp.min(score) < tol) & ~near_singular, jnp.argmin(score), EDGE)
-
-    def joint_F(lam, foot, b):
-        qq = ik_map(lam, foot, b)
-        return qq[joint_i] - jnp.where(at_hi, hi[joint_i], lo[joint_i])
-
-    def det_F(lam, foot, b):
-        qq = ik_map(lam, foot, b)
-        return linalg.det(_ik.task_jacobian(robot, _robot.site_jacobian(robot, qq)))
-
-    def conditions(lam, foot, b, v):
-        f_e, f_m = eps_parts(lam, foot, b, v)
-        return jnp.stack([f_e, f_m, joint_F(lam, foot, b), det_F(lam, foot, b)])
-
-    # Two forward passes give every condition's derivatives: along the tangents and along lam
-    # (vmapped over the two: one copy of the computation to compile, not two).
-    primals = (lam_r, foot, b, speed)
-    z = jnp.zeros_like
-    tangents = (jnp.stack([z(lam_r), jnp.ones_like(lam_r)]), jnp.stack([dfoot, z(foot)]), jnp.stack([db, z(b)]), jnp.stack([dspeed, z(speed)]))
-    d_th, d_lam = jax.vmap(lambda t: jax.jvp(conditions, primals, t)[1])(tangents)
-    ok = jnp.isfinite(d_lam) & (jnp.abs(d_lam) > 0) & jnp.isfinite(d_th)
-    by_condition = jnp.where(ok, -d_th / jnp.where(ok, d_lam, 1.0), 0.0)
-
-    return by_condition[kind]
+    ok = jnp.isfinite(d_lam[:4]) & (jnp.abs(d_lam[:4]) > 0) & jnp.isfinite(d_th[:4])
+    by_condition = jnp.where(ok, -d_th[:4] / jnp.where(ok, d_lam[:4], 1.0), 0.0)
+    return by_condition[kind], d_th[4], d_th[5]
 
 
 def _point_at(robot, limits, rot, seed, q, lam, foot, b):
-    """Speed quantities at p(lam) with the converged q held: derivatives in (lam, foot, b) come
-    from the IK map's implicit-function rule (``speed.derivatives``)."""
+    """Speed quantities at p(lam) with the converged q held, and that q and its site Jacobian:
+    derivatives in (lam, foot, b) come from the IK map's implicit-function rule."""
     st = _ik.PointState(q=q, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, q.dtype))
-    return _speed.point_speed(robot, limits, _ik.Line(foot, b, rot), lam, st, seed)
+    return _speed.point_speed_and_pose(robot, limits, _ik.Line(foot, b, rot), lam, st, seed)
 
 
 def _log_ratio(num, den):
@@ -256,23 +246,16 @@ def _line_measures_jvp(robot, n_iv, primals, tangents):
     inside = jnp.clip(inside, 0, lam.shape[0] - 1)
     # A root at the grid's end is the search range's end, not a condition: no derivative.
     at_grid_end = (roots <= lam[0]) | (roots >= lam[-1])
-    tan = jax.vmap(lambda r, qn: _root_tangent(robot, limits, rot, seed, speed, r, qn, foot, b, dfoot, db, dspeed))(roots, states.q[inside])
-    tan = jnp.where(mask & ~at_grid_end, tan, 0.0)
+    # The roots, then the surrogate's best point inside the GTL (its speed margin) and the
+    # window's slowest point (its vbar): all derivatives from one vmapped pass.
+    pts = jnp.stack([aux["i_in"], aux["j_w"]])
+    at = jnp.concatenate([roots, lam[pts]])
+    q_near = jnp.concatenate([states.q[inside], states.q[pts]])
+    tan, d_margin, d_vbar = jax.vmap(lambda r, qn: _point_tangents(robot, limits, rot, seed, speed, r, qn, foot, b, dfoot, db, dspeed))(at, q_near)
+    tan = jnp.where(mask & ~at_grid_end, tan[: 2 * n_iv], 0.0)
     d_total = jnp.sum(sign * tan)
     d_longest = jnp.where(iv.count > 0, tan[n_iv + aux["i_long"]] - tan[aux["i_long"]], 0.0)
-    # The surrogate's best point inside the GTL (its speed margin) and the window's slowest
-    # point (its vbar): both derivatives from one vmapped pass over the two points.
-    pts = jnp.stack([aux["i_in"], aux["j_w"]])
-
-    def at_points(foot, b, v):
-        def one(k):
-            sp = _point_at(robot, limits, rot, seed, states.q[k], lam[k], foot, b)
-            return jnp.stack([_speed_margin(sp, v) * (robot.reach / SURROGATE_FLOOR), sp.vbar])
-
-        return jax.vmap(one)(pts)
-
-    _, d_pts = jax.jvp(at_points, (foot, b, speed), (dfoot, db, dspeed))
-    dm_in, dv = d_pts[0, 0], d_pts[1, 1]
+    dm_in, dv = d_margin[2 * n_iv], d_vbar[2 * n_iv + 1]
     d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
     # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . d(-target) (envelope).
     e, r = aux["e_out"], aux["r_out"]

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from dtl_jax._mjx import mjx
+from dtl_jax._mjx import mjx, mjx_jac_dot as _jac_dot
 
 #: Task coordinate names, in the order of the stacked site Jacobian ``[jacp; jacr]``.
 TASK_COORDS = ("x", "y", "z", "rx", "ry", "rz")
@@ -278,6 +278,47 @@ def dynamics(robot: Robot, q: jax.Array, qd: jax.Array) -> tuple[jax.Array, jax.
     d = mjx.crb(m, kinematics(robot, q))
     M = mjx.full_m(m, d)
     return M, _bias(robot, d, qd), _bias(robot, d, jnp.zeros_like(qd))
+
+
+@_traced_once
+def path_terms(robot: Robot, q: jax.Array, rhs: jax.Array, rhs_lam: jax.Array) -> tuple[jax.Array, ...]:
+    """Kinematics and dynamics at q on a path, from one MJX kinematics pass (eqs. (12), (15)).
+
+    Along a path whose held task coordinates move by ``rhs`` per unit lam, changing by
+    ``rhs_lam`` per unit lam (0 on a straight line with fixed orientation), q = f(lam) has
+    f_lam = J^-1 rhs and f_lamlam = J^-1 (rhs_lam - Jdot f_lam), with Jdot the task Jacobian's
+    time derivative at joint velocity f_lam (MJX's ``jac_dot``, from the ``com_vel`` pass that
+    the bias forces need anyway). J is regular wherever this is used (the GTL, or a regular
+    stand-in configuration).
+
+    Args:
+        robot: the arm.
+        q: (n,) joint positions [rad or m].
+        rhs: (n,) task velocity per unit lam [m/m, rad/m].
+        rhs_lam: (n,) its derivative in lam [per m].
+
+    Returns:
+        jac6: (6, n) site Jacobian ``[jacp; jacr]``.
+        f_lam: (n,) [rad/m]; f_lamlam: (n,) [rad/m^2].
+        M: (n, n) [kg m^2]; bias: (n,) bias forces at (q, f_lam) [N m]; gravity: (n,) at (q, 0).
+    """
+    from dtl_jax import linalg
+
+    m = robot.model
+    d = kinematics(robot, q)
+    jac6 = _site_jacobian(robot, d)
+    rows = jnp.array(robot.task_rows)
+    J = jac6[rows]
+    f_lam = linalg.solve(J, rhs)
+    d = mjx.crb(m, d)
+    M = mjx.full_m(m, d)
+    dv = mjx.com_vel(m, d.replace(qvel=f_lam.astype(robot.dtype)))
+    jdp, jdr = _jac_dot(m, dv, d.site_xpos[robot.site_id], robot.site_body)
+    jdot_fl = jnp.concatenate([jdp.T @ f_lam, jdr.T @ f_lam])[rows]
+    f_lamlam = linalg.solve(J, rhs_lam - jdot_fl)
+    bias = mjx.rne(m, dv).qfrc_bias
+    gravity = _bias(robot, d, jnp.zeros_like(q))
+    return jac6, f_lam, f_lamlam, M, bias, gravity
 
 
 def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:

@@ -108,7 +108,9 @@ def derivatives(robot: Robot, line: _ik.Line, lam: jax.Array, q: jax.Array):
     """f, f_lam, f_lamlam at a converged q of p(lam), by ``jax.jacfwd`` of the IK map.
 
     The IK map is ``solve_ik`` with zero iterations started at q: its value is q and its
-    derivatives come from the implicit function theorem (eq. (12)).
+    derivatives come from the implicit function theorem (eq. (12)). ``point_speed`` gets the same
+    numbers from ``robot.path_terms`` (MJX's Jacobian derivative, no autodiff through the
+    kinematics: a third of the program); the tests hold the two equal.
     """
     q = jax.lax.stop_gradient(q)  # the continuation has no derivative; the IFT rule supplies it
 
@@ -136,10 +138,18 @@ def point_speed(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, st
         q_safe: (n,) a regular configuration used in place of q outside the GTL (double-where: the
             results there are masked, and their gradients stay finite).
     """
+    return point_speed_and_pose(robot, limits, line, lam, state, q_safe)[0]
+
+
+def point_speed_and_pose(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, state: _ik.PointState, q_safe: jax.Array):
+    """:func:`point_speed`, with the configuration it was evaluated at ((n,), carrying the IK
+    map's derivatives) and the site Jacobian there ((6, n)), from the same kinematics pass."""
     valid = state.valid
-    q_eval = jnp.where(valid, state.q, q_safe)
-    q, fl, fll = derivatives(robot, line, lam, q_eval)
-    M, bias, g = _robot.dynamics(robot, q, fl)
+    q_eval = jax.lax.stop_gradient(jnp.where(valid, state.q, q_safe))
+    # q = f(lam) carries the IK map's implicit-function derivatives in (lam, line) for callers
+    # that differentiate (the placement search); f_lam, f_lamlam follow from eq. (12) exactly.
+    q = _ik.solve_ik(robot, line.point(lam), line.rot, q_eval, 0)
+    jac6, fl, fll, M, bias, g = _robot.path_terms(robot, q, _ik.line_rhs(robot, line), jnp.zeros(robot.n, q.dtype))
     h = M @ fll + bias - g
     V, A, tau = limits
     e_v = jnp.abs(fl) / V
@@ -161,7 +171,7 @@ def point_speed(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, st
     eps = jnp.where(feasible, eps_raw, inf)
     vbar = jnp.where(feasible, _safe_div(jnp.ones_like(eps_raw), eps_raw), 0.0)
     vbar = jnp.where(feasible & (eps_raw == 0), inf, vbar)
-    return PointSpeed(
+    sp = PointSpeed(
         eps=eps,
         eps_velocity=jnp.where(valid, jnp.max(e_v), inf),
         eps_acceleration=jnp.where(valid, jnp.max(e_a), inf),
@@ -175,6 +185,7 @@ def point_speed(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, st
         h=h,
         g=g,
     )
+    return sp, q, jac6
 
 
 def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start=None):

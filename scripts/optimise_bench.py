@@ -2,20 +2,16 @@
 
     python scripts/optimise_bench.py [--out BENCHMARKS.md]
 
-Runs in float64 (as the CLI does). Set XLA_FLAGS=--xla_cpu_use_fusion_emitters=false on CPU (this
-script does, unless set).
+Runs in float64 (as the CLI does).
 """
 
 import argparse
-import os
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
-
-import jax  # noqa: E402
+import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from dtl_jax import bench  # noqa: E402
+from dtl_jax import bench
 
 p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 p.add_argument("--out", help="append the Markdown table to this file")

@@ -172,3 +172,52 @@ def test_full_pose_ik_holds_orientation_and_matches_differences(inline_arm, tmp_
         # Richardson: O(H^4) truncation, ~1e-10 rounding in the second difference.
         np.testing.assert_allclose(prof.f_lam[i], (4 * d1[1] - d1[0]) / 3, atol=1e-7)
         np.testing.assert_allclose(prof.f_lamlam[i], (4 * d2[1] - d2[0]) / 3, atol=1e-6)
+
+
+def test_path_terms_match_mujoco_c_differences_and_autodiff(arms):
+    """eq. (12) as ``point_speed`` computes it (``robot.path_terms``: MJX's Jacobian derivative at
+    joint velocity f_lam) against MuJoCo C: f_lam = J^-1 rhs with ``mj_jacSite``'s J, and
+    f_lamlam = -J^-1 Jdot f_lam with Jdot f_lam from central differences of ``mj_jacSite`` along
+    f_lam (step 1e-6: truncation ~1e-12, rounding ~1e-10 relative); and against ``jax.jacfwd`` of
+    the IK map applied twice (``speed.derivatives``, the implicit-function rule) on a line."""
+    robot, _ = arms
+    m, d = robot.mj_model, mujoco.MjData(robot.mj_model)
+
+    def jac_c(q):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jp, jr = np.zeros((3, 6)), np.zeros((3, 6))
+        mujoco.mj_jacSite(m, d, jp, jr, robot.site_id)
+        return np.vstack([jp, jr])
+
+    qs, rhss = _states(8, 3)
+    zero = jnp.zeros(6)
+    terms = jax.jit(jax.vmap(lambda q, r: R.path_terms(robot, q, r, zero)))
+    jac6, fl, fll, M, bias, g = map(np.asarray, terms(jnp.asarray(qs), jnp.asarray(rhss)))
+    dyn = jax.jit(jax.vmap(lambda q, qd: R.dynamics(robot, q, qd)))
+    M2, bias2, g2 = map(np.asarray, dyn(jnp.asarray(qs), jnp.asarray(fl)))
+    h = 1e-6
+    for i, (q, rhs) in enumerate(zip(qs, rhss)):
+        J = jac_c(q)
+        if np.linalg.cond(J) > 1e4:
+            continue  # near a singular configuration: the differences lose their digits
+        ref_fl = np.linalg.solve(J, rhs)
+        jdot_fl = (jac_c(q + h * ref_fl) - jac_c(q - h * ref_fl)) @ ref_fl / (2 * h)
+        ref_fll = np.linalg.solve(J, -jdot_fl)
+        np.testing.assert_allclose(jac6[i], J, atol=TOL)
+        np.testing.assert_allclose(fl[i], ref_fl, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(fll[i], ref_fll, rtol=1e-6, atol=1e-6 * np.abs(ref_fll).max())
+        np.testing.assert_allclose(M[i], M2[i], atol=TOL)
+        np.testing.assert_allclose(bias[i], bias2[i], atol=TOL * 10)
+        np.testing.assert_allclose(g[i], g2[i], atol=TOL * 10)
+    # On a line through a regular configuration: the same as jacfwd(jacfwd(IK map)).
+    q0 = qs[0]
+    d.qpos[:] = q0
+    mujoco.mj_kinematics(m, d)
+    R0 = d.site_xmat[robot.site_id].reshape(3, 3).copy()
+    line = ik.Line(foot=jnp.asarray(d.site_xpos[robot.site_id]), direction=jnp.asarray([0.6, 0.0, 0.8]), rot=jnp.asarray(R0))
+    _, ad_fl, ad_fll = map(np.asarray, jax.jit(lambda q: speed.derivatives(robot, line, jnp.asarray(0.0), q))(jnp.asarray(q0)))
+    _, fl0, fll0, *_ = map(np.asarray, jax.jit(lambda q: R.path_terms(robot, q, ik.line_rhs(robot, line), zero))(jnp.asarray(q0)))
+    np.testing.assert_allclose(fl0, ad_fl, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fll0, ad_fll, rtol=1e-10, atol=1e-10 * np.abs(ad_fll).max())
