@@ -451,10 +451,7 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
                 print(_fmt(rows[-1]), flush=True)
     header = f"{platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cores | jax {jax.__version__} on {jax.devices()[0].device_kind} | mujoco {mujoco.__version__} | {time.strftime('%Y-%m-%d')}"
     table = _table(rows, header)
-    print(table)
-    if out is not None:
-        with open(out, "a") as f:
-            f.write(table + "\n")
+    _emit(table, out)
     return rows
 
 
@@ -492,10 +489,7 @@ def run_contour(layout, n: int = 512, *, repeats: int = 3, out: str | os.PathLik
             "|---|---:|---:|---:|---:|---:|---:|---|\n"
             f"| {row['layout']} ({row['dtype']}) | {row['points']} | {row['dtl_jax_s']:.3f} | {row['numpy_s']:.3f} | {row['ratio']:.2f}x | {row['compile_s']:.1f} | "
             f"{row['membership_differs']} | {row['median_rel_diff']:.1e}, {row['rel_diff_above_1e_3']} |")
-    print(text)
-    if out is not None:
-        with open(out, "a") as f:
-            f.write(text + "\n")
+    _emit(text, out)
     return row
 
 
@@ -535,26 +529,39 @@ def run_answers(queries=None, *, repeats: int = 2, out: str | os.PathLike | None
             print(rows[-1], flush=True)
     text = [f"\n{time.strftime('%Y-%m-%d')} | {platform.processor() or platform.machine()} | {os.cpu_count()} cores | import of dtl_jax, jax, mujoco.mjx: {imp:.2f} s\n",
             "| query (new process) | first run [s] | × import | warm run [s] | × import |", "|---|---:|---:|---:|---:|"]
-    text += [f"| `dtl-jax {' '.join(ANSWER_QUERIES.get(r['query'], [r['query']])[:2])}`... ({r['query']}) | {r['first_s']:.1f} | {r['first_x']:.1f} | {r['warm_s']:.2f} | {r['warm_x']:.2f} |" for r in rows]
+    shown = {k: " ".join(a.format(layouts="layouts", tmp="OUT") for a in v) for k, v in (queries or ANSWER_QUERIES).items()}
+    text += [f"| `dtl-jax {shown[r['query']]}` | {r['first_s']:.1f} | {r['first_x']:.1f} | {r['warm_s']:.2f} | {r['warm_x']:.2f} |" for r in rows]
     table = "\n".join(text)
-    print(table)
-    if out is not None:
-        with open(out, "a") as f:
-            f.write(table + "\n")
+    _emit(table, out)
     return rows
 
 
 def placement_compile_seconds(layout, vary=("offset", "direction"), starts: int = 8) -> float:
-    """Seconds to trace and compile the placement program (``optimise_placement`` at 0 steps, in
-    this process, program cache off): the first-compile cost a new robot or parameter set pays."""
+    """Seconds of the first call of the placement program (``placement_objective`` at ``starts``
+    placements, in this process, program cache off): its tracing and compilation, the cost a new
+    robot or parameter set pays once (the call itself takes well under a second)."""
     import dtl_jax
-    from dtl_jax import cache
 
-    cache.disable_cache()
+    try:
+        from dtl_jax import cache
+
+        cache.disable_cache()
+    except ImportError:  # a version before the cache (for a baseline run)
+        pass
     lay = dtl_jax.load_layout(layout)
+    f = dtl_jax.placement_objective(lay, vary=vary)
+    theta = np.tile([[lay.conveyor.offset] + [0.0] * (len(vary) - 1)], (starts, 1))
     t0 = time.perf_counter()
-    dtl_jax.optimise_placement(lay, vary=vary, starts=starts, steps=0, progress=False)
+    f(theta, speed=lay.conveyor.speed)
     return time.perf_counter() - t0
+
+
+def _emit(table: str, out: str | os.PathLike | None) -> None:
+    """Print a Markdown table and append it to ``out`` (if given)."""
+    print(table)
+    if out is not None:
+        with open(out, "a") as f:
+            f.write(table + "\n")
 
 
 def _compare(eps, ref) -> float:
@@ -678,10 +685,7 @@ def run_placement(cases=None, *, out: str | os.PathLike | None = None) -> list[d
             pl = ", ".join(f"{k} {v:.4g}" for k, v in r["params"].items())
             lines.append(f"| {r['layout']} | {r['vary']} | {r['method']} | {r['length']:.4f} | {rel} | {r['evals']:.3g} | {ev} | {r['seconds']:.3g} | {comp} | {pl} |")
     table = "\n".join(lines)
-    print(table)
-    if out is not None:
-        with open(out, "a") as f:
-            f.write(table + "\n")
+    _emit(table, out)
     return rows
 
 

@@ -337,9 +337,10 @@ class Program:
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
             return self.jit(*args)
         sig = (treedef, tuple(_aval(x) for x in leaves), _devices(leaves))
-        mem_key = (tuple(id(s) for s in statics), sig)
+        # Robots (hashed by identity) by id, kept alive with the entry; numbers, names by value.
+        mem_key = (tuple(("id", id(s)) if hasattr(s, "cache_fingerprint") else s for s in statics), sig)
         hit = self._memory.get(mem_key)
-        if hit is not None and all(a is b for a, b in zip(hit[0], statics)):
+        if hit is not None and all(a is b or not hasattr(a, "cache_fingerprint") for a, b in zip(hit[0], statics)):
             return hit[1](*dynamic)
         fps = [_fingerprint(s) for s in statics]
         if any(f is None for f in fps):
