@@ -279,13 +279,15 @@ class Stats:
     write_failed: int = 0
 
 
-def compiler_options() -> dict:
+def compiler_options(cpu: dict | None = None) -> dict:
     """XLA options for dtl_jax's programs on the current backend: on CPU, no fusion emitters
     (MJX's programs compile about a third faster and run 10-15% faster so; measured in
-    BENCHMARKS.md), unless ``XLA_FLAGS`` sets that option itself. Per program: nothing global."""
-    if jax.default_backend() != "cpu" or "xla_cpu_use_fusion_emitters" in os.environ.get("XLA_FLAGS", ""):
+    BENCHMARKS.md) and a program's own ``cpu`` options, each unless ``XLA_FLAGS`` sets it.
+    Per program: nothing global."""
+    if jax.default_backend() != "cpu":
         return {}
-    return {"xla_cpu_use_fusion_emitters": False}
+    flags = os.environ.get("XLA_FLAGS", "")
+    return {k: v for k, v in ({"xla_cpu_use_fusion_emitters": False} | (cpu or {})).items() if k not in flags}
 
 
 class Program:
@@ -300,10 +302,12 @@ class Program:
         static_argnums: its static arguments (each needs a stable fingerprint for the disk
             cache: a ``cache_fingerprint()`` method, or a number, string, None or a tuple of them).
         name: the entry point's name in keys (default ``module.qualname``).
+        cpu_options: XLA options of this program on CPU (see :func:`compiler_options`).
     """
 
-    def __init__(self, fun: Callable, static_argnums: tuple[int, ...] = (), name: str | None = None):
+    def __init__(self, fun: Callable, static_argnums: tuple[int, ...] = (), name: str | None = None, cpu_options: dict | None = None):
         self.fun = fun
+        self.cpu_options = dict(cpu_options or {})
         self.static_argnums = tuple(static_argnums)
         self._jits: dict = {}
         self.name = name or f"{fun.__module__}.{fun.__qualname__}"
@@ -315,7 +319,7 @@ class Program:
     @property
     def jit(self):
         """``jax.jit`` of the function with this backend's :func:`compiler_options`."""
-        opts = compiler_options()
+        opts = compiler_options(self.cpu_options)
         key = tuple(sorted(opts.items()))
         if key not in self._jits:
             self._jits[key] = jax.jit(self.fun, static_argnums=self.static_argnums, compiler_options=opts or None)
@@ -345,7 +349,7 @@ class Program:
         fps = [_fingerprint(s) for s in statics]
         if any(f is None for f in fps):
             return self.jit(*args)
-        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options().items()))])
+        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options(self.cpu_options).items()))])
         compiled = self._load_or_compile(folder, key, args)
         with _lock:
             self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs

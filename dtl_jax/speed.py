@@ -197,7 +197,12 @@ def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, 
     return states, speeds
 
 
-evaluate_line_jit = Program(evaluate_line, static_argnums=(0, 5))
+#: The query programs (profiles, GTL/DTL) run for milliseconds and compile for seconds: on CPU
+#: LLVM's -O0 compiles them a quarter faster (evaluate_line + refine 7.6 s -> 5.8 s) for a run
+#: a third slower (20 -> 26 ms, two-link, 2048 points). Sweeps and searches keep the default.
+QUERY_CPU_OPTIONS = {"xla_backend_optimization_level": 0}
+
+evaluate_line_jit = Program(evaluate_line, static_argnums=(0, 5), cpu_options=QUERY_CPU_OPTIONS)
 
 
 @dataclasses.dataclass(frozen=True)

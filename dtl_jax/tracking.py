@@ -159,7 +159,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     )
 
 
-_refine_jit = Program(refine_intervals, static_argnums=(0,))
+_refine_jit = Program(refine_intervals, static_argnums=(0,), cpu_options=_speed.QUERY_CPU_OPTIONS)
 
 
 def _line_intervals(layout: Layout, speed: float, grid: int) -> list[tuple[float, float]]:
