@@ -176,8 +176,7 @@ def _run(args) -> None:
     if args.command == "profile":
         if args.points < 2:
             raise UsageError("--points must be >= 2")
-        gtl = dtl_jax.geometric_tracking_line(lay)
-        dtl = dtl_jax.dynamic_tracking_line(lay)
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
         lo, hi = (gtl[0][0], gtl[-1][1]) if gtl else dtl_jax.search_range(lay)
         pad = 0.03 * (hi - lo)
         prof = dtl_jax.speed_profile(lay, np.linspace(lo - pad, hi + pad, args.points))
@@ -207,8 +206,8 @@ def _run(args) -> None:
     elif args.command == "dtl":
         import json
 
-        print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed,
-                          "gtl": dtl_jax.geometric_tracking_line(lay), "dtl": dtl_jax.dynamic_tracking_line(lay)}))
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
+        print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed, "gtl": gtl, "dtl": dtl}))
 
 
 def _cache(args) -> None:

@@ -25,7 +25,7 @@ from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.robot import Robot
 
-__all__ = ["geometric_tracking_line", "dynamic_tracking_line", "search_range"]
+__all__ = ["geometric_tracking_line", "dynamic_tracking_line", "search_range", "tracking_lines"]
 
 #: Bisection steps: the grid spacing is halved this often (1e-3 m spacing -> 1e-18 m, i.e. to
 #: float64 resolution, well under the 1e-9 m asked for).
@@ -162,13 +162,20 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
 _refine_jit = Program(refine_intervals, static_argnums=(0,), cpu_options=_speed.QUERY_CPU_OPTIONS)
 
 
-def _line_intervals(layout: Layout, speed: float, grid: int) -> list[tuple[float, float]]:
+def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> list[list[tuple[float, float]]]:
+    """The intervals for each of ``speeds`` (0: the GTL) from one evaluation of the line."""
     dtype = jnp.result_type(float)
     rob = layout.robot
     lo, hi = search_range(layout)
     args = (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
-    states, speeds = _speed.evaluate_line_jit(rob, *args)
-    return _refine_jit(rob, *args, states, speeds, jnp.asarray(speed, dtype)).as_list()
+    states, sp = _speed.evaluate_line_jit(rob, *args)
+    return [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list() for v in speeds]
+
+
+def _check_speed(v, given) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
+        raise ValueError(f"speed must be a positive finite number [m/s], got {given!r}")
+    return float(v)
 
 
 def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[float, float]]:
@@ -178,7 +185,7 @@ def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[f
     regular (reciprocal condition number above ``ik.SINGULAR_RCOND``). A singular point inside the
     line splits it into two intervals. A line that misses the workspace gives [].
     """
-    return _line_intervals(layout, 0.0, grid)
+    return _line_intervals(layout, (0.0,), grid)[0]
 
 
 def dynamic_tracking_line(layout: Layout, speed: float | None = None, *, grid: int = GRID) -> list[tuple[float, float]]:
@@ -192,7 +199,13 @@ def dynamic_tracking_line(layout: Layout, speed: float | None = None, *, grid: i
     Returns:
         [(lam_1, lam_2), (lam_3, lam_4), ...] where v_min(lam) <= v <= vbar(lam); [] if none.
     """
-    v = layout.conveyor.speed if speed is None else speed
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
-        raise ValueError(f"speed must be a positive finite number [m/s], got {speed!r}")
-    return _line_intervals(layout, float(v), grid)
+    v = _check_speed(layout.conveyor.speed if speed is None else speed, speed)
+    return _line_intervals(layout, (v,), grid)[0]
+
+
+def tracking_lines(layout: Layout, speed: float | None = None, *, grid: int = GRID) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """(GTL, DTL(v)): :func:`geometric_tracking_line` and :func:`dynamic_tracking_line` from one
+    evaluation of the line (the same numbers as the two calls, at about half the cost)."""
+    v = _check_speed(layout.conveyor.speed if speed is None else speed, speed)
+    gtl, dtl = _line_intervals(layout, (0.0, v), grid)
+    return gtl, dtl

@@ -67,3 +67,15 @@ def test_empty_results(paper_layout):
     assert dtl_jax.dynamic_tracking_line(paper_layout, 5.0) == []  # faster than vbar anywhere
     with pytest.raises(ValueError, match="positive"):
         dtl_jax.dynamic_tracking_line(paper_layout, -1.0)
+
+
+def test_tracking_lines_is_both_calls_from_one_evaluation(paper_layout):
+    """The CLI's (GTL, DTL) from one line evaluation: the same numbers as the two public calls,
+    and the paper's: the GTL of eq. (38) and the DTL(0.7) of the dense-grid reference."""
+    lay = paper_layout.with_conveyor(offset=1.3)
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.7)
+    assert gtl == dtl_jax.geometric_tracking_line(lay)
+    assert dtl == dtl_jax.dynamic_tracking_line(lay, 0.7)
+    np.testing.assert_allclose(gtl[0], (-np.sqrt(4 - 1.3**2), np.sqrt(4 - 1.3**2)), atol=GTL_TOL)
+    with pytest.raises(ValueError, match="speed must be a positive finite number"):
+        dtl_jax.tracking.tracking_lines(lay, -1.0)
