@@ -210,14 +210,7 @@ def _devices(leaves) -> str:
 def _fingerprint(x: Any) -> str | None:
     """A stable text for a static argument, or None if it has none (then no disk cache)."""
     fp = getattr(x, "cache_fingerprint", None)
-    if callable(fp):
-        return fp()
-    if x is None or isinstance(x, (bool, int, float, str)):
-        return repr(x)
-    if isinstance(x, tuple):
-        parts = [_fingerprint(v) for v in x]
-        return None if any(p is None for p in parts) else "(" + ",".join(parts) + ")"
-    return None
+    return fp() if callable(fp) else _stable(x)
 
 
 def _aval(x) -> str:
