@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from dtl_jax import linalg
 from dtl_jax._mjx import mjx, mjx_jac_dot as _jac_dot
 
 #: Task coordinate names, in the order of the stacked site Jacobian ``[jacp; jacr]``.
@@ -302,8 +303,6 @@ def path_terms(robot: Robot, q: jax.Array, rhs: jax.Array, rhs_lam: jax.Array) -
         f_lam: (n,) [rad/m]; f_lamlam: (n,) [rad/m^2].
         M: (n, n) [kg m^2]; bias: (n,) bias forces at (q, f_lam) [N m]; gravity: (n,) at (q, 0).
     """
-    from dtl_jax import linalg
-
     m = robot.model
     d = kinematics(robot, q)
     jac6 = _site_jacobian(robot, d)
