@@ -349,13 +349,13 @@ def contour_problem(layout, n: int) -> Problem:
 # ---------------------------------------------------------------------------------------------
 
 
-def _ours(prob: Problem, chunk_points: int | None, stride: int | None = None, devices=None):
+def _ours(prob: Problem, chunk_points: int | None, stride: int | None = None, devices=None, newton: str | None = None):
     import jax
 
     import dtl_jax
     from dtl_jax.sweep import _lines_per_chunk, default_chunk_points
 
-    kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points, stride=stride, devices=devices)
+    kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points, stride=stride, devices=devices, newton=newton)
     ndev = len(devices or jax.local_devices())
     lines_per_chunk = _lines_per_chunk(prob.offsets.size, max(1, (chunk_points or default_chunk_points()) // prob.lam.size), ndev)
     warm = dict(kw, offsets=prob.offsets[: min(prob.offsets.size, lines_per_chunk)])
@@ -377,7 +377,7 @@ PEERS = {
 }
 
 
-def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, strides=(None,), newtons=("while",), device_counts=(None,), backends=("chain",), out: str | os.PathLike | None = None) -> list[dict]:
+def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS), budget_s: float = 60.0, chunk_points: int | None = None, strides=(None,), newtons=(None,), device_counts=(None,), backends=("chain",), out: str | os.PathLike | None = None) -> list[dict]:
     """Measure eps throughput of ``dtl_jax.sweep`` and the peers; print a table, return its rows.
 
     Args:
@@ -388,7 +388,8 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
         chunk_points: passed to ``sweep``.
         strides: IK continuation strides to time (``sweep``'s ``stride``; None: its default); the
             first is the one the peers are compared with, the others are compared with it.
-        newtons: Newton loops to time with each stride (``ik.NEWTON_LOOP``: "while", "fixed").
+        newtons: Newton loops to time with each stride (``sweep``'s ``newton``: "while", "fixed";
+            None: its default).
         backends: kinematics/dynamics backends to time (``Layout.with_backend``: "chain", "mjx").
         device_counts: shard each dtl_jax sweep over the first k local devices, for each k (None:
             all); ``chunk_points`` is then per device. The note gives the scaling efficiency
@@ -414,13 +415,10 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
 
             eps_ours = None
             for backend, stride, newton, k in itertools.product(backends, strides, newtons, device_counts):
-                if ik.NEWTON_LOOP != newton:
-                    ik.NEWTON_LOOP = newton
-                    jax.clear_caches()  # the loop is chosen at trace time
                 devices = None if k is None else jax.local_devices()[:k]
                 if devices is not None and len(devices) < k:
                     continue  # fewer devices here
-                eps, t, comp = _ours(dataclasses.replace(prob, layout=prob.layout.with_backend(backend)), chunk_points, stride, devices)
+                eps, t, comp = _ours(dataclasses.replace(prob, layout=prob.layout.with_backend(backend)), chunk_points, stride, devices, newton)
                 rel, note = 0.0, ""
                 if eps_ours is None:
                     eps_ours, rate_one, k_one = eps, prob.points / t, len(devices or jax.local_devices())
@@ -431,7 +429,7 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
                         same = "identical" if np.array_equal(eps, eps_ours, equal_nan=True) else "not identical"
                         note = f"{same} to the {k_one}-device arrays; scaling efficiency {(prob.points / t) / (rate_one * ndev / k_one):.2f}"
                 dev = "" if k is None else f", {len(devices)} device{'s' if len(devices) > 1 else ''}"
-                label = f"dtl_jax sweep ({jax.default_backend()}, {eps.dtype}, stride {stride or ik.default_stride(prob.lam.size)}, newton {newton}, {backend}{dev})"
+                label = f"dtl_jax sweep ({jax.default_backend()}, {eps.dtype}, stride {stride or ik.default_stride(prob.lam.size)}, newton {newton or ik.default_newton()}, {backend}{dev})"
                 rows.append(dict(layout=lay.name, points=prob.points, method=label, seconds=t, points_per_s=prob.points / t, compile_s=comp, rel_diff=rel, note=note))
                 print(_fmt(rows[-1]), flush=True)
             starts = _starts(prob)

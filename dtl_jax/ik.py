@@ -35,12 +35,13 @@ START_CANDIDATES = 8
 #: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
 MAX_STEP = 0.3
 
-#: How Newton's iterations run: "while" (a ``while_loop`` that stops once every batch member has
-#: converged: two or three iterations with the walk's predictor) or "fixed" (all ``iters``
-#: iterations unrolled, those after convergence masked to no-ops: more arithmetic, no loop and no
-#: loop condition, which on a GPU goes back to the host every iteration). Both give the same q.
-#: Read when a program is traced: after changing it, ``jax.clear_caches()``.
-NEWTON_LOOP = "while"
+#: The walk's Newton loops (see ``_newton``): "while" (a ``while_loop`` that stops once every
+#: batch member has converged: two or three iterations with the walk's predictor) or "fixed" (all
+#: ``iters`` iterations unrolled, those after convergence masked to no-ops: more arithmetic, no
+#: loop and no loop condition, which on a GPU goes back to the host every iteration). Both give
+#: the same q. The choice is a static argument (``ik_along_line``'s ``newton``), defaulted per
+#: JAX platform by :func:`default_newton`.
+NEWTON_LOOPS = ("while", "fixed")
 #: Iterations of the walk's "while" loop run before it, unrolled (see ``_newton``).
 WHILE_UNROLLED = 2
 
@@ -198,12 +199,13 @@ def task_jacobian(robot: Robot, jac6: jax.Array) -> jax.Array:
     return jac6[jnp.array(robot.task_rows)]
 
 
-def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array, iters, max_iters: int | None = None, unrolled: int = 0) -> tuple[jax.Array, tuple[jax.Array, jax.Array, jax.Array]]:
+def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array, iters, max_iters: int | None = None, unrolled: int = 0, loop: str = "while") -> tuple[jax.Array, tuple[jax.Array, jax.Array, jax.Array]]:
     """At most ``iters`` damped Newton steps; stops once the residual is below ``stop_tol``.
 
-    ``iters`` may be traced when ``max_iters`` (static, >= iters) bounds it. With the "while"
-    loop, the first ``unrolled`` (static) iterations run straight-line before it: the same
-    iterates, without the loop's per-iteration cost where nearly every call stops (the walk's).
+    ``iters`` may be traced when ``max_iters`` (static, >= iters) bounds it. ``loop`` (static):
+    one of ``NEWTON_LOOPS``. With the "while" loop, the first ``unrolled`` (static) iterations run
+    straight-line before it: the same iterates, without the loop's per-iteration cost where nearly
+    every call stops (the walk's).
 
     Returns q and the site pose and Jacobian at q (position, rotation, (6, n) Jacobian): each
     iteration evaluates the kinematics at its q before stepping, and the last one does not step,
@@ -242,11 +244,11 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
     # continuation's predictor that is two or three iterations instead of ``iters``.
     pose0 = (jnp.zeros(3, q.dtype), jnp.eye(3, dtype=q.dtype), jnp.zeros((6, n), q.dtype))
     init = (q, jnp.asarray(0), jnp.asarray(False), pose0)
-    if NEWTON_LOOP == "fixed":
+    if loop == "fixed":
         q, _, _, pose = jax.lax.fori_loop(0, max_iters + 1, lambda _, c: body(c), init, unroll=True)
         return q, pose
-    if NEWTON_LOOP != "while":
-        raise ValueError(f"ik.NEWTON_LOOP must be 'while' or 'fixed', got {NEWTON_LOOP!r}")
+    if loop != "while":
+        raise ValueError(f"newton must be one of {NEWTON_LOOPS}, got {loop!r}")
     # On CPU the walk's point costs 182 -> 144 ns (two-link) so; elsewhere (homotopies, refinement)
     # the loop alone: the unrolled bodies would only grow those programs.
     c = init
@@ -511,13 +513,33 @@ def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[j
     return _choose(i_near, *_solve_candidates(robot, line, lam, seed, seed_pos, jnp.concatenate([i_near[None], _spread_indices(N)])), N)
 
 
-def default_stride(n_points: int) -> int:
-    """Continuation stride for an ``n_points`` grid: 1 on CPU (the walk visits every point in
-    turn), about sqrt(n_points) on accelerators, where the walk's sequential steps, not its
-    arithmetic, set the time (see :func:`ik_along_line` and BENCHMARKS.md)."""
-    if jax.default_backend() == "cpu" or n_points < 16:
+def _platform(platform: str | None) -> str:
+    return jax.default_backend() if platform is None else str(platform).lower()
+
+
+def default_stride(n_points: int, platform: str | None = None) -> int:
+    """Continuation stride for an ``n_points`` grid on a JAX ``platform`` ("cpu", "gpu", "tpu";
+    default: JAX's default backend): 1 on CPU (the walk visits every point in turn), about
+    sqrt(n_points) on accelerators, where the walk's sequential steps, not its arithmetic, set
+    the time (see :func:`ik_along_line` and BENCHMARKS.md)."""
+    if _platform(platform) == "cpu" or n_points < 16:
         return 1
     return int(np.ceil(np.sqrt(n_points)))
+
+
+def default_newton(platform: str | None = None) -> str:
+    """The walk's Newton loop (one of ``NEWTON_LOOPS``) on a JAX ``platform`` (default: JAX's
+    default backend): "while" everywhere (on CPU it stops after two or three iterations; on GPUs
+    see BENCHMARKS.md)."""
+    _platform(platform)
+    return "while"
+
+
+def check_newton(newton: str) -> str:
+    """``newton`` if it is one of ``NEWTON_LOOPS``, else ValueError."""
+    if newton not in NEWTON_LOOPS:
+        raise ValueError(f"newton must be one of {NEWTON_LOOPS}, got {newton!r}")
+    return newton
 
 
 #: Two carried configurations are the same when they are of the same grid point and agree to
@@ -526,7 +548,7 @@ def default_stride(n_points: int) -> int:
 SAME_CARRY = 1e-3
 
 
-def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start: tuple[jax.Array, jax.Array] | None = None) -> PointState:
+def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start: tuple[jax.Array, jax.Array] | None = None, newton: str | None = None) -> PointState:
     """IK at every lam of an ascending grid, on one branch, by continuation.
 
     Starts at the grid point nearest the seed's projection on the line (solved from the seed by
@@ -553,6 +575,8 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         stride: segment length in grid points (static); default :func:`default_stride`.
         start: (grid index, (n,) configuration) where the walk starts, from :func:`walk_starts`;
             default: found here (``_start``).
+        newton: each point's Newton loop (static; one of ``NEWTON_LOOPS``, the same q either
+            way); default :func:`default_newton`.
 
     Returns:
         PointState with (N, ...) leaves.
@@ -561,6 +585,7 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     s = default_stride(N) if stride is None else int(stride)
     if s < 1:
         raise ValueError(f"stride must be >= 1, got {stride}")
+    loop = check_newton(default_newton() if newton is None else newton)
     i0, q_first = _start(robot, line, lam, seed) if start is None else start
     dtype = seed.dtype
     def tangent(jac6, at, Ji=None):
@@ -580,7 +605,7 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         norm = jnp.linalg.norm(dq)
         q_pred = q_from + dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
         # No derivative is taken through the walk (point_speed attaches the IK map's own).
-        q_raw, pose = _newton(robot, line.point(lam[idx]), line.rotation(lam[idx]), q_pred, STEP_ITERS, unrolled=WHILE_UNROLLED)
+        q_raw, pose = _newton(robot, line.point(lam[idx]), line.rotation(lam[idx]), q_pred, STEP_ITERS, unrolled=WHILE_UNROLLED, loop=loop)
         st, Ji = _classify_inv(robot, line, lam[idx], q_raw, *pose)
         # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
         ok = st.converged & live

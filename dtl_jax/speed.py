@@ -194,11 +194,11 @@ def point_speed_and_pose(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.
     return sp, q, jac6
 
 
-def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start=None):
+def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start=None, newton: str | None = None):
     """IK by continuation and speed quantities on an ascending grid (N,). Returns (states, speeds).
 
-    ``stride`` (static) and ``start`` are the continuation's, see ``ik.ik_along_line``."""
-    states = _ik.ik_along_line(robot, line, lam, seed, stride, start)
+    ``stride``, ``newton`` (static) and ``start`` are the continuation's, see ``ik.ik_along_line``."""
+    states = _ik.ik_along_line(robot, line, lam, seed, stride, start, newton)
     speeds = jax.vmap(lambda l, s: point_speed(robot, limits, line, l, s, seed))(lam, states)
     return states, speeds
 
@@ -208,7 +208,7 @@ def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, 
 #: a third slower (20 -> 26 ms, two-link, 2048 points). Sweeps and searches keep the default.
 QUERY_CPU_OPTIONS = {"xla_backend_optimization_level": 0}
 
-evaluate_line_jit = Program(evaluate_line, static_argnums=(0, 5), cpu_options=QUERY_CPU_OPTIONS)
+evaluate_line_jit = Program(evaluate_line, static_argnums=(0, 5, 7), cpu_options=QUERY_CPU_OPTIONS)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -110,18 +110,18 @@ def _member(line, a, b):
     return line._replace(foot=a, direction=b)
 
 
-def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride):
+def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride, newton):
     lines = jax.vmap(lambda foot, b: _member(line, foot, b))(feet, dirs)
     starts = _ik.walk_starts(robot, lines, lam, seed)  # once for the chunk: see its docstring
 
     def one(ln, start):
-        states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed, stride, start)
+        states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed, stride, start, newton)
         return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), states.valid
 
     return jax.vmap(one)(lines, starts)
 
 
-_sweep_jit = Program(_sweep_lines, static_argnums=(0, 7))
+_sweep_jit = Program(_sweep_lines, static_argnums=(0, 7, 8))
 
 
 def _vectors(name: str, x, unit: bool) -> np.ndarray:
@@ -161,6 +161,7 @@ def sweep(
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
     stride: int | None = None,
+    newton: str | None = None,
 ) -> Sweep:
     """eps, vbar, v_min and the binding constraint over a product of conveyor lines and positions.
 
@@ -186,7 +187,10 @@ def sweep(
         resume: continue from ``checkpoint`` if it exists (it must be of this same sweep: layout
             file, axes, dtype and chunk size; else ValueError).
         stride: the IK continuation's segment length (``ik.ik_along_line``; the same values
-            either way); default ``ik.default_stride``: 1 on CPU, about sqrt(N) on accelerators.
+            either way); default ``ik.default_stride`` for the devices' platform: 1 on CPU,
+            about sqrt(N) on accelerators.
+        newton: the continuation's Newton loop (``ik.NEWTON_LOOPS``; the same values either
+            way); default ``ik.default_newton`` for the devices' platform.
 
     Returns:
         Sweep in the JAX default float dtype (float32 unless the caller enabled x64).
@@ -233,6 +237,12 @@ def sweep(
 
     devices = list(jax.local_devices() if devices is None else devices)
     ndev = len(devices)
+    # The walk's static choices, from the platform the chunks run on (not JAX's default backend).
+    platform = devices[0].platform
+    stride = _ik.default_stride(N, platform) if stride is None else int(stride)
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    newton = _ik.check_newton(_ik.default_newton(platform) if newton is None else newton)
     per_dev = max(1, (default_chunk_points() if chunk_points is None else int(chunk_points)) // N)
     lines_per_chunk = _lines_per_chunk(L, per_dev, ndev)
     n_chunks = math.ceil(L / lines_per_chunk)
@@ -281,7 +291,7 @@ def sweep(
         try:
             for i in range(done, n_chunks):
                 idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
-                out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d, stride)  # async dispatch
+                out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d, stride, newton)  # async dispatch
                 if pending is not None:
                     done = collect(*pending, bar)
                     if checkpoint is not None and time.monotonic() - last_save > CHECKPOINT_SECONDS:

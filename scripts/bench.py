@@ -14,7 +14,7 @@ p.add_argument("--peers", default=",".join(bench.PEERS), help="peers to run besi
 p.add_argument("--budget", type=float, default=60.0, help="skip a method where it would take longer [s]")
 p.add_argument("--chunk-points", type=int, help="points per sweep chunk")
 p.add_argument("--strides", default="default", help="IK continuation strides to time, comma-separated ('default': the sweep's)")
-p.add_argument("--newtons", default="while", help="Newton loops to time with each stride, comma-separated (while, fixed)")
+p.add_argument("--newtons", default="default", help="Newton loops to time with each stride, comma-separated (while, fixed; 'default': the sweep's)")
 p.add_argument("--backends", default="chain", help="kinematics/dynamics backends to time, comma-separated (chain, mjx)")
 p.add_argument("--devices", default="all", help="shard over the first k local devices, for each k, comma-separated ('all')")
 p.add_argument("--out", help="append the Markdown table to this file")
@@ -38,4 +38,4 @@ if a.placement_compile:
 bench.run(a.layouts.split(",") if a.layouts else bench.default_layouts(), [int(float(x)) for x in a.sizes.split(",")],
           peers=[x for x in a.peers.split(",") if x], budget_s=a.budget, chunk_points=a.chunk_points,
           strides=[None if x == "default" else int(x) for x in a.strides.split(",")],
-          newtons=a.newtons.split(","), backends=a.backends.split(","), device_counts=[None if x == "all" else int(x) for x in a.devices.split(",")], out=a.out)
+          newtons=[None if x == "default" else x for x in a.newtons.split(",")], backends=a.backends.split(","), device_counts=[None if x == "all" else int(x) for x in a.devices.split(",")], out=a.out)

@@ -116,27 +116,50 @@ def test_small_solve_matches_numpy(n):
     assert float(linalg.det(jnp.asarray(P))) == np.linalg.det(P)
 
 
-def test_unrolled_newton_gives_the_while_loops_solutions(paper_layout, monkeypatch):
-    """``ik.NEWTON_LOOP = "fixed"`` (the accelerators' choice: no loop condition) runs all
-    iterations with those after convergence masked to no-ops: the while loop's solutions wherever
-    either converges, for targets that converge in a few iterations, in nearly ``STEP_ITERS``, never
-    (out of reach) and from a singular start (the stretched arm). (Where Newton does not converge
-    its iterate is no result: the walk leaves the point out and carries the last converged one.)"""
+def test_unrolled_newton_gives_the_while_loops_solutions(paper_layout):
+    """The "fixed" Newton loop (no loop condition) runs all iterations with those after
+    convergence masked to no-ops: the "while" loop's solutions wherever either converges, for
+    targets that converge in a few iterations, in nearly ``STEP_ITERS``, never (out of reach) and
+    from a singular start (the stretched arm). (Where Newton does not converge its iterate is no
+    result: the walk leaves the point out and carries the last converged one.)"""
     rob = paper_layout.robot
     rng = np.random.default_rng(0)
     targets = np.concatenate([rng.uniform(-2.2, 2.2, (60, 2)), [[3.0, 0.0], [0.0, 1.0]]])
     q0 = np.concatenate([REF.ik(np.array([0.8, 1.3]))[None].repeat(61, 0), [[0.3, 0.0]]])
     eye = jnp.eye(3)
 
-    def newton():  # a fresh jit: traced with the current NEWTON_LOOP
-        f = jax.jit(jax.vmap(lambda t, q: ik.solve_ik(rob, jnp.append(t, 0.0), eye, q, ik.STEP_ITERS)))
+    def newton(loop):
+        f = jax.jit(jax.vmap(lambda t, q: ik._newton(rob, jnp.append(t, 0.0), eye, q, ik.STEP_ITERS, loop=loop)[0]))
         q = np.asarray(f(jnp.asarray(targets), jnp.asarray(q0)))
         return q, np.linalg.norm(np.stack([REF.fk(x) for x in q]) - targets, axis=1) < ik.converge_tol(rob)
 
-    q_while, ok_while = newton()
-    monkeypatch.setattr(ik, "NEWTON_LOOP", "fixed")
-    q_fixed, ok_fixed = newton()
+    q_while, ok_while = newton("while")
+    q_fixed, ok_fixed = newton("fixed")
     np.testing.assert_array_equal(ok_fixed, ok_while)
     np.testing.assert_allclose(q_fixed[ok_while], q_while[ok_while], rtol=0, atol=Q_TOL)
     assert 10 < ok_while.sum() < len(targets) - 2  # both kinds are in the batch
     assert not ok_while[-2] and np.all(np.isfinite(q_fixed))  # out of reach; and no NaN anywhere
+    with pytest.raises(ValueError, match="newton must be one of"):
+        newton("until")
+
+
+def test_the_walks_static_choices_per_platform(paper_layout):
+    """Stride and Newton loop are static arguments with per-platform defaults (no module state
+    read at trace time): stride 1 on CPU, ceil(sqrt N) on accelerators; and the walk gives the
+    same states with either loop and either stride (on this CPU)."""
+    assert not hasattr(ik, "NEWTON_LOOP")
+    assert ik.default_stride(2048, "cpu") == 1 and ik.default_stride(2048, "gpu") == 46 and ik.default_stride(10, "gpu") == 1
+    assert ik.default_stride(2048) == ik.default_stride(2048, jax.default_backend())
+    for platform in ("cpu", "gpu", "tpu"):
+        assert ik.default_newton(platform) in ik.NEWTON_LOOPS
+    rob = paper_layout.robot
+    line = speed.line_of(paper_layout, jnp.float64)
+    lam = jnp.linspace(-2.2, 2.2, 301)
+    seed = speed.seed_of(paper_layout, rob)
+    walk = jax.jit(lambda stride, newton: ik.ik_along_line(rob, line, lam, seed, stride, newton=newton), static_argnums=(0, 1))
+    ref = walk(1, "while")
+    assert 50 < int(ref.valid.sum()) < 301  # the line leaves the workspace: both kinds of point
+    for stride, newton in [(1, "fixed"), (17, "while"), (17, "fixed")]:
+        got = walk(stride, newton)
+        np.testing.assert_array_equal(np.asarray(got.valid), np.asarray(ref.valid))
+        np.testing.assert_allclose(np.asarray(got.q)[ref.valid], np.asarray(ref.q)[ref.valid], rtol=0, atol=Q_TOL)
