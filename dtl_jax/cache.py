@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 import jax
+import numpy as np
 
 __all__ = ["CacheInfo", "CacheWarning", "Program", "cache_dir", "cache_info", "clear_cache", "default_cache_dir", "disable_cache", "enable_cache"]
 
@@ -288,7 +289,8 @@ class Program:
 
     Called like the function (static arguments included). With the cache off, or when called
     with tracers (under another transformation), it is ``jax.jit(fun, static_argnums)`` with
-    :func:`compiler_options`.
+    :func:`compiler_options`. Calls from several threads at once (the CPU sweep's workers) are
+    safe, and a new signature is traced and compiled once: the others wait for it.
 
     Args:
         fun: the function.
@@ -307,6 +309,8 @@ class Program:
         self._memory: dict = {}
         self._signature = inspect.signature(fun)
         self.stats = Stats()
+        self._first = threading.Lock()  # held while a new signature is compiled
+        self._seen: set = set()  # signatures jax.jit has compiled (the cache-off path)
         functools.update_wrapper(self, fun)
 
     @property
@@ -324,7 +328,7 @@ class Program:
     def __call__(self, *args):
         folder = _dir
         if folder is None:
-            return self.jit(*args)
+            return self._call_jit(args)
         if self.static_argnums and len(args) <= max(self.static_argnums):  # static defaults, as arguments
             params = list(self._signature.parameters.values())
             args = args + tuple(p.default for p in params[len(args) : max(self.static_argnums) + 1])
@@ -341,12 +345,34 @@ class Program:
             return hit[1](*dynamic)
         fps = [_fingerprint(s) for s in statics]
         if any(f is None for f in fps):
-            return self.jit(*args)
-        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options(self.cpu_options).items()))])
-        compiled = self._load_or_compile(folder, key, args)
-        with _lock:
-            self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
+            return self._call_jit(args)
+        with self._first:
+            hit = self._memory.get(mem_key)  # compiled by another thread meanwhile?
+            if hit is not None and all(a is b or not hasattr(a, "cache_fingerprint") for a, b in zip(hit[0], statics)):
+                return hit[1](*dynamic)
+            key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options(self.cpu_options).items()))])
+            compiled = self._load_or_compile(folder, key, args)
+            with _lock:
+                self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
         return compiled(*dynamic)
+
+    def _call_jit(self, args):
+        """``self.jit(*args)``; the first call of a signature (which traces and compiles) under
+        ``self._first``, so that threads calling at once compile it once."""
+        try:
+            leaves, treedef = jax.tree_util.tree_flatten(tuple(a for i, a in enumerate(args) if i not in self.static_argnums))
+            if any(isinstance(x, jax.core.Tracer) for x in leaves):
+                return self.jit(*args)
+            sig = (tuple(args[i] for i in self.static_argnums if i < len(args)), treedef, tuple((np.shape(x), str(getattr(x, "dtype", type(x).__name__))) for x in leaves))
+            hash(sig)
+        except TypeError:  # unhashable statics: jax.jit's own error, or no sharing
+            return self.jit(*args)
+        if sig in self._seen:
+            return self.jit(*args)
+        with self._first:
+            out = self.jit(*args)
+            self._seen.add(sig)
+        return out
 
     def _load_or_compile(self, folder: Path, key: str, args):
         from jax.experimental import serialize_executable as se

@@ -9,7 +9,7 @@ a line by continuation (a ``lax.scan`` outward from the point nearest the seed).
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -224,13 +224,18 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
     else:
         hopeless = jnp.asarray(False)
 
-    def body(c):
-        q, k, _, _ = c
+    def evaluate(q, k):
+        """The kinematics at the k-th iterate q, its residual, and whether to stop there."""
         pose = _robot.site_pose_and_jacobian(robot, q)
-        pos, rot, jac6 = pose
-        r = residual(robot, pos, rot, target, target_rot)
+        r = residual(robot, pose[0], pose[1], target, target_rot)
         done = (jnp.linalg.norm(r) < tol) | (k >= iters) | hopeless
-        J = task_jacobian(robot, jac6)
+        return q, k, done, pose, r
+
+    def body(c):
+        """One step from an iterate that has not stopped (a no-op on one that has), then the
+        kinematics at the new iterate."""
+        q, k, done, pose, r = c
+        J = task_jacobian(robot, pose[2])
         JtJ = linalg.gram(J)
         # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
         mu = 1e-9 * (jnp.trace(JtJ) / n + 1e-12)
@@ -238,24 +243,24 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
         dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
-        return q - dq, k + 1, done, pose
+        nxt = evaluate(q - dq, k + 1)
+        # A stopped iterate stays, with its kinematics (the same values: no second evaluation needed).
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), c, nxt)
 
     # Under vmap this runs until every batch member has stopped (or ``iters``): with the
     # continuation's predictor that is two or three iterations instead of ``iters``.
-    pose0 = (jnp.zeros(3, q.dtype), jnp.eye(3, dtype=q.dtype), jnp.zeros((6, n), q.dtype))
-    init = (q, jnp.asarray(0), jnp.asarray(False), pose0)
+    c = evaluate(q, jnp.asarray(0))
     if loop == "fixed":
-        q, _, _, pose = jax.lax.fori_loop(0, max_iters + 1, lambda _, c: body(c), init, unroll=True)
-        return q, pose
+        c = jax.lax.fori_loop(0, max_iters, lambda _, c: body(c), c, unroll=True)
+        return c[0], c[3]
     if loop != "while":
         raise ValueError(f"newton must be one of {NEWTON_LOOPS}, got {loop!r}")
     # On CPU the walk's point costs 182 -> 144 ns (two-link) so; elsewhere (homotopies, refinement)
     # the loop alone: the unrolled bodies would only grow those programs.
-    c = init
-    for _ in range(min(unrolled, max_iters + 1)):
+    for _ in range(min(unrolled, max_iters + 1) - 1):
         c = body(c)
-    q, _, _, pose = jax.lax.while_loop(lambda c: ~c[2], body, c)
-    return q, pose
+    c = jax.lax.while_loop(lambda c: ~c[2], body, c)
+    return c[0], c[3]
 
 
 def range_end_distances(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -548,6 +553,38 @@ def check_newton(newton: str) -> str:
 SAME_CARRY = 1e-3
 
 
+def _tangent(robot: Robot, line, jac6: jax.Array, at: jax.Array, Ji: jax.Array | None = None) -> jax.Array:
+    """dq/dlam = J^-1 [p_lam; w] at lam = ``at`` (zero where it is not finite: no prediction);
+    ``Ji``: J^-1 if known."""
+    rhs = line_rhs(robot, line, at)
+    t = linalg.solve(task_jacobian(robot, jac6), rhs) if Ji is None else linalg.matvec(Ji, rhs)
+    norm = jnp.linalg.norm(t)
+    return jnp.where(jnp.all(jnp.isfinite(t)) & (norm < 1e6), t, 0.0)
+
+
+def _first_carry(robot: Robot, line, lam: jax.Array, i0: jax.Array, q_first: jax.Array):
+    """The walk's carry (q, dq/dlam, lam) at its start."""
+    return (q_first, _tangent(robot, line, _robot.site_jacobian(robot, q_first), lam[i0]), lam[i0])
+
+
+def _advance(robot: Robot, line, lam: jax.Array, loop: str, carry, idx, live):
+    """One walk step: solve point idx from carry = (q, dq/dlam, lam) of the last converged point;
+    the carry moves to idx where Newton converged there (and ``live``: a real point, not
+    padding). Returns the new carry and the point's state."""
+    q_from, t_from, lam_from = carry
+    # Predictor: a first-order step along the branch, capped like a Newton step.
+    dq = (lam[idx] - lam_from) * t_from
+    norm = jnp.linalg.norm(dq)
+    q_pred = q_from + dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
+    # No derivative is taken through the walk (point_speed attaches the IK map's own).
+    q_raw, pose = _newton(robot, line.point(lam[idx]), line.rotation(lam[idx]), q_pred, STEP_ITERS, unrolled=WHILE_UNROLLED, loop=loop)
+    st, Ji = _classify_inv(robot, line, lam[idx], q_raw, *pose)
+    # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
+    ok = st.converged & live
+    nxt = (jnp.where(ok, q_raw, q_from), jnp.where(ok, _tangent(robot, line, pose[2], lam[idx], Ji), t_from), jnp.where(ok, lam[idx], lam_from))
+    return nxt, st
+
+
 def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start: tuple[jax.Array, jax.Array] | None = None, newton: str | None = None) -> PointState:
     """IK at every lam of an ascending grid, on one branch, by continuation.
 
@@ -588,31 +625,8 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     loop = check_newton(default_newton() if newton is None else newton)
     i0, q_first = _start(robot, line, lam, seed) if start is None else start
     dtype = seed.dtype
-    def tangent(jac6, at, Ji=None):
-        """dq/dlam = J^-1 [p_lam; w] at lam = ``at`` (zero where it is not finite: no prediction);
-        ``Ji``: J^-1 if known."""
-        rhs = line_rhs(robot, line, at)
-        t = linalg.solve(task_jacobian(robot, jac6), rhs) if Ji is None else linalg.matvec(Ji, rhs)
-        norm = jnp.linalg.norm(t)
-        return jnp.where(jnp.all(jnp.isfinite(t)) & (norm < 1e6), t, 0.0)
-
-    def advance(carry, idx, live):
-        """Solve point idx from carry = (q, dq/dlam, lam) of the last converged point; the carry
-        moves to idx where Newton converged there (and ``live``: a real point, not padding)."""
-        q_from, t_from, lam_from = carry
-        # Predictor: a first-order step along the branch, capped like a Newton step.
-        dq = (lam[idx] - lam_from) * t_from
-        norm = jnp.linalg.norm(dq)
-        q_pred = q_from + dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
-        # No derivative is taken through the walk (point_speed attaches the IK map's own).
-        q_raw, pose = _newton(robot, line.point(lam[idx]), line.rotation(lam[idx]), q_pred, STEP_ITERS, unrolled=WHILE_UNROLLED, loop=loop)
-        st, Ji = _classify_inv(robot, line, lam[idx], q_raw, *pose)
-        # Carry the raw Newton iterate (not the range-wrapped one) so the walk stays continuous.
-        ok = st.converged & live
-        nxt = (jnp.where(ok, q_raw, q_from), jnp.where(ok, tangent(pose[2], lam[idx], Ji), t_from), jnp.where(ok, lam[idx], lam_from))
-        return nxt, st
-
-    first = (q_first, tangent(_robot.site_jacobian(robot, q_first), lam[i0]), lam[i0])
+    advance = functools.partial(_advance, robot, line, lam, loop)
+    first = _first_carry(robot, line, lam, i0, q_first)
     if s == 1:
         # Visit i0, i0+1, ..., N-1, then i0-1, ..., 0; restart from the first solution at the turn.
         k = jnp.arange(N)
@@ -693,3 +707,110 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     template = jax.tree_util.tree_map(lambda x: jnp.zeros((N,) + x.shape[2:], x.dtype), states)
     flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
     return jax.tree_util.tree_map(lambda z, x: z.at[flat(idx)].set(flat(x), mode="drop"), template, states)
+
+
+#: Relative margin on the reach bound when a walk skips the points beyond it: they could only be
+#: hopeless (``_newton``), so skipping them changes nothing; the margin keeps every point that
+#: is not hopeless in, whatever the rounding (on a line it widens the kept interval by at least
+#: sqrt(2 * 1e-3) reach).
+REACH_MARGIN = 1e-3
+
+
+def reach_interval(robot: Robot, path, lam: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Grid indices a <= b bounding the points of ``path`` on ``lam`` (N,) that may be within
+    the reach bound (in the held position coordinates; with ``REACH_MARGIN``): the others are
+    beyond it. A line meets the reach ball in one interval; an arc (or an arm with no finite
+    reach bound) keeps the whole grid. Where nothing is within reach, b < a."""
+    N = lam.shape[0]
+    pos_rows = [r for r in robot.task_rows if r < 3]
+    full = (jnp.asarray(0), jnp.asarray(N - 1))
+    if not isinstance(path, Line) or not pos_rows or not np.isfinite(robot.reach):
+        return full
+    rows = jnp.array(pos_rows)
+    R = robot.reach * (1 + REACH_MARGIN) + converge_tol(robot)
+    # |P (foot - base + lam b)|^2 <= R^2: a quadratic in lam.
+    f = (path.foot - jnp.asarray(robot.base, lam.dtype))[rows]
+    b = path.direction[rows]
+    bb, fb, ff = jnp.dot(b, b), jnp.dot(f, b), jnp.dot(f, f)
+    moving = bb > 1e-12
+    centre = -fb / jnp.where(moving, bb, 1.0)
+    disc = fb * fb - bb * (ff - R * R)
+    half = jnp.sqrt(jnp.maximum(disc, 0.0)) / jnp.where(moving, bb, 1.0)
+    a = jnp.searchsorted(lam, centre - half, side="left")
+    hi = jnp.searchsorted(lam, centre + half, side="right") - 1
+    # A direction without held position rows: the whole line is in reach or none of it.
+    inside = ff <= R * R
+    a = jnp.where(moving, jnp.where(disc >= 0, a, N), jnp.where(inside, 0, N))
+    hi = jnp.where(moving, jnp.where(disc >= 0, hi, -1), jnp.where(inside, N - 1, -1))
+    return a, hi
+
+
+def walk_lines(robot: Robot, lines, lam: jax.Array, starts: tuple[jax.Array, jax.Array], each: Callable, fill, newton: str | None = None):
+    """The point-by-point walk of :func:`ik_along_line` (stride 1) of L lines at once, with
+    ``each(line, lam, state)`` evaluated at every point it visits.
+
+    Each line is walked only over the grid points within the reach bound (:func:`reach_interval`,
+    in the walk's order): the loop runs as many steps as the batch's longest such stretch
+    instead of N. The points left out are beyond reach, where the walk carries its state through
+    unchanged, so the states are those of ``vmap(ik_along_line)``; ``fill`` stands for ``each``'s
+    outputs there.
+
+    Args:
+        robot: the arm (static).
+        lines: L paths (leading axis L).
+        lam: (N,) ascending positions [m].
+        starts: (L,) grid indices and (L, n) configurations, from :func:`walk_starts`.
+        each: (line, lam, PointState) -> pytree of arrays, for one point.
+        fill: pytree of arrays with the shapes and dtypes of ``each``'s outputs: their values at
+            the points not visited.
+        newton: the Newton loop (static), as in :func:`ik_along_line`.
+
+    Returns:
+        ``each``'s outputs with (L, N, ...) leaves.
+    """
+    N = lam.shape[0]
+    loop = check_newton(default_newton() if newton is None else newton)
+    i0, q_first = starts
+    a, b = jax.vmap(lambda ln: reach_interval(robot, ln, lam))(lines)
+    # Visit f0 = max(i0, a), ..., b, then b0 = min(i0 - 1, b), ..., a: the points within reach in
+    # the walk's order (i0, ..., N - 1, then i0 - 1, ..., 0), the start too where it is beyond
+    # reach (the carry passes such points unchanged).
+    f0, b0 = jnp.maximum(i0, a), jnp.minimum(i0 - 1, b)
+    n_fwd = jnp.maximum(b - f0 + 1, 0)
+    count = n_fwd + jnp.maximum(b0 - a + 1, 0)
+    first = jax.vmap(lambda ln, i, q: _first_carry(robot, ln, lam, i, q))(lines, i0, q_first)
+    L = i0.shape[0]
+    # The states in walk order: (N, L, ...), slot k of every line written at step k.
+    proto = PointState(q=q_first[0], converged=True, in_range=True, regular=True, sign=q_first[0][0])
+    states = jax.tree_util.tree_map(lambda x: jnp.zeros((N, L) + jnp.shape(x), jnp.result_type(x)), proto)
+    where = jnp.zeros((N, L), i0.dtype)  # each slot's grid index
+
+    def step_one(line, carry, k, f, bk, nf, first_l, cnt):
+        idx = jnp.clip(jnp.where(k < nf, f + k, bk - (k - nf)), 0, N - 1)
+        carry = jax.tree_util.tree_map(lambda u, v: jnp.where(k == nf, u, v), first_l, carry)
+        nxt, st = _advance(robot, line, lam, loop, carry, idx, k < cnt)
+        return nxt, (st, idx)
+
+    def walk(c):
+        k, carry, states, where = c
+        carry, (st, idx) = jax.vmap(step_one, in_axes=(0, 0, None, 0, 0, 0, 0, 0))(lines, carry, k, f0, b0, n_fwd, first, count)
+        states = jax.tree_util.tree_map(lambda buf, o: jax.lax.dynamic_update_index_in_dim(buf, o, k, 0), states, st)
+        return k + 1, carry, states, jax.lax.dynamic_update_index_in_dim(where, idx, k, 0)
+
+    steps = jnp.max(count)
+    _, _, states, where = jax.lax.while_loop(lambda c: c[0] < steps, walk, (jnp.asarray(0, i0.dtype), first, states, where))
+
+    # ``each`` over all slots at once (a wide batch, which XLA spreads over the CPU's cores; in
+    # blocks of the visited slots inside a loop it ran a third slower).
+    bufs = jax.vmap(jax.vmap(lambda ln, i, s: each(ln, lam[i], s)), in_axes=(None, 0, 0))(lines, where, states)
+    # Back from walk order to grid order: point i of line l is at step slot(l, i).
+    i = jnp.arange(N)[None, :]
+    slot = jnp.where(i >= i0[:, None], i - f0[:, None], n_fwd[:, None] + b0[:, None] - i)
+    visited = (i >= a[:, None]) & (i <= b[:, None])
+    slot = jnp.where(visited, slot, 0)
+
+    def back(buf, f):
+        got = jnp.take_along_axis(jnp.moveaxis(buf, 0, 1), slot.reshape(slot.shape + (1,) * (buf.ndim - 2)), axis=1)
+        return jnp.where(visited.reshape(visited.shape + (1,) * (buf.ndim - 2)), got, f)
+
+    return jax.tree_util.tree_map(back, bufs, fill)

@@ -113,6 +113,14 @@ def _member(line, a, b):
 def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride, newton):
     lines = jax.vmap(lambda foot, b: _member(line, foot, b))(feet, dirs)
     starts = _ik.walk_starts(robot, lines, lam, seed)  # once for the chunk: see its docstring
+    if stride == 1:
+        # The walk and each point's speed in one loop, over the points within reach only.
+        def each(ln, l, st):
+            sp = _speed.point_speed(robot, limits, ln, l, st, seed)
+            return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), st.valid
+
+        inf = jnp.asarray(jnp.inf, lam.dtype)
+        return _ik.walk_lines(robot, lines, lam, starts, each, (inf, inf, jnp.int8(-1), jnp.asarray(False)), newton)
 
     def one(ln, start):
         states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed, stride, start, newton)
@@ -284,28 +292,61 @@ def sweep(
     from tqdm.auto import tqdm
 
     show = progress if progress is not None else _stderr_is_tty()
-    pending = None
     last_save = time.monotonic()
+
+    def dispatch(i):
+        idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
+        return _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d, stride, newton)
+
+    def saved(n_done):
+        nonlocal last_save
+        if checkpoint is not None and time.monotonic() - last_save > CHECKPOINT_SECONDS:
+            save_checkpoint(n_done)
+            last_save = time.monotonic()
+
+    workers = _host_workers(devices, n_chunks - done)
     with tqdm(total=L * N, unit="pt", unit_scale=True, disable=not show, desc=layout.name) as bar:
         bar.update(min(L, done * lines_per_chunk) * N)
-        try:
-            for i in range(done, n_chunks):
-                idx = np.minimum(np.arange(i * lines_per_chunk, (i + 1) * lines_per_chunk), L - 1)  # pad: repeat the last line
-                out = _sweep_jit(rob, *fixed, put(feet[idx], by_line), put(dirs[idx], by_line), lam_d, seed_d, stride, newton)  # async dispatch
+        if workers == 1:
+            pending = None
+            try:
+                for i in range(done, n_chunks):
+                    out = dispatch(i)  # async dispatch
+                    if pending is not None:
+                        done = collect(*pending, bar)
+                        saved(done)
+                    pending = (i, out)
                 if pending is not None:
                     done = collect(*pending, bar)
-                    if checkpoint is not None and time.monotonic() - last_save > CHECKPOINT_SECONDS:
-                        save_checkpoint(done)
-                        last_save = time.monotonic()
-                pending = (i, out)
-            if pending is not None:
-                done = collect(*pending, bar)
-        except KeyboardInterrupt:
-            if checkpoint is not None:
-                if pending is not None and pending[0] == done:  # dispatched before the interrupt: keep it
-                    done = collect(*pending, bar)
-                save_checkpoint(done)
-            raise
+            except KeyboardInterrupt:
+                if checkpoint is not None:
+                    if pending is not None and pending[0] == done:  # dispatched before the interrupt: keep it
+                        done = collect(*pending, bar)
+                    save_checkpoint(done)
+                raise
+        else:
+            # On CPU a program runs on its caller's thread, and a walk's loop on one core: chunks
+            # run in ``workers`` threads at once, collected in order.
+            from concurrent.futures import ThreadPoolExecutor
+
+            pool = ThreadPoolExecutor(workers, thread_name_prefix="dtl_jax-sweep")
+            futures = {i: pool.submit(lambda i=i: [np.asarray(x) for x in dispatch(i)]) for i in range(done, n_chunks)}
+            try:
+                for i in range(done, n_chunks):
+                    done = collect(i, futures.pop(i).result(), bar)
+                    saved(done)
+            except KeyboardInterrupt:
+                pool.shutdown(wait=False, cancel_futures=True)
+                if checkpoint is not None:
+                    # Keep the chunks finished in order before the interrupt.
+                    while done in futures and futures[done].done() and not futures[done].cancelled() and futures[done].exception() is None:
+                        done = collect(done, futures.pop(done).result(), bar)
+                    save_checkpoint(done)
+                raise
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
 
     shape = (O, K, D, N)
     meta = _io.metadata(layout)
@@ -324,6 +365,23 @@ def sweep(
 #: size, but no padded chunk: 100 lines in chunks of 65 computed 130); larger sweeps use full
 #: chunks, one compiled shape whatever their size, padding at most 1 / BALANCE_CHUNKS of it.
 BALANCE_CHUNKS = 4
+
+
+#: Most chunks a CPU sweep runs at once (one per core up to this): each needs its own work space.
+MAX_CPU_WORKERS = 8
+
+
+def _host_workers(devices, n_chunks: int) -> int:
+    """Chunks run at once: on CPU one per core (up to ``MAX_CPU_WORKERS``), since XLA runs a
+    program on its caller's thread and the walk's loop on one core; elsewhere 1 (dispatch is
+    asynchronous and the device runs one chunk's many lines at once)."""
+    if devices[0].platform != "cpu" or n_chunks < 2:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, MAX_CPU_WORKERS, n_chunks))
 
 
 def _lines_per_chunk(L: int, per_dev: int, ndev: int) -> int:
