@@ -1,9 +1,10 @@
 """Sweeps over conveyor lines: eps, vbar and v_min over (origin, direction, offset, lam) grids,
 contour maps of vbar over (offset, lam), and DTLs per offset.
 
-Every line is solved by IK continuation along lam (a ``lax.scan``, exactly as ``speed_profile``
-does, so a sweep follows the same branch), lines are ``vmap``-ed, and the batch of lines is cut
-into fixed-size chunks (one compiled shape) whose lines are sharded over the devices.
+Every line is solved by IK continuation along lam (the same walk as ``speed_profile``'s, so a
+sweep follows the same branch), lines are ``vmap``-ed, and the batch of lines is cut into
+fixed-size chunks (one compiled shape) whose lines are sharded over the devices; on CPU the
+chunks run in a thread per core.
 """
 
 from __future__ import annotations
@@ -176,7 +177,9 @@ def sweep(
     One jitted, vmapped computation per chunk of lines; chunks have one fixed shape (the last is
     padded), so a sweep compiles once per robot, lam size and chunk size (sweeps of at most
     ``BALANCE_CHUNKS`` chunks are cut into equal, smaller chunks: a shape per size). Each chunk's lines are
-    sharded over ``devices`` (``jax.sharding.NamedSharding`` on a 1-D mesh).
+    sharded over ``devices`` (``jax.sharding.NamedSharding`` on a 1-D mesh). On CPU the chunks
+    run in one thread per core (up to ``MAX_CPU_WORKERS``) at once, each walking only the points
+    within the arm's reach bound (``ik.walk_lines``); the arrays are the same either way.
 
     Args:
         layout: the workcell; unspecified axes take its conveyor's single value.
@@ -187,7 +190,8 @@ def sweep(
             perpendicular to its direction.
         origins: (O, 3) conveyor origins [m]; for an arc, its centres (and no ``directions``).
         chunk_points: points per chunk (default :func:`default_chunk_points` per device); bounds
-            the working memory, which is about 10 bytes per output point plus the chunk's.
+            the working memory, which is about 10 bytes per output point plus the work space of
+            each chunk in flight (one per CPU worker thread).
         devices: devices to shard over (default all local devices of the default backend).
         progress: show a tqdm bar (default: when stderr is a terminal).
         checkpoint: NPZ file for the finished chunks: written on Ctrl-C (KeyboardInterrupt, which

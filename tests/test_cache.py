@@ -246,3 +246,37 @@ def test_cpu_compiler_options_are_per_program_and_yield_to_xla_flags(monkeypatch
     monkeypatch.setenv("XLA_FLAGS", "")
     p = cache.Program(_f, static_argnums=(0,), name="tests.toy", cpu_options=speed.QUERY_CPU_OPTIONS)
     _same(p(3, X), _f(3, X))
+
+
+@pytest.mark.parametrize("on", [False, True])
+def test_threads_calling_at_once_compile_once(on, tmp_path, monkeypatch):
+    """The CPU sweep calls one entry point from several threads at once: a new signature is
+    traced and compiled once (the others wait for it), and every thread gets its own answer."""
+    import threading
+
+    monkeypatch.setattr(cache, "_dir", None)
+    if on:
+        cache.enable_cache(tmp_path / "cache")
+    traces = []
+
+    def g(k, x):
+        traces.append(1)  # once per trace
+        return jnp.sin(x) * k
+
+    prog = cache.Program(g, static_argnums=(0,), name="tests.threads")
+    xs = [X + i for i in range(6)]
+    out = [None] * 6
+    go = threading.Barrier(6)
+
+    def call(i):
+        go.wait()
+        out[i] = np.asarray(prog(2.0, xs[i]))
+
+    threads = [threading.Thread(target=call, args=(i,)) for i in range(6)]
+    [t.start() for t in threads]
+    [t.join() for t in threads]
+    assert len(traces) == 1
+    for i in range(6):
+        np.testing.assert_allclose(out[i], np.sin(np.asarray(xs[i])) * 2.0, rtol=1e-15)
+    if on:
+        assert prog.stats.compiled == 1

@@ -4,6 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dtl_jax import ik, linalg, speed
 from twolink_reference import TwoLink
@@ -163,3 +165,80 @@ def test_the_walks_static_choices_per_platform(paper_layout):
         got = walk(stride, newton)
         np.testing.assert_array_equal(np.asarray(got.valid), np.asarray(ref.valid))
         np.testing.assert_allclose(np.asarray(got.q)[ref.valid], np.asarray(ref.q)[ref.valid], rtol=0, atol=Q_TOL)
+
+
+def _lines(layout, offsets, dtype=jnp.float64):
+    """The layout's line at each offset, batched (leading axis)."""
+    lines = [speed.line_of(layout.with_conveyor(offset=d), dtype) for d in offsets]
+    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *lines)
+
+
+def test_walk_lines_skips_only_points_beyond_reach_and_gives_the_walks_states(paper_layout):
+    """``ik.walk_lines`` (the CPU sweep's walk) visits each line only within the reach bound, yet
+    every state equals the one-level walk's (``vmap(ik_along_line)``, stride 1): flags exactly,
+    q to Q_TOL; every point it skips is unconverged there. The lines: through the base, off
+    centre, grazing the workspace, beyond it (nothing visited), and one whose start the homotopy
+    cannot reach (the walk starts beyond reach)."""
+    rob = paper_layout.robot
+    R = rob.reach
+    offsets = [0.0, 0.7, 1.3, R - 0.05, R + 0.3]
+    lines = _lines(paper_layout, offsets)
+    lam = jnp.linspace(-2.6, 2.6, 241)
+    seed = speed.seed_of(paper_layout, rob)
+    starts = ik.walk_starts(rob, lines, lam, seed)
+    each = lambda ln, l, st: (st.q, st.converged, st.valid, st.sign, jnp.asarray(True))  # noqa: E731
+    fill = (jnp.full(rob.n, jnp.nan), jnp.asarray(False), jnp.asarray(False), jnp.asarray(0.0), jnp.asarray(False))
+    q, conv, valid, sign, visited = jax.jit(lambda ls, st: ik.walk_lines(rob, ls, lam, st, each, fill))(lines, starts)
+    ref = jax.jit(jax.vmap(lambda ln, st: ik.ik_along_line(rob, ln, lam, seed, 1, st)))(lines, starts)
+    visited = np.asarray(visited)
+    np.testing.assert_array_equal(np.asarray(conv), np.asarray(ref.converged) & visited)
+    assert not np.any(np.asarray(ref.converged)[~visited])  # a skipped point: never reached
+    np.testing.assert_array_equal(np.asarray(valid), np.asarray(ref.valid))
+    np.testing.assert_array_equal(np.asarray(sign)[visited], np.asarray(ref.sign)[visited])
+    ok = np.asarray(ref.valid)
+    np.testing.assert_allclose(np.asarray(q)[ok], np.asarray(ref.q)[ok], rtol=0, atol=Q_TOL)
+    counts = visited.sum(1)
+    assert counts[0] < 241 and counts[-1] == 0  # points were skipped; the line beyond reach entirely
+    assert 0 < ok[3].sum() <= counts[3] < 60  # the grazing line: a short stretch, reached
+
+
+def test_walk_lines_on_arcs_walks_the_whole_grid(paper_layout):
+    """An arc keeps every grid point (``reach_interval`` bounds lines only): the same states as
+    the one-level walk's."""
+    rob = paper_layout.robot
+    dtype = jnp.float64
+    radii = jnp.asarray([0.6, 1.2, 1.9])
+    arcs = ik.Arc(centre=jnp.zeros((3, 3)), axis=jnp.tile(jnp.array([0.0, 0.0, 1.0]), (3, 1)), start=jnp.tile(jnp.array([1.0, 0.0, 0.0]), (3, 1)),
+                  radius=radii, rot=jnp.tile(jnp.eye(3), (3, 1, 1)), turns=jnp.zeros(3))
+    lam = jnp.linspace(-3.0, 3.0, 97).astype(dtype)
+    seed = speed.seed_of(paper_layout, rob)
+    starts = ik.walk_starts(rob, arcs, lam, seed)
+    a, b = jax.vmap(lambda ln: ik.reach_interval(rob, ln, lam))(arcs)
+    assert np.all(np.asarray(a) == 0) and np.all(np.asarray(b) == 96)
+    each = lambda ln, l, st: (st.q, st.valid)  # noqa: E731
+    q, valid = ik.walk_lines(rob, arcs, lam, starts, each, (jnp.zeros(rob.n), jnp.asarray(False)))
+    ref = jax.vmap(lambda ln, st: ik.ik_along_line(rob, ln, lam, seed, 1, st))(arcs, starts)
+    np.testing.assert_array_equal(np.asarray(valid), np.asarray(ref.valid))
+    assert np.asarray(valid).sum() > 100
+    ok = np.asarray(ref.valid)
+    np.testing.assert_allclose(np.asarray(q)[ok], np.asarray(ref.q)[ok], rtol=0, atol=Q_TOL)
+
+
+@settings(max_examples=60, deadline=None)
+@given(foot=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3), angle=st.floats(0.0, 2 * np.pi), tilt=st.floats(-1.5, 1.5))
+def test_reach_interval_keeps_every_point_within_reach(paper_layout, foot, angle, tilt):
+    """Property: every grid point outside ``reach_interval``'s [a, b] is beyond the reach bound
+    (Newton's "hopeless" test: farther than reach + converge_tol from the first joint in the held
+    position rows), and every point inside is within reach (1 + 2 REACH_MARGIN): the interval
+    is the reach ball's chord, widened by the margin only."""
+    rob = paper_layout.robot
+    direction = np.array([np.cos(angle) * np.cos(tilt), np.sin(angle) * np.cos(tilt), np.sin(tilt)])
+    line = ik.Line(foot=jnp.asarray(foot), direction=jnp.asarray(direction), rot=jnp.eye(3))
+    lam = jnp.linspace(-4.0, 4.0, 301)
+    a, b = (int(x) for x in ik.reach_interval(rob, line, lam))
+    rows = [r for r in rob.task_rows if r < 3]
+    gap = np.linalg.norm((np.asarray(foot)[None] + np.asarray(lam)[:, None] * direction[None] - np.asarray(rob.base)[None])[:, rows], axis=1)
+    i = np.arange(301)
+    outside = (i < a) | (i > b)
+    assert np.all(gap[outside] > rob.reach + ik.converge_tol(rob))
+    assert np.all(gap[~outside] <= rob.reach * (1 + 2 * ik.REACH_MARGIN) + ik.converge_tol(rob))

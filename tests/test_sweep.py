@@ -204,19 +204,36 @@ def test_a_far_seed_and_the_strided_walk_give_the_same_arrays(paper_layout):
 
 
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
-def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, monkeypatch):
+@pytest.mark.parametrize("workers", [1, 3])
+def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, monkeypatch, workers):
     """Ctrl-C (KeyboardInterrupt) during a sweep keeps the finished chunks in the checkpoint;
-    resuming computes only the rest and gives the uninterrupted sweep's arrays exactly."""
+    resuming computes only the rest and gives the uninterrupted sweep's arrays exactly: with
+    chunks run one after another (accelerators) and in threads at once (CPU), whose arrays are
+    the same."""
     import importlib
 
     sweep_mod = importlib.import_module("dtl_jax.sweep")  # the module (dtl_jax.sweep is the function)
     kw = dict(offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2.0, 2.0, 301), chunk_points=3 * 301, progress=False)
-    full = dtl_jax.sweep(paper_layout, **kw)  # 3 chunks of 3 lines
-    real, calls = sweep_mod._sweep_jit, []
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: 1)
+    full = dtl_jax.sweep(paper_layout, **kw)  # 3 chunks of 3 lines, one after another
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: min(workers, n))
+    for name in ("eps", "vmin", "binding", "in_gtl"):
+        np.testing.assert_array_equal(getattr(dtl_jax.sweep(paper_layout, **kw), name), getattr(full, name))
+    real, calls, feet = sweep_mod._sweep_jit, [], []
 
-    def interrupted(*a):
+    def recorded(*a):
+        feet.append(np.asarray(a[3])[0])  # each chunk's first line
+        return real(*a)
+
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", recorded)
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: 1)  # chunks in order
+    dtl_jax.sweep(paper_layout, **kw)
+    assert len(feet) == 3
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: min(workers, n))
+
+    def interrupted(*a):  # Ctrl-C during the last chunk (threads may start chunks in any order)
         calls.append(1)
-        if len(calls) == 3:
+        if np.array_equal(np.asarray(a[3])[0], feet[2]):
             raise KeyboardInterrupt
         return real(*a)
 
