@@ -267,7 +267,7 @@ def _write(path: Path, key_digest: bytes, payload: bytes) -> None:
 class Stats:
     """What a :class:`Program` did in this process (for tests and benchmarks)."""
 
-    compiled: int = 0  # traced and compiled here
+    compiled: int = 0  # traced and compiled here (with the cache on or off)
     loaded: int = 0  # loaded from the cache folder
     rebuilt: int = 0  # entries found corrupt or foreign and replaced
     write_failed: int = 0
@@ -287,10 +287,12 @@ def compiler_options(cpu: dict | None = None) -> dict:
 class Program:
     """A jitted entry point whose compiled executables persist in the cache folder when it is on.
 
-    Called like the function (static arguments included). With the cache off, or when called
-    with tracers (under another transformation), it is ``jax.jit(fun, static_argnums)`` with
-    :func:`compiler_options`. Calls from several threads at once (the CPU sweep's workers) are
-    safe, and a new signature is traced and compiled once: the others wait for it.
+    Called like the function (static arguments included): ``jax.jit(fun, static_argnums)`` with
+    :func:`compiler_options`, its executables kept in memory per signature (and in the cache
+    folder when the cache is on). Called with tracers (under another transformation) it is part
+    of that transformation's program. Calls from several threads at once (the CPU sweep's
+    workers) are safe: a new signature is compiled once while the others wait, and each thread
+    runs its own call.
 
     Args:
         fun: the function.
@@ -309,8 +311,7 @@ class Program:
         self._memory: dict = {}
         self._signature = inspect.signature(fun)
         self.stats = Stats()
-        self._first = threading.Lock()  # held while a new signature is compiled
-        self._seen: set = set()  # signatures jax.jit has compiled (the cache-off path)
+        self._first = threading.RLock()  # held while a new signature is compiled
         functools.update_wrapper(self, fun)
 
     @property
@@ -327,8 +328,6 @@ class Program:
 
     def __call__(self, *args):
         folder = _dir
-        if folder is None:
-            return self._call_jit(args)
         if self.static_argnums and len(args) <= max(self.static_argnums):  # static defaults, as arguments
             params = list(self._signature.parameters.values())
             args = args + tuple(p.default for p in params[len(args) : max(self.static_argnums) + 1])
@@ -336,43 +335,49 @@ class Program:
         dynamic = tuple(a for i, a in enumerate(args) if i not in self.static_argnums)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return self.jit(*args)
+            return self._inner(*args)  # inside another transformation: part of its program
         sig = (treedef, tuple(_aval(x) for x in leaves), _devices(leaves))
         # Robots (hashed by identity) by id, kept alive with the entry; numbers, names by value.
         mem_key = (tuple(("id", id(s)) if hasattr(s, "cache_fingerprint") else s for s in statics), sig)
-        hit = self._memory.get(mem_key)
-        if hit is not None and all(a is b or not hasattr(a, "cache_fingerprint") for a, b in zip(hit[0], statics)):
-            return hit[1](*dynamic)
-        fps = [_fingerprint(s) for s in statics]
-        if any(f is None for f in fps):
-            return self._call_jit(args)
-        with self._first:
-            hit = self._memory.get(mem_key)  # compiled by another thread meanwhile?
-            if hit is not None and all(a is b or not hasattr(a, "cache_fingerprint") for a, b in zip(hit[0], statics)):
-                return hit[1](*dynamic)
-            key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options(self.cpu_options).items()))])
-            compiled = self._load_or_compile(folder, key, args)
-            with _lock:
-                self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
+        try:
+            hash(mem_key)
+        except TypeError:  # an unhashable static argument: jax.jit's own error
+            return self.jit(*args)
+        compiled = self._recall(mem_key, statics)
+        if compiled is None:
+            # A new signature is compiled (or loaded) once: threads calling at once wait for it
+            # here, and each runs it after the lock is released.
+            with self._first:
+                compiled = self._recall(mem_key, statics)
+                if compiled is None:
+                    compiled = self._compile(folder, args, statics, treedef, sig)
+                    with _lock:
+                        self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
         return compiled(*dynamic)
 
-    def _call_jit(self, args):
-        """``self.jit(*args)``; the first call of a signature (which traces and compiles) under
-        ``self._first``, so that threads calling at once compile it once."""
-        try:
-            leaves, treedef = jax.tree_util.tree_flatten(tuple(a for i, a in enumerate(args) if i not in self.static_argnums))
-            if any(isinstance(x, jax.core.Tracer) for x in leaves):
-                return self.jit(*args)
-            sig = (tuple(args[i] for i in self.static_argnums if i < len(args)), treedef, tuple((np.shape(x), str(getattr(x, "dtype", type(x).__name__))) for x in leaves))
-            hash(sig)
-        except TypeError:  # unhashable statics: jax.jit's own error, or no sharing
-            return self.jit(*args)
-        if sig in self._seen:
-            return self.jit(*args)
-        with self._first:
-            out = self.jit(*args)
-            self._seen.add(sig)
-        return out
+    def _recall(self, mem_key, statics):
+        hit = self._memory.get(mem_key)
+        if hit is not None and all(a is b or not hasattr(a, "cache_fingerprint") for a, b in zip(hit[0], statics)):
+            return hit[1]
+        return None
+
+    def _compile(self, folder: Path | None, args, statics, treedef, sig):
+        """The executable for ``args``: from the cache folder, or traced and compiled (and
+        written there); without a folder, or for static arguments without a stable
+        fingerprint, compiled and kept in memory only."""
+        fps = [_fingerprint(s) for s in statics]
+        if folder is None or any(f is None for f in fps):
+            compiled = self.jit.lower(*args).compile()
+            self.stats.compiled += 1
+            return compiled
+        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options(self.cpu_options).items()))])
+        return self._load_or_compile(folder, key, args)
+
+    @functools.cached_property
+    def _inner(self):
+        """``jax.jit`` without compiler options, for calls inside another transformation (only
+        a top-level program takes options)."""
+        return jax.jit(self.fun, static_argnums=self.static_argnums)
 
     def _load_or_compile(self, folder: Path, key: str, args):
         from jax.experimental import serialize_executable as se

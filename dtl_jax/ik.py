@@ -711,8 +711,8 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
 
 #: Relative margin on the reach bound when a walk skips the points beyond it: they could only be
 #: hopeless (``_newton``), so skipping them changes nothing; the margin keeps every point that
-#: is not hopeless in, whatever the rounding (on a line it widens the kept interval by at least
-#: sqrt(2 * 1e-3) reach).
+#: is not hopeless in despite the rounding of the interval's ends (it widens the kept interval by
+#: 1e-3 reach on a line through the first joint, up to sqrt(2e-3) reach on a grazing one).
 REACH_MARGIN = 1e-3
 
 
@@ -728,20 +728,23 @@ def reach_interval(robot: Robot, path, lam: jax.Array) -> tuple[jax.Array, jax.A
         return full
     rows = jnp.array(pos_rows)
     R = robot.reach * (1 + REACH_MARGIN) + converge_tol(robot)
-    # |P (foot - base + lam b)|^2 <= R^2: a quadratic in lam.
+    # |P (foot - base + lam b)|^2 <= R^2: the chord about the point nearest the first joint,
+    # from the perpendicular offset (no cancellation for a foot far along the line).
     f = (path.foot - jnp.asarray(robot.base, lam.dtype))[rows]
     b = path.direction[rows]
-    bb, fb, ff = jnp.dot(b, b), jnp.dot(f, b), jnp.dot(f, f)
+    bb = jnp.dot(b, b)
     moving = bb > 1e-12
-    centre = -fb / jnp.where(moving, bb, 1.0)
-    disc = fb * fb - bb * (ff - R * R)
-    half = jnp.sqrt(jnp.maximum(disc, 0.0)) / jnp.where(moving, bb, 1.0)
+    bb_safe = jnp.where(moving, bb, 1.0)
+    centre = -jnp.dot(f, b) / bb_safe
+    perp = f + centre * b
+    room = R * R - jnp.dot(perp, perp)
+    half = jnp.sqrt(jnp.maximum(room, 0.0) / bb_safe)
     a = jnp.searchsorted(lam, centre - half, side="left")
     hi = jnp.searchsorted(lam, centre + half, side="right") - 1
     # A direction without held position rows: the whole line is in reach or none of it.
-    inside = ff <= R * R
-    a = jnp.where(moving, jnp.where(disc >= 0, a, N), jnp.where(inside, 0, N))
-    hi = jnp.where(moving, jnp.where(disc >= 0, hi, -1), jnp.where(inside, N - 1, -1))
+    inside = jnp.dot(f, f) <= R * R
+    a = jnp.where(moving, jnp.where(room >= 0, a, N), jnp.where(inside, 0, N))
+    hi = jnp.where(moving, jnp.where(room >= 0, hi, -1), jnp.where(inside, N - 1, -1))
     return a, hi
 
 

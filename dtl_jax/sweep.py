@@ -97,11 +97,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     return Sweep(**kw, meta=meta)
 
 
-def default_chunk_points() -> int:
-    """Points per chunk: 2^16 on CPU (a few hundred MB of work space for a six-axis arm), 2^23
-    per accelerator: the continuation is latency-bound, so a GPU needs thousands of lines in
-    flight (an H100 ran 10^7 UR5e points in one chunk; see BENCHMARKS.md)."""
-    return 1 << 16 if jax.default_backend() == "cpu" else 1 << 23
+def default_chunk_points(platform: str | None = None) -> int:
+    """Points per chunk on a JAX ``platform`` (default: JAX's default backend): 2^16 on CPU (a
+    few hundred MB of work space for a six-axis arm, per worker thread), 2^23 per accelerator:
+    the continuation is latency-bound, so a GPU needs thousands of lines in flight (an H100 ran
+    10^7 UR5e points in one chunk; see BENCHMARKS.md)."""
+    return 1 << 16 if (platform or jax.default_backend()) == "cpu" else 1 << 23
 
 
 def _member(line, a, b):
@@ -178,8 +179,9 @@ def sweep(
     padded), so a sweep compiles once per robot, lam size and chunk size (sweeps of at most
     ``BALANCE_CHUNKS`` chunks are cut into equal, smaller chunks: a shape per size). Each chunk's lines are
     sharded over ``devices`` (``jax.sharding.NamedSharding`` on a 1-D mesh). On CPU the chunks
-    run in one thread per core (up to ``MAX_CPU_WORKERS``) at once, each walking only the points
-    within the arm's reach bound (``ik.walk_lines``); the arrays are the same either way.
+    run in one thread per core (up to ``MAX_CPU_WORKERS``) at once. With ``stride`` 1 (the CPU's
+    default) each line is walked only over its points within the arm's reach bound
+    (``ik.walk_lines``). The arrays are the same either way.
 
     Args:
         layout: the workcell; unspecified axes take its conveyor's single value.
@@ -249,13 +251,14 @@ def sweep(
 
     devices = list(jax.local_devices() if devices is None else devices)
     ndev = len(devices)
-    # The walk's static choices, from the platform the chunks run on (not JAX's default backend).
+    # The walk's static choices and the chunk size, from the platform the chunks run on (not
+    # JAX's default backend).
     platform = devices[0].platform
     stride = _ik.default_stride(N, platform) if stride is None else int(stride)
     if stride < 1:
         raise ValueError(f"stride must be >= 1, got {stride}")
     newton = _ik.check_newton(_ik.default_newton(platform) if newton is None else newton)
-    per_dev = max(1, (default_chunk_points() if chunk_points is None else int(chunk_points)) // N)
+    per_dev = max(1, (default_chunk_points(platform) if chunk_points is None else int(chunk_points)) // N)
     lines_per_chunk = _lines_per_chunk(L, per_dev, ndev)
     n_chunks = math.ceil(L / lines_per_chunk)
     mesh = jax.sharding.Mesh(np.array(devices), ("lines",))
@@ -334,10 +337,18 @@ def sweep(
             from concurrent.futures import ThreadPoolExecutor
 
             pool = ThreadPoolExecutor(workers, thread_name_prefix="dtl_jax-sweep")
-            futures = {i: pool.submit(lambda i=i: [np.asarray(x) for x in dispatch(i)]) for i in range(done, n_chunks)}
+            run = lambda i: [np.asarray(x) for x in dispatch(i)]  # noqa: E731
+            # At most 2 x workers chunks submitted ahead of the one collected next: finished
+            # chunks wait for it in memory.
+            futures = {i: pool.submit(run, i) for i in range(done, min(n_chunks, done + 2 * workers))}
             try:
                 for i in range(done, n_chunks):
-                    done = collect(i, futures.pop(i).result(), bar)
+                    out = futures[i].result()
+                    del futures[i]
+                    nxt = i + 2 * workers
+                    if nxt < n_chunks:
+                        futures[nxt] = pool.submit(run, nxt)
+                    done = collect(i, out, bar)
                     saved(done)
             except KeyboardInterrupt:
                 pool.shutdown(wait=False, cancel_futures=True)
@@ -376,16 +387,27 @@ MAX_CPU_WORKERS = 8
 
 
 def _host_workers(devices, n_chunks: int) -> int:
-    """Chunks run at once: on CPU one per core (up to ``MAX_CPU_WORKERS``), since XLA runs a
-    program on its caller's thread and the walk's loop on one core; elsewhere 1 (dispatch is
-    asynchronous and the device runs one chunk's many lines at once)."""
+    """Chunks run at once: on CPU one per core for the devices (up to ``MAX_CPU_WORKERS``),
+    since XLA runs a program on its caller's thread and the walk's loop on one core; elsewhere 1
+    (dispatch is asynchronous and the device runs one chunk's many lines at once)."""
     if devices[0].platform != "cpu" or n_chunks < 2:
         return 1
+    return max(1, min(_cores() // len(devices), MAX_CPU_WORKERS, n_chunks))
+
+
+def _cores() -> int:
+    """CPU cores this process may use: its affinity, within a cgroup v2 CPU quota if any."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
-    return max(1, min(cores, MAX_CPU_WORKERS, n_chunks))
+    try:
+        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()[:2]
+        if quota != "max":
+            cores = min(cores, max(1, int(int(quota) // int(period))))
+    except (OSError, ValueError):
+        pass
+    return cores
 
 
 def _lines_per_chunk(L: int, per_dev: int, ndev: int) -> int:

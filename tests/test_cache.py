@@ -61,11 +61,22 @@ def test_an_entry_is_loaded_instead_of_compiled(folder):
     assert cache.cache_info(folder).entries == 3
 
 
-def test_off_is_plain_jit(folder):
+def test_off_compiles_in_memory_only(folder):
     cache.disable_cache()
     p = _program()
     _same(p(3, X), _f(3, X))
-    assert p.stats.compiled == 0 and cache.cache_info(folder).entries == 0
+    _same(p(3, X), _f(3, X))
+    assert p.stats.compiled == 1 and cache.cache_info(folder).entries == 0
+
+
+def test_under_other_transformations_a_program_is_part_of_theirs(folder):
+    """Called with tracers (under jit, grad, vmap) a Program is inlined into the caller's
+    program: on CPU its compiler options, which only a top-level jit takes, are left out."""
+    p = _program()
+    ref = np.cos(np.asarray(X)) * 3
+    np.testing.assert_allclose(np.asarray(jax.jit(lambda x: p(3, x)[0])(X)), np.sin(np.asarray(X)) * 3, rtol=1e-15)
+    np.testing.assert_allclose(np.asarray(jax.grad(lambda x: p(3, x)[0].sum())(X)), ref, rtol=1e-15)
+    np.testing.assert_allclose(np.asarray(jax.vmap(lambda x: p(3, x)[0])(X[:, None]))[:, 0], np.sin(np.asarray(X)) * 3, rtol=1e-15)
 
 
 def _corrupt_flip(path, other):
@@ -251,16 +262,26 @@ def test_cpu_compiler_options_are_per_program_and_yield_to_xla_flags(monkeypatch
 @pytest.mark.parametrize("on", [False, True])
 def test_threads_calling_at_once_compile_once(on, tmp_path, monkeypatch):
     """The CPU sweep calls one entry point from several threads at once: a new signature is
-    traced and compiled once (the others wait for it), and every thread gets its own answer."""
+    traced and compiled once (the others wait for it), the threads then run at once (with the
+    cache off, each run waits inside the program until all six are running: one after another
+    they would time out; a program with a Python callback cannot be written to the cache), and
+    every thread gets its own answer."""
     import threading
 
     monkeypatch.setattr(cache, "_dir", None)
     if on:
         cache.enable_cache(tmp_path / "cache")
     traces = []
+    running = threading.Barrier(6)
+
+    def meet(v):
+        running.wait(timeout=60)
+        return v
 
     def g(k, x):
         traces.append(1)  # once per trace
+        if not on:
+            x = jax.pure_callback(meet, jax.ShapeDtypeStruct(x.shape, x.dtype), x)
         return jnp.sin(x) * k
 
     prog = cache.Program(g, static_argnums=(0,), name="tests.threads")

@@ -242,3 +242,21 @@ def test_reach_interval_keeps_every_point_within_reach(paper_layout, foot, angle
     outside = (i < a) | (i > b)
     assert np.all(gap[outside] > rob.reach + ik.converge_tol(rob))
     assert np.all(gap[~outside] <= rob.reach * (1 + 2 * ik.REACH_MARGIN) + ik.converge_tol(rob))
+
+
+def test_reach_interval_in_float32_far_along_the_line(paper_layout):
+    """float32 (the sweep's default dtype), the foot 1000 m along the belt: every point left out
+    is hopeless as Newton computes it in float32 (the chord comes from the perpendicular offset,
+    without the cancellation of the quadratic's discriminant), and the chord is found."""
+    rob = paper_layout.robot
+    f32 = jnp.float32
+    for d in (0.3, 1.1, rob.reach - 0.05):
+        foot = jnp.asarray([-1000.0, d, 0.0], f32)
+        line = ik.Line(foot=foot, direction=jnp.asarray([1.0, 0.0, 0.0], f32), rot=jnp.eye(3, dtype=f32))
+        lam = jnp.linspace(997.0, 1003.0, 2001, dtype=f32)
+        a, b = (int(x) for x in ik.reach_interval(rob, line, lam))
+        rows = jnp.array([r for r in rob.task_rows if r < 3])
+        gap = np.asarray(jax.vmap(lambda l: jnp.linalg.norm((line.point(l) - jnp.asarray(rob.base, f32))[rows]))(lam))
+        i = np.arange(lam.size)
+        outside = (i < a) | (i > b)
+        assert b > a and np.all(gap[outside] > rob.reach + ik.converge_tol(rob)), d
