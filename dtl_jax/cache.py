@@ -51,6 +51,11 @@ _MAGIC = b"DTLJAX-PROGRAM-1"
 _HEADER = struct.Struct(f"<{len(_MAGIC)}s32s32sQ")  # magic, sha256(key), sha256(payload), payload length
 
 
+#: Executables a Program keeps in memory (the oldest are dropped beyond it, with the static
+#: arguments they keep alive: a loop over many robots does not hold every model).
+MEMORY_ENTRIES = 64
+
+
 class CacheWarning(UserWarning):
     """The program cache could not be used for one entry or folder (the answer is unaffected)."""
 
@@ -353,6 +358,8 @@ class Program:
                     compiled = self._compile(folder, args, statics, treedef, sig)
                     with _lock:
                         self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
+                        while len(self._memory) > MEMORY_ENTRIES:  # the oldest go (robots, models with them)
+                            self._memory.pop(next(iter(self._memory)))
         return compiled(*dynamic)
 
     def _recall(self, mem_key, statics):

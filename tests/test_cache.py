@@ -301,3 +301,18 @@ def test_threads_calling_at_once_compile_once(on, tmp_path, monkeypatch):
         np.testing.assert_allclose(out[i], np.sin(np.asarray(xs[i])) * 2.0, rtol=1e-15)
     if on:
         assert prog.stats.compiled == 1
+
+
+def test_memory_keeps_the_newest_entries(monkeypatch):
+    """A Program keeps at most MEMORY_ENTRIES executables: the oldest go, and a dropped
+    signature compiles again when called again."""
+    monkeypatch.setattr(cache, "_dir", None)
+    monkeypatch.setattr(cache, "MEMORY_ENTRIES", 3)
+    p = _program()
+    for k in range(5):
+        _same(p(k, X), _f(k, X))
+    assert len(p._memory) == 3 and p.stats.compiled == 5
+    p(4, X)
+    assert p.stats.compiled == 5  # still held
+    p(0, X)
+    assert p.stats.compiled == 6  # dropped, compiled again
