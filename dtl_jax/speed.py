@@ -203,10 +203,13 @@ def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, 
     return states, speeds
 
 
-#: The query programs (profiles, GTL/DTL) run for milliseconds and compile for seconds: on CPU
-#: LLVM's -O0 compiles them a quarter faster (evaluate_line + refine 7.6 s -> 5.8 s) for a run
-#: a third slower (20 -> 26 ms, two-link, 2048 points). Sweeps and searches keep the default.
-QUERY_CPU_OPTIONS = {"xla_backend_optimization_level": 0}
+#: XLA options of the query programs (profiles, GTL/DTL) on CPU. LLVM's -O0
+#: (``{"xla_backend_optimization_level": 0}``) compiles them a quarter faster (evaluate_line +
+#: refine 7.6 s -> 5.8 s) for a run a third slower, but the executables load no faster from the
+#: program cache: measured as new processes (BENCHMARKS.md), the UR5e profile's first run took
+#: 19.4 s at -O0 against 21.6 s, its warm run 5.68 s against 4.85 s. Warm runs are the common
+#: case, so the queries keep the default, like sweeps and searches.
+QUERY_CPU_OPTIONS: dict = {}
 
 evaluate_line_jit = Program(evaluate_line, static_argnums=(0, 5, 7), cpu_options=QUERY_CPU_OPTIONS)
 

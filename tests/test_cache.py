@@ -243,19 +243,18 @@ def test_default_folder_follows_the_platform(monkeypatch, tmp_path):
 
 
 def test_cpu_compiler_options_are_per_program_and_yield_to_xla_flags(monkeypatch):
-    """On CPU every program gets no fusion emitters, a query program also LLVM -O0; a flag named
-    in XLA_FLAGS is the user's and is left out (no global setting is ever changed)."""
-    from dtl_jax import speed
-
+    """On CPU every program gets no fusion emitters, plus its own options (here LLVM -O0); a
+    flag named in XLA_FLAGS is the user's and is left out (no global setting is ever changed)."""
+    o0 = {"xla_backend_optimization_level": 0}
     assert jax.default_backend() == "cpu"
     monkeypatch.setenv("XLA_FLAGS", "")
     assert cache.compiler_options() == {"xla_cpu_use_fusion_emitters": False}
-    assert cache.compiler_options(speed.QUERY_CPU_OPTIONS) == {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 0}
+    assert cache.compiler_options(o0) == {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 0}
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true --xla_backend_optimization_level=2")
-    assert cache.compiler_options(speed.QUERY_CPU_OPTIONS) == {}
+    assert cache.compiler_options(o0) == {}
     # The options reach the compiled program: its result is the plain function's.
     monkeypatch.setenv("XLA_FLAGS", "")
-    p = cache.Program(_f, static_argnums=(0,), name="tests.toy", cpu_options=speed.QUERY_CPU_OPTIONS)
+    p = cache.Program(_f, static_argnums=(0,), name="tests.toy", cpu_options=o0)
     _same(p(3, X), _f(3, X))
 
 
