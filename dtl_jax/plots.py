@@ -13,7 +13,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from matplotlib.figure import Figure
 
 from dtl_jax import robot as _robot
 from dtl_jax._io import atomic_write
@@ -25,6 +24,14 @@ from dtl_jax.sweep import ContourMap, TrackingRegion
 __all__ = ["cell_geometry", "plot_cell", "plot_contour", "plot_placement", "plot_profile", "plot_regions", "save_figure", "workspace_points"]
 
 _BINDING_COLOURS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def Figure(**kwargs):
+    """A ``matplotlib.figure.Figure`` (matplotlib is imported on first use: a query that draws
+    nothing does not pay for it)."""
+    from matplotlib.figure import Figure as _Figure
+
+    return _Figure(**kwargs)
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from dtl_jax import chain as _chain, linalg, robotfile
-from dtl_jax._mjx import mjx, mjx_jac_dot as _jac_dot
+from dtl_jax import _mjx
 
 #: Task coordinate names, in the order of the stacked site Jacobian ``[jacp; jacr]``.
 TASK_COORDS = ("x", "y", "z", "rx", "ry", "rz")
@@ -41,7 +41,7 @@ class Robot:
     Attributes:
         mjcf: path of the MJCF file.
         mj_model: the MuJoCo C model (float64, for reference computations).
-        model: the MJX model, in the float dtype that was the JAX default when it was built.
+        float_dtype: the JAX default float dtype when it was built: the dtype of its arrays.
         site: name of the end-effector site.
         site_id: MuJoCo id of that site.
         site_body: id of the body the site is attached to.
@@ -62,7 +62,7 @@ class Robot:
 
     mjcf: Path
     mj_model: mujoco.MjModel
-    model: mjx.Model
+    float_dtype: np.dtype
     site: str
     site_id: int
     site_body: int
@@ -93,7 +93,16 @@ class Robot:
 
     @property
     def dtype(self):
-        return self.model.body_mass.dtype
+        return self.float_dtype
+
+    @functools.cached_property
+    def model(self):
+        """The MJX model in ``float_dtype`` (made, and MJX imported, on first use: only the
+        ``"mjx"`` backend needs it)."""
+        # Concrete arrays even when first asked for inside a trace (a cached tracer would leak).
+        with jax.ensure_compile_time_eval():
+            model = _mjx.mjx().put_model(self.mj_model)
+            return jax.tree_util.tree_map(lambda x: x.astype(self.float_dtype) if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating) else x, model)
 
     @functools.cached_property
     def _fingerprint(self) -> str:
@@ -221,7 +230,7 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     return Robot(
         mjcf=Path(path),
         mj_model=m,
-        model=mjx.put_model(m),
+        float_dtype=np.dtype(jnp.result_type(float)),
         site=site,
         site_id=int(site_id),
         site_body=int(m.site_bodyid[site_id]),
@@ -271,16 +280,17 @@ def _q(robot: Robot, q: jax.Array) -> jax.Array:
     return jnp.asarray(q).astype(robot.dtype)
 
 
-def _data(robot: Robot, q: jax.Array, qd: jax.Array | None = None) -> mjx.Data:
-    d = mjx.make_data(robot.model)
+def _data(robot: Robot, q: jax.Array, qd: jax.Array | None = None):
+    d = _mjx.mjx().make_data(robot.model)
     d = d.replace(qpos=q.astype(robot.dtype))
     if qd is not None:
         d = d.replace(qvel=qd.astype(robot.dtype))
     return d
 
 
-def kinematics(robot: Robot, q: jax.Array) -> mjx.Data:
+def kinematics(robot: Robot, q: jax.Array):
     """MJX forward kinematics at q ((n,) in rad or m), with ``com_pos`` (cdof, which ``mjx.jac`` reads)."""
+    mjx = _mjx.mjx()
     d = mjx.kinematics(robot.model, _data(robot, q))
     return mjx.com_pos(robot.model, d)
 
@@ -294,8 +304,8 @@ def site_pose(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     return d.site_xpos[robot.site_id], d.site_xmat[robot.site_id].reshape(3, 3)
 
 
-def _site_jacobian(robot: Robot, d: mjx.Data) -> jax.Array:
-    jacp, jacr = mjx.jac(robot.model, d, d.site_xpos[robot.site_id], robot.site_body)
+def _site_jacobian(robot: Robot, d) -> jax.Array:
+    jacp, jacr = _mjx.mjx().jac(robot.model, d, d.site_xpos[robot.site_id], robot.site_body)
     return jnp.concatenate([jacp.T, jacr.T], axis=0)  # mjx.jac is (nv, 3): transpose to C layout
 
 
@@ -314,7 +324,8 @@ def site_pose_and_jacobian(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.A
     return d.site_xpos[robot.site_id], d.site_xmat[robot.site_id].reshape(3, 3), _site_jacobian(robot, d)
 
 
-def _bias(robot: Robot, d: mjx.Data, qd: jax.Array) -> jax.Array:
+def _bias(robot: Robot, d, qd: jax.Array) -> jax.Array:
+    mjx = _mjx.mjx()
     d = d.replace(qvel=qd.astype(robot.dtype))
     d = mjx.com_vel(robot.model, d)
     return mjx.rne(robot.model, d).qfrc_bias
@@ -338,7 +349,7 @@ def dynamics(robot: Robot, q: jax.Array, qd: jax.Array) -> tuple[jax.Array, jax.
         q, qd = _q(robot, q), _q(robot, qd)
         tau, g = _chain.inverse_dynamics(robot.chain, q, qd, jnp.zeros_like(qd))
         return _chain.mass_matrix(robot.chain, q), tau + g, g
-    m = robot.model
+    m, mjx = robot.model, _mjx.mjx()
     d = mjx.crb(m, kinematics(robot, q))
     M = mjx.full_m(m, d)
     return M, _bias(robot, d, qd), _bias(robot, d, jnp.zeros_like(qd))
@@ -380,13 +391,13 @@ def path_terms(robot: Robot, q: jax.Array, rhs: jax.Array, rhs_lam: jax.Array) -
         f_lamlam = linalg.solve(J, rhs_lam - site_dot[rows])
         h, gravity = _chain.newton_euler(ch, f, f_lam, f_lamlam, body_dot)
         return jac6, f_lam, f_lamlam, h, gravity
-    m = robot.model
+    m, mjx = robot.model, _mjx.mjx()
     d = kinematics(robot, q)
     jac6 = _site_jacobian(robot, d)
     J = jac6[rows]
     f_lam = linalg.solve(J, rhs)
     dv = mjx.com_vel(m, d.replace(qvel=f_lam.astype(robot.dtype)))
-    jdp, jdr = _jac_dot(m, dv, d.site_xpos[robot.site_id], robot.site_body)
+    jdp, jdr = _mjx.jac_dot(m, dv, d.site_xpos[robot.site_id], robot.site_body)
     jdot_fl = jnp.concatenate([jdp.T @ f_lam, jdr.T @ f_lam])[rows]
     f_lamlam = linalg.solve(J, rhs_lam - jdot_fl)
     # h + g in one inverse-dynamics pass (RNE with qacc = f_lamlam): no CRB pass and no n x n

@@ -80,3 +80,24 @@ def test_import_changes_no_global_settings():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+def test_a_chain_backend_query_imports_neither_mjx_nor_matplotlib(paper_layout):
+    """MJX (half a second to import) is loaded only for the "mjx" backend, matplotlib only to
+    draw: importing dtl_jax and its CLI and answering a DTL query on the default backend load
+    neither (every CLI query pays its imports), and the mjx backend then loads MJX and gives the
+    same DTL."""
+    code = (
+        "import sys, jax; jax.config.update('jax_enable_x64', True); import dtl_jax, dtl_jax.cli; "
+        f"lay = dtl_jax.load_layout({str(paper_layout.source)!r}); "
+        "d = dtl_jax.dynamic_tracking_line(lay, 0.7); "
+        "print(int('mujoco.mjx' in sys.modules), int('matplotlib' in sys.modules)); "
+        "m = dtl_jax.dynamic_tracking_line(lay.with_backend('mjx'), 0.7); "
+        "print(int('mujoco.mjx' in sys.modules), max(abs(a - b) for x, y in zip(d, m) for a, b in zip(x, y)))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    first, second = proc.stdout.split("\n")[:2]
+    assert first == "0 0"
+    loaded, diff = second.split()
+    assert loaded == "1" and float(diff) < 1e-9  # the DTL ends agree to the root solver's tolerance
