@@ -337,7 +337,12 @@ def sweep(
             from concurrent.futures import ThreadPoolExecutor
 
             pool = ThreadPoolExecutor(workers, thread_name_prefix="dtl_jax-sweep")
-            run = lambda i: [np.asarray(x) for x in dispatch(i)]  # noqa: E731
+            config = _caller_config()
+
+            def run(i):
+                with config():
+                    return [np.asarray(x) for x in dispatch(i)]
+
             # At most 2 x workers chunks submitted ahead of the one collected next: finished
             # chunks wait for it in memory.
             futures = {i: pool.submit(run, i) for i in range(done, min(n_chunks, done + 2 * workers))}
@@ -380,6 +385,28 @@ def sweep(
 #: size, but no padded chunk: 100 lines in chunks of 65 computed 130); larger sweeps use full
 #: chunks, one compiled shape whatever their size, padding at most 1 / BALANCE_CHUNKS of it.
 BALANCE_CHUNKS = 4
+
+
+#: JAX settings a caller may set for its own thread only (``with jax.enable_x64(True): ...``):
+#: the worker threads of a CPU sweep run under the caller's values.
+_THREAD_LOCAL_CONFIG = ("enable_x64", "default_matmul_precision", "numpy_dtype_promotion", "numpy_rank_promotion", "default_device", "debug_nans", "debug_infs")
+
+
+def _caller_config():
+    """A context manager factory that applies, in another thread, this thread's values of
+    ``_THREAD_LOCAL_CONFIG`` (JAX's context-manager settings do not cross threads)."""
+    import contextlib
+
+    states = [(st, st.value) for st in (getattr(jax, name, None) for name in _THREAD_LOCAL_CONFIG) if hasattr(st, "value")]
+
+    @contextlib.contextmanager
+    def apply():
+        with contextlib.ExitStack() as stack:
+            for st, value in states:
+                stack.enter_context(st(value))
+            yield
+
+    return apply
 
 
 #: Most chunks a CPU sweep runs at once (one per core up to this): each needs its own work space.

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import jax
 import numpy as np
 import pytest
 
@@ -275,3 +276,32 @@ def test_cli_sweep_writes_npz_and_refuses_a_stale_checkpoint(paper_layout, tmp_p
     assert cli.main(args + ["--resume"]) == 2  # an unreadable checkpoint: a clear error, not a traceback
     assert "not a readable sweep checkpoint" in capsys.readouterr().err
     assert cli.main(["sweep", str(paper_layout.source), "--directions", "1,0", "--out", str(out)]) == 2
+
+
+@pytest.mark.xdist_group("sweep-301")
+def test_worker_threads_run_under_the_callers_thread_local_settings(paper_layout, monkeypatch):
+    """JAX's context-manager settings are per thread: a sweep called under ``jax.enable_x64(False)``
+    (this suite enables x64 globally) runs its CPU worker threads under it too (each chunk's
+    call sees float32 as the default), and gives the one-thread sweep's arrays exactly."""
+    import importlib
+
+    import jax.numpy as jnp
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")
+    kw = dict(offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2.0, 2.0, 301), chunk_points=3 * 301, progress=False)
+    real, seen = sweep_mod._sweep_jit, []
+
+    def recorded(*a):
+        seen.append(str(jnp.result_type(float)))  # in the thread that runs the chunk
+        return real(*a)
+
+    with jax.enable_x64(False):
+        monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: 1)
+        one = dtl_jax.sweep(paper_layout, **kw)
+        monkeypatch.setattr(sweep_mod, "_sweep_jit", recorded)
+        monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: min(3, n))
+        threads = dtl_jax.sweep(paper_layout, **kw)
+    assert seen == ["float32"] * 3
+    assert one.eps.dtype == threads.eps.dtype == np.float32
+    for name in ("eps", "vmin", "binding", "in_gtl"):
+        np.testing.assert_array_equal(getattr(threads, name), getattr(one, name))
