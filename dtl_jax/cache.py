@@ -51,6 +51,33 @@ _MAGIC = b"DTLJAX-PROGRAM-1"
 _HEADER = struct.Struct(f"<{len(_MAGIC)}s32s32sQ")  # magic, sha256(key), sha256(payload), payload length
 
 
+#: JAX settings a caller may set for its own thread only (``with jax.enable_x64(True): ...``)
+#: that change a trace: part of every key, and applied in the CPU sweep's worker threads.
+THREAD_LOCAL_CONFIG = ("enable_x64", "default_matmul_precision", "numpy_dtype_promotion", "numpy_rank_promotion", "default_device", "debug_nans", "debug_infs")
+
+
+def _context() -> tuple:
+    """This thread's values of ``THREAD_LOCAL_CONFIG``."""
+    return tuple(str(getattr(getattr(jax, name, None), "value", None)) for name in THREAD_LOCAL_CONFIG)
+
+
+def caller_config():
+    """A context manager factory that applies, in another thread, this thread's values of
+    ``THREAD_LOCAL_CONFIG`` (JAX's context-manager settings do not cross threads)."""
+    import contextlib
+
+    states = [(st, st.value) for st in (getattr(jax, name, None) for name in THREAD_LOCAL_CONFIG) if hasattr(st, "value")]
+
+    @contextlib.contextmanager
+    def apply():
+        with contextlib.ExitStack() as stack:
+            for st, value in states:
+                stack.enter_context(st(value))
+            yield
+
+    return apply
+
+
 #: Executables a Program keeps in memory (the oldest are dropped beyond it, with the static
 #: arguments they keep alive: a loop over many robots does not hold every model).
 MEMORY_ENTRIES = 64
@@ -343,7 +370,7 @@ class Program:
             return self._inner(*args)  # inside another transformation: part of its program
         sig = (treedef, tuple(_aval(x) for x in leaves), _devices(leaves))
         # Robots (hashed by identity) by id, kept alive with the entry; numbers, names by value.
-        mem_key = (tuple(("id", id(s)) if hasattr(s, "cache_fingerprint") else s for s in statics), sig)
+        mem_key = (tuple(("id", id(s)) if hasattr(s, "cache_fingerprint") else s for s in statics), sig, _context())
         try:
             hash(mem_key)
         except TypeError:  # an unhashable static argument: jax.jit's own error
@@ -377,7 +404,7 @@ class Program:
             compiled = self.jit.lower(*args).compile()
             self.stats.compiled += 1
             return compiled
-        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(sorted(compiler_options(self.cpu_options).items()))])
+        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(_context()), repr(sorted(compiler_options(self.cpu_options).items()))])
         return self._load_or_compile(folder, key, args)
 
     @functools.cached_property

@@ -24,7 +24,7 @@ from dtl_jax import _io
 from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
-from dtl_jax.cache import Program
+from dtl_jax.cache import Program, caller_config
 from dtl_jax.layout import UNIT_TOL, Layout
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
@@ -337,7 +337,7 @@ def sweep(
             from concurrent.futures import ThreadPoolExecutor
 
             pool = ThreadPoolExecutor(workers, thread_name_prefix="dtl_jax-sweep")
-            config = _caller_config()
+            config = caller_config()
 
             def run(i):
                 with config():
@@ -385,28 +385,6 @@ def sweep(
 #: size, but no padded chunk: 100 lines in chunks of 65 computed 130); larger sweeps use full
 #: chunks, one compiled shape whatever their size, padding at most 1 / BALANCE_CHUNKS of it.
 BALANCE_CHUNKS = 4
-
-
-#: JAX settings a caller may set for its own thread only (``with jax.enable_x64(True): ...``):
-#: the worker threads of a CPU sweep run under the caller's values.
-_THREAD_LOCAL_CONFIG = ("enable_x64", "default_matmul_precision", "numpy_dtype_promotion", "numpy_rank_promotion", "default_device", "debug_nans", "debug_infs")
-
-
-def _caller_config():
-    """A context manager factory that applies, in another thread, this thread's values of
-    ``_THREAD_LOCAL_CONFIG`` (JAX's context-manager settings do not cross threads)."""
-    import contextlib
-
-    states = [(st, st.value) for st in (getattr(jax, name, None) for name in _THREAD_LOCAL_CONFIG) if hasattr(st, "value")]
-
-    @contextlib.contextmanager
-    def apply():
-        with contextlib.ExitStack() as stack:
-            for st, value in states:
-                stack.enter_context(st(value))
-            yield
-
-    return apply
 
 
 #: Most chunks a CPU sweep runs at once (one per core up to this): each needs its own work space.

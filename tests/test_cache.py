@@ -315,3 +315,15 @@ def test_memory_keeps_the_newest_entries(monkeypatch):
     assert p.stats.compiled == 5  # still held
     p(0, X)
     assert p.stats.compiled == 6  # dropped, compiled again
+
+
+def test_a_thread_local_setting_is_part_of_the_key(monkeypatch):
+    """The same float32 argument under ``jax.enable_x64(False)`` and without it (x64 in this suite)
+    is two programs: the default-dtype constant inside promotes to float64 in one only."""
+    monkeypatch.setattr(cache, "_dir", None)
+    p = cache.Program(lambda x: x + jnp.zeros(3), name="tests.context")
+    x = np.ones(3, np.float32)
+    assert p(x).dtype == jnp.float64
+    with jax.enable_x64(False):
+        assert p(x).dtype == jnp.float32
+    assert p(x).dtype == jnp.float64 and p.stats.compiled == 2
