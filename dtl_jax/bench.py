@@ -356,8 +356,8 @@ def _ours(prob: Problem, chunk_points: int | None, stride: int | None = None, de
     from dtl_jax.sweep import _lines_per_chunk, default_chunk_points
 
     kw = dict(offsets=prob.offsets, lam=prob.lam, progress=False, chunk_points=chunk_points, stride=stride, devices=devices, newton=newton)
-    ndev = len(devices or jax.local_devices())
-    lines_per_chunk = _lines_per_chunk(prob.offsets.size, max(1, (chunk_points or default_chunk_points()) // prob.lam.size), ndev)
+    devs = devices or jax.local_devices()
+    lines_per_chunk = _lines_per_chunk(prob.offsets.size, max(1, (chunk_points or default_chunk_points(devs[0].platform)) // prob.lam.size), len(devs))
     warm = dict(kw, offsets=prob.offsets[: min(prob.offsets.size, lines_per_chunk)])
     t0 = time.perf_counter()
     dtl_jax.sweep(prob.layout, **warm)
@@ -429,7 +429,8 @@ def run(layouts, sizes=(10**3, 10**4, 10**5, 10**6, 10**7), *, peers=tuple(PEERS
                         same = "identical" if np.array_equal(eps, eps_ours, equal_nan=True) else "not identical"
                         note = f"{same} to the {k_one}-device arrays; scaling efficiency {(prob.points / t) / (rate_one * ndev / k_one):.2f}"
                 dev = "" if k is None else f", {len(devices)} device{'s' if len(devices) > 1 else ''}"
-                label = f"dtl_jax sweep ({jax.default_backend()}, {eps.dtype}, stride {stride or ik.default_stride(prob.lam.size)}, newton {newton or ik.default_newton()}, {backend}{dev})"
+                kind = (devices or jax.local_devices())[0].platform
+                label = f"dtl_jax sweep ({kind}, {eps.dtype}, stride {stride or ik.default_stride(prob.lam.size, kind)}, newton {newton or ik.default_newton(kind)}, {backend}{dev})"
                 rows.append(dict(layout=lay.name, points=prob.points, method=label, seconds=t, points_per_s=prob.points / t, compile_s=comp, rel_diff=rel, note=note))
                 print(_fmt(rows[-1]), flush=True)
             starts = _starts(prob)

@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 import jax
-import numpy as np
 
 __all__ = ["CacheInfo", "CacheWarning", "Program", "cache_dir", "cache_info", "clear_cache", "default_cache_dir", "disable_cache", "enable_cache"]
 
@@ -56,9 +55,14 @@ _HEADER = struct.Struct(f"<{len(_MAGIC)}s32s32sQ")  # magic, sha256(key), sha256
 THREAD_LOCAL_CONFIG = ("enable_x64", "default_matmul_precision", "numpy_dtype_promotion", "numpy_rank_promotion", "default_device", "debug_nans", "debug_infs")
 
 
+def _thread_local_states() -> list:
+    """JAX's ``State`` objects of ``THREAD_LOCAL_CONFIG`` (those this JAX has)."""
+    return [st for st in (getattr(jax, name, None) for name in THREAD_LOCAL_CONFIG) if hasattr(st, "value")]
+
+
 def _context() -> tuple:
     """This thread's values of ``THREAD_LOCAL_CONFIG``."""
-    return tuple(str(getattr(getattr(jax, name, None), "value", None)) for name in THREAD_LOCAL_CONFIG)
+    return tuple(str(st.value) for st in _thread_local_states())
 
 
 def caller_config():
@@ -66,7 +70,7 @@ def caller_config():
     ``THREAD_LOCAL_CONFIG`` (JAX's context-manager settings do not cross threads)."""
     import contextlib
 
-    states = [(st, st.value) for st in (getattr(jax, name, None) for name in THREAD_LOCAL_CONFIG) if hasattr(st, "value")]
+    states = [(st, st.value) for st in _thread_local_states()]
 
     @contextlib.contextmanager
     def apply():

@@ -535,9 +535,17 @@ def default_stride(n_points: int, platform: str | None = None) -> int:
 def default_newton(platform: str | None = None) -> str:
     """The walk's Newton loop (one of ``NEWTON_LOOPS``) on a JAX ``platform`` (default: JAX's
     default backend): "while" everywhere (on CPU it stops after two or three iterations; on GPUs
-    see BENCHMARKS.md)."""
-    _platform(platform)
+    not measured yet, see BENCHMARKS.md)."""
+    del platform  # the same on every platform until a GPU measurement says otherwise
     return "while"
+
+
+def check_stride(stride) -> int:
+    """``stride`` as an int if it is >= 1, else ValueError."""
+    s = int(stride)
+    if s < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    return s
 
 
 def check_newton(newton: str) -> str:
@@ -619,9 +627,7 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
         PointState with (N, ...) leaves.
     """
     N = lam.shape[0]
-    s = default_stride(N) if stride is None else int(stride)
-    if s < 1:
-        raise ValueError(f"stride must be >= 1, got {stride}")
+    s = default_stride(N) if stride is None else check_stride(stride)
     loop = check_newton(default_newton() if newton is None else newton)
     i0, q_first = _start(robot, line, lam, seed) if start is None else start
     dtype = seed.dtype

@@ -116,7 +116,7 @@ def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride, newton):
     lines = jax.vmap(lambda foot, b: _member(line, foot, b))(feet, dirs)
     starts = _ik.walk_starts(robot, lines, lam, seed)  # once for the chunk: see its docstring
     if stride == 1:
-        # The walk and each point's speed in one loop, over the points within reach only.
+        # The walk over the points within reach only, then each visited point's speed.
         def each(ln, l, st):
             sp = _speed.point_speed(robot, limits, ln, l, st, seed)
             return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), st.valid
@@ -254,9 +254,7 @@ def sweep(
     # The walk's static choices and the chunk size, from the platform the chunks run on (not
     # JAX's default backend).
     platform = devices[0].platform
-    stride = _ik.default_stride(N, platform) if stride is None else int(stride)
-    if stride < 1:
-        raise ValueError(f"stride must be >= 1, got {stride}")
+    stride = _ik.default_stride(N, platform) if stride is None else _ik.check_stride(stride)
     newton = _ik.check_newton(_ik.default_newton(platform) if newton is None else newton)
     per_dev = max(1, (default_chunk_points(platform) if chunk_points is None else int(chunk_points)) // N)
     lines_per_chunk = _lines_per_chunk(L, per_dev, ndev)
@@ -407,7 +405,8 @@ def _cores() -> int:
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
     try:
-        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()[:2]
+        with open("/sys/fs/cgroup/cpu.max") as f:
+            quota, period = f.read().split()[:2]
         if quota != "max":
             cores = min(cores, max(1, int(int(quota) // int(period))))
     except (OSError, ValueError):
