@@ -185,8 +185,9 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         xacro_args: ((name, value), ...) for a ``.xacro`` file.
 
     Raises:
-        RobotLoadError: the file does not load, the site or tcp body is unknown, a joint is not a
-            hinge or slide, or the task does not have one coordinate per joint.
+        RobotLoadError: the file does not load, the site or tcp body is unknown or fixed to the
+            world, a joint is not a hinge or slide, or the task does not have one coordinate per
+            joint.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
@@ -206,6 +207,11 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
         hint = " (a URDF has none: give tcp = { body = ... })" if fmt == "urdf" else ""
         raise RobotLoadError(f"unknown site {site!r}; the file has sites {names}{hint}")
+    # A site on the world body, or on a body welded to it (no joint above), never moves.
+    body = int(m.site_bodyid[site_id])
+    if int(m.body_weldid[body]) == 0:
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or f"body{body}"
+        raise RobotLoadError(f"end effector on body {name!r}, which is fixed to the world: it must be on a moving body (one with a joint above it)")
     if payload is not None:
         try:
             _add_payload(spec, m, site_id, payload)

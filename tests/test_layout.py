@@ -99,6 +99,39 @@ def test_bad_layouts(write, change, key, allowed):
     assert allowed in msg, msg
 
 
+# A site on <worldbody>, one on a body without a joint (welded to the world), and arm links.
+FIXED_SITES = """
+<mujoco>
+  <worldbody>
+    <site name="on_world" pos="1 0 0"/>
+    <body name="pedestal"><site name="on_pedestal"/></body>
+    <body name="l1">
+      <joint name="a" type="hinge" axis="0 0 1"/>
+      <geom size="0.1" mass="1"/>
+      <body name="l2" pos="1 0 0"><joint name="b" type="hinge" axis="0 0 1"/><geom size="0.1" mass="1"/></body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.mark.parametrize("end, key", [
+    ('site = "on_world"', "robot.site"),
+    ('site = "on_pedestal"', "robot.site"),
+    ('tcp = { body = "world" }', "robot.tcp"),
+    ('tcp = { body = "pedestal" }', "robot.tcp"),
+])
+def test_end_effector_fixed_to_the_world_is_a_layout_error(write, end, key):
+    """An end effector that cannot move (no joint above it) is refused with the key the layout
+    used, not an IndexError from the reach bound."""
+    write(FIXED_SITES, "fixed.xml")
+    path = write(GOOD.replace('mjcf = "planar_2r.xml"', 'mjcf = "fixed.xml"').replace('site = "tool"', end))
+    with pytest.raises(dtl_jax.LayoutError) as exc:
+        dtl_jax.load_layout(path)
+    assert exc.value.key == key and str(exc.value).startswith(f"{path}: {key}: fixed.xml: "), exc.value
+    assert "must be on a moving body" in str(exc.value)
+
+
 def test_missing_file(tmp_path):
     with pytest.raises(dtl_jax.LayoutError, match="cannot be read"):
         dtl_jax.load_layout(tmp_path / "none.toml")
