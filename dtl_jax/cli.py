@@ -409,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     jax.config.update("jax_enable_x64", not args.float32)
     from dtl_jax import cache
     from dtl_jax.layout import LayoutError
+    from dtl_jax.tracking import AnalysisError
 
     # Compiled programs persist across runs (an application's choice; the library's default is off).
     if args.no_cache:
@@ -426,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
             if not args.debug:
                 warnings.showwarning = one_line  # dtl_jax's warnings (cache, dropped geometry): one line each
             _run(args)
-    except (LayoutError, UsageError) as exc:
+    except (LayoutError, UsageError, AnalysisError) as exc:  # AnalysisError: no answer for this input
         if args.debug:
             raise
         print(f"dtl-jax: error: {exc}", file=sys.stderr)

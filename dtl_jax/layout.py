@@ -25,6 +25,12 @@ __all__ = ["Conveyor", "Layout", "LayoutError", "bundled_layout", "bundled_layou
 #: Tolerance on |b| = 1, |n| = 1 and b . n = 0 for conveyor vectors given in a layout.
 UNIT_TOL = 1e-6
 
+#: Conveyor origins, offsets, arc centres and radii may be at most this many reaches from the
+#: robot's base: farther, the line's points lose the precision the interval search needs (float64
+#: spacing is 16 m at 1e17 m, 3e-11 m at 1e5 x 2 m). Not 1e3: a nearly straight belt may be
+#: modelled as an arc of radius 1e4 m (tests/test_arc.py).
+FAR_REACHES = 1e5
+
 _KEYS: dict[str, set[str] | None] = {
     "": {"name", "description", "robot", "limits", "conveyor", "ik"},
     "robot": {"mjcf", "urdf", "xacro_args", "site", "tcp", "task", "payload"},
@@ -47,7 +53,8 @@ class LayoutError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class Conveyor:
     """The conveyor path and its speed: a straight line (``path = "line"``, the paper's) or a
-    circular arc (``path = "arc"``: curved belts, turntables).
+    circular arc (``path = "arc"``: curved belts, turntables). Origin, offset, centre and radius
+    lie within ``FAR_REACHES`` robot reaches of its base.
 
     Attributes:
         origin: (3,) a point of the workcell [m]; offsets are measured from it (line).
@@ -163,7 +170,7 @@ class Layout:
             if key not in fields:
                 raise LayoutError(self.source, f"conveyor.{key}", f"unknown field; allowed: {sorted(fields)}")
         raw = dataclasses.asdict(self.conveyor) | {k: _plain(v) for k, v in changes.items()}
-        return dataclasses.replace(self, conveyor=_conveyor(raw, self.source))
+        return dataclasses.replace(self, conveyor=_conveyor(raw, self.source, self.robot))
 
     def with_speed(self, speed: float) -> "Layout":
         """A copy with another target line speed [m/s]."""
@@ -215,7 +222,14 @@ def _unit(c, key, source, what):
     return v
 
 
-def _conveyor(c: dict, source) -> Conveyor:
+def _near(key: str, value: float, what: str, robot: _robot.Robot, source) -> None:
+    """Refuse a conveyor distance [m] beyond ``FAR_REACHES`` reaches of the robot."""
+    bound = FAR_REACHES * robot.reach
+    if not value <= bound:
+        raise LayoutError(source, f"conveyor.{key}", f"{what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {value:.6g} m")
+
+
+def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
     c = {k: v for k, v in c.items() if v is not None}  # with_conveyor passes every field
     path = c.get("path", "line")
     if path not in ("line", "arc"):
@@ -237,6 +251,8 @@ def _conveyor(c: dict, source) -> Conveyor:
         if abs(float(np.dot(axis, start))) > UNIT_TOL:
             raise LayoutError(source, "conveyor.start", f"must be perpendicular to conveyor.axis (|a . s| <= {UNIT_TOL}), got a . s = {np.dot(axis, start):.9g}")
         radius = _number(c, "radius", source, positive=True, where="conveyor")
+        _near("centre", float(np.linalg.norm(np.subtract(centre, robot.base))), "the distance of the centre from the robot's base", robot, source)
+        _near("radius", radius, "the radius", robot, source)
         turns = c.get("tool_turns", True)
         if not isinstance(turns, bool):
             raise LayoutError(source, "conveyor.tool_turns", f"expected true or false, got {turns!r}")
@@ -247,6 +263,8 @@ def _conveyor(c: dict, source) -> Conveyor:
     if abs(float(np.dot(b, nrm))) > UNIT_TOL:
         raise LayoutError(source, "conveyor.normal", f"must be perpendicular to conveyor.direction (|b . n| <= {UNIT_TOL}), got b . n = {np.dot(b, nrm):.9g}")
     offset = _number(c, "offset", source, where="conveyor")
+    _near("origin", float(np.linalg.norm(np.subtract(origin, robot.base))), "the distance of the origin from the robot's base", robot, source)
+    _near("offset", abs(offset), "|offset|", robot, source)
     return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed, orientation=quat)
 
 
@@ -348,7 +366,7 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
     velocity = limit("velocity", "rad/s or m/s", rob.file_velocity, rob.file_limit_sources[0])
     acceleration = limit("acceleration", "rad/s^2 or m/s^2", None, None)
     torque = limit("torque", "N m or N", rob.file_torque, rob.file_limit_sources[1])
-    conveyor = _conveyor(data["conveyor"], source)
+    conveyor = _conveyor(data["conveyor"], source, rob)
     seed = None
     if "seed" in data.get("ik", {}):
         seed = _vector(data["ik"], "seed", source, n, where="ik", what=f"a joint configuration, {n} values in rad or m")

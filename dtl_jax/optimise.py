@@ -736,7 +736,7 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     while has_window(hi):
         lo, hi = hi, 2 * hi
         if hi > 1e9:
-            raise RuntimeError("max_line_speed: a window is feasible at any speed (no limit binds)")
+            raise _tracking.AnalysisError("max_line_speed: a window is feasible at any speed (no limit binds)")
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if (mid > 0 and has_window(mid)) else (lo, mid)

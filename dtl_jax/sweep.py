@@ -578,7 +578,7 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
         lams = jnp.broadcast_to(jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype), (offsets.size, grid))
     iv = _region_jit(rob, _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
     if bool(jnp.any(iv.overflow)):
-        raise RuntimeError(f"more than {_tracking.MAX_INTERVALS} intervals on a line")
+        raise _tracking.AnalysisError(f"more than {_tracking.MAX_INTERVALS} intervals on a line (tracking.MAX_INTERVALS): its feasibility changes too often to report")
     counts = np.asarray(iv.count)
     starts, ends = np.asarray(iv.start), np.asarray(iv.end)
     intervals = [[(float(a), float(b)) for a, b in zip(starts[i, : counts[i]], ends[i, : counts[i]])] for i in range(offsets.size)]

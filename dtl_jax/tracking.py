@@ -36,6 +36,11 @@ GRID = 2048
 MAX_INTERVALS = 32
 
 
+class AnalysisError(RuntimeError):
+    """The analysis has no answer it can report for this input (the message says why): the
+    command line reports it as bad input, not as a crash."""
+
+
 class Intervals(NamedTuple):
     """Fixed-size interval arrays (a pytree; vmappable over lines)."""
 
@@ -52,7 +57,7 @@ class Intervals(NamedTuple):
     def as_list(self) -> list[tuple[float, float]]:
         c = int(self.count)
         if bool(self.overflow):
-            raise RuntimeError(f"more than {MAX_INTERVALS} intervals on one line")
+            raise AnalysisError(f"more than {MAX_INTERVALS} intervals on one line (tracking.MAX_INTERVALS): its feasibility changes too often to report")
         return [(float(a), float(b)) for a, b in zip(np.asarray(self.start)[:c], np.asarray(self.end)[:c])]
 
 

@@ -109,6 +109,8 @@ BAD = [
     ("start = [1.0, 0.0, 0.0]", "start = [0.0, 0.6, 0.8]", "conveyor.start", "perpendicular to conveyor.axis"),
     ("radius = 0.5", "radius = 0.5\noffset = 1.0", "conveyor.offset", "belongs to the other path kind"),
     ('path = "arc"', 'path = "spline"', "conveyor.path", '"line" or "arc"'),
+    ("centre = [0.3, 1.2, 0.0]", "centre = [0.3, 1e17, 0.0]", "conveyor.centre", "at most 200000 m"),
+    ("radius = 0.5", "radius = 1e17", "conveyor.radius", "at most 200000 m"),
 ]
 
 

@@ -121,3 +121,39 @@ def test_a_layout_argument_may_name_a_bundled_layout(tmp_path, monkeypatch):
     (tmp_path / "layouts").mkdir()
     (tmp_path / "layouts" / "paper_2link.toml").write_text("mine")
     assert resolve_layout_path("layouts/paper_2link.toml") == (Path("layouts/paper_2link.toml"), False)
+
+
+def test_a_conveyor_far_from_the_robot_is_bad_input(tmp_path, capsys):
+    """An origin 1e17 m away (float64 spacing 16 m there) is refused by the layout, not left to
+    overflow the interval search."""
+    import shutil
+
+    shutil.copytree(LAYOUTS / "robots", tmp_path / "robots")
+    far = tmp_path / "far.toml"
+    far.write_text((LAYOUTS / "paper_2link.toml").read_text().replace("origin = [0.0, 0.0, 0.0]", "origin = [1e17, 0.0, 0.0]"))
+    assert cli.main(["dtl", str(far)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"dtl-jax: error: {far}: conveyor.origin: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach 2 m), got 1e+17 m\n"
+
+
+def test_an_analysis_without_an_answer_exits_2_but_other_runtime_errors_propagate(capsys, monkeypatch):
+    """AnalysisError (here the interval search's overflow, from its own raise) is one line and exit
+    2; any other RuntimeError (an XLA failure, say) is a crash and keeps its traceback."""
+    import numpy as np
+
+    from dtl_jax import tracking
+
+    def overflowing(*a, **k):
+        return tracking.Intervals(start=np.zeros(tracking.MAX_INTERVALS), end=np.zeros(tracking.MAX_INTERVALS), count=np.int32(0), overflow=np.True_).as_list()
+
+    monkeypatch.setattr(tracking, "tracking_lines", overflowing)
+    assert cli.main(["dtl", LAY]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dtl-jax: error: more than 32 intervals on one line") and len(err.strip().splitlines()) == 1, err
+
+    def broken(*a, **k):
+        raise RuntimeError("INTERNAL: something in XLA")
+
+    monkeypatch.setattr(tracking, "tracking_lines", broken)
+    with pytest.raises(RuntimeError, match="INTERNAL"):
+        cli.main(["dtl", LAY])

@@ -80,6 +80,9 @@ BAD = [
     (lambda t: t.replace('mjcf = "planar_2r.xml"', 'mjcf = "nothere.xml"'), "robot.mjcf", "not found"),
     (lambda t: t.replace("speed = 0.4", "speed = 0"), "conveyor.speed", "positive"),
     (lambda t: t.replace("offset = 1.3", 'offset = "far"'), "conveyor.offset", "number"),
+    # 1e5 reaches (2 m) of the base at most: float64 spacing at 1e17 m is 16 m.
+    (lambda t: t.replace("origin = [0.0, 0.0, 0.0]", "origin = [1e17, 0.0, 0.0]"), "conveyor.origin", "at most 200000 m"),
+    (lambda t: t.replace("offset = 1.3", "offset = -2.1e5"), "conveyor.offset", "at most 200000 m"),
     (lambda t: t + "\n[extra]\nx = 1\n", "extra", "unknown key"),
     (lambda t: t.replace("offset = 1.3", "offest = 1.3"), "conveyor.offest", "unknown key"),
     (lambda t: t + '\n[ik]\nseed = [0.1]\n', "ik.seed", "list of 2"),
