@@ -551,12 +551,17 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
 
     Args:
         layout: the workcell.
-        offsets: (D,) ascending offsets [m]; for an arc conveyor, its radii [m] (each circle's lam
-            over its own [-pi r, pi r]).
+        offsets: (D,) strictly ascending offsets [m]; for an arc conveyor, its radii [m] (each
+            circle's lam over its own [-pi r, pi r]).
         speed: line speed v [m/s] (>= 0).
         grid: grid points per line for bracketing.
+
+    Raises:
+        ValueError: offsets not finite or not strictly ascending, or speed not finite and >= 0.
     """
     offsets = _check_axis("offsets", offsets)
+    if np.any(np.diff(offsets) <= 0):  # the area integrates over them: descending ones gave a negative area
+        raise ValueError("offsets must be strictly ascending")
     if not (np.isfinite(speed) and speed >= 0):
         raise ValueError(f"speed must be a finite number >= 0 [m/s], got {speed!r}")
     dtype = jnp.result_type(float)

@@ -58,6 +58,20 @@ def test_bad_axes(paper_layout):
         dtl_jax.contour_map(paper_layout, [], [0.0, 1.0])
 
 
+@pytest.mark.parametrize("offsets", [np.linspace(1.9, 0.7, 5), [0.7, 1.0, 1.0, 1.3]], ids=["descending", "repeated"])
+def test_tracking_region_needs_ascending_offsets(paper_layout, monkeypatch, offsets):
+    """Its area integrates DTL length over the offsets: descending ones gave -2.86 m^2."""
+
+    def no_computation(*a, **k):
+        raise AssertionError("computed before the offsets were checked")
+
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("dtl_jax.sweep"), "_region_jit", no_computation)  # dtl_jax.sweep is the function
+    with pytest.raises(ValueError, match="^offsets must be strictly ascending$"):
+        dtl_jax.tracking_region(paper_layout, offsets, 0.5)
+
+
 S = np.sqrt(0.5)
 
 
