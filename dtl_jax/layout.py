@@ -101,7 +101,8 @@ class Layout:
 
     Attributes:
         name: layout name.
-        source: the TOML file it was read from (None when built in code).
+        source: the TOML file it was read from (None when built in code); not compared or hashed,
+            so that a layout saved elsewhere loads back equal.
         mjcf: absolute path of the robot's MJCF.
         site: the end-effector site (MJCF site name).
         task: task coordinates held on the line, one per joint, of x y z rx ry rz.
@@ -125,7 +126,7 @@ class Layout:
     """
 
     name: str
-    source: Path | None
+    source: Path | None = dataclasses.field(compare=False)
     mjcf: Path
     site: str
     task: tuple[str, ...]

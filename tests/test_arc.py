@@ -127,9 +127,7 @@ def test_bad_arcs_raise_layout_errors(tmp_path, old, new, key, words):
 def test_arc_layouts_save_and_load_back_equal(tmp_path):
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5)
     back = dtl_jax.load_layout(dtl_jax.save_layout(lay, tmp_path / "saved.toml"))
-    import dataclasses
-
-    assert back == dataclasses.replace(lay, source=back.source)
+    assert back == lay
     assert lay.conveyor.tool_turns is True
 
 

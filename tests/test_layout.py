@@ -170,8 +170,8 @@ def test_save_layout_round_trip(name, tmp_path):
     out.parent.mkdir()
     dtl_jax.save_layout(changed, out)
     back = dtl_jax.load_layout(out)
-    assert back.source == out
-    assert dataclasses.replace(back, source=None) == dataclasses.replace(changed, source=None)  # every value exact
+    assert back.source == out != changed.source
+    assert back == changed and hash(back) == hash(changed)  # every value exact; where it was read from is not compared
     assert "../" in out.read_text()  # the MJCF path is relative to the saved file
     if name.startswith("paper"):
         assert dtl_jax.dynamic_tracking_line(back) == dtl_jax.dynamic_tracking_line(changed)
