@@ -31,6 +31,10 @@ UNIT_TOL = 1e-6
 #: modelled as an arc of radius 1e4 m (tests/test_arc.py).
 FAR_REACHES = 1e5
 
+#: Largest |ik.seed| [rad] of a hinge: up to here wrapping by 2 pi keeps the angle to 1e-10 rad
+#: (float64 spacing); at 1e300 nothing of it is left.
+MAX_SEED_ANGLE = 1e6
+
 _KEYS: dict[str, set[str] | None] = {
     "": {"name", "description", "robot", "limits", "conveyor", "ik"},
     "robot": {"mjcf", "urdf", "xacro_args", "site", "tcp", "task", "payload"},
@@ -368,9 +372,7 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
     acceleration = limit("acceleration", "rad/s^2 or m/s^2", None, None)
     torque = limit("torque", "N m or N", rob.file_torque, rob.file_limit_sources[1])
     conveyor = _conveyor(data["conveyor"], source, rob)
-    seed = None
-    if "seed" in data.get("ik", {}):
-        seed = _vector(data["ik"], "seed", source, n, where="ik", what=f"a joint configuration, {n} values in rad or m")
+    seed = _seed(data["ik"], source, rob) if "seed" in data.get("ik", {}) else None
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise LayoutError(source, "description", f"expected a string, got {desc!r}")
@@ -392,6 +394,21 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
         xacro_args=xacro_args,
         limit_sources=tuple(sources),
     )
+
+
+def _seed(ik: dict, source, robot: _robot.Robot) -> tuple[float, ...]:
+    """The IK seed: in the joint ranges, hinges after wrapping by 2 pi as ``ik.wrap_to_range``
+    does (else no walk starts on the line, and the GTL comes out empty without a word)."""
+    seed = _vector(ik, "seed", source, robot.n, where="ik", what=f"a joint configuration, {robot.n} values in rad or m")
+    for name, q, lo, hi, hinge in zip(robot.joint_names, seed, robot.q_lower, robot.q_upper, robot.hinge):
+        unit = "rad" if hinge else "m"
+        if hinge and abs(q) > MAX_SEED_ANGLE:
+            raise LayoutError(source, "ik.seed", f"joint {name}: {q!r} rad is beyond +-{MAX_SEED_ANGLE:g} rad (too large to wrap by 2 pi)")
+        w = lo + np.mod(q - lo, 2 * np.pi) if hinge and np.isfinite(lo) and not lo <= q <= hi else q
+        if not lo <= w <= hi:
+            wrapped = " (also when wrapped by 2 pi)" if hinge else ""
+            raise LayoutError(source, "ik.seed", f"joint {name}: {q!r} {unit} is outside its range [{lo:.6g}, {hi:.6g}] {unit}{wrapped}")
+    return seed
 
 
 def _tcp(t: Any, source) -> tuple:

@@ -48,6 +48,12 @@ def test_good_layout_loads(write):
     assert lay.mjcf.name == "planar_2r.xml" and lay.mjcf.is_absolute()
 
 
+def test_a_seed_in_range_after_wrapping_by_2_pi_loads_as_given(write):
+    """As the IK wraps it (ik.wrap_to_range): q1 = 0.7 + 2 pi is 0.7 in [-pi / 6, 7 pi / 6]."""
+    lay = dtl_jax.load_layout(write(GOOD + "\n[ik]\nseed = [6.983185307179586, 1.7]\n"))
+    assert lay.seed == (6.983185307179586, 1.7)
+
+
 def test_layout_is_immutable_and_with_conveyor_copies(paper_layout):
     with pytest.raises(dataclasses.FrozenInstanceError):
         paper_layout.name = "x"
@@ -86,6 +92,10 @@ BAD = [
     (lambda t: t + "\n[extra]\nx = 1\n", "extra", "unknown key"),
     (lambda t: t.replace("offset = 1.3", "offest = 1.3"), "conveyor.offest", "unknown key"),
     (lambda t: t + '\n[ik]\nseed = [0.1]\n', "ik.seed", "list of 2"),
+    # A seed outside the ranges (planar_2r: q2 in [0, 4 pi / 5]) gave an empty GTL, rc 0.
+    (lambda t: t + '\n[ik]\nseed = [0.7, -1.7]\n', "ik.seed", "joint q2: -1.7 rad is outside its range [0, 2.51327] rad (also when wrapped by 2 pi)"),
+    (lambda t: t + '\n[ik]\nseed = [1e300, 1.7]\n', "ik.seed", "joint q1: 1e+300 rad is beyond +-1e+06 rad"),
+    (lambda t: t + '\n[ik]\nseed = [nan, 1.7]\n', "ik.seed", "finite numbers"),
     (lambda t: t.replace("speed = 0.4", "speed = 0.4\norientation = [1.0, 1.0, 0.0, 0.0]"), "conveyor.orientation", "unit quaternion"),
     (lambda t: t.replace("[limits]", "[limits"), "file", "not valid TOML"),
 ]
