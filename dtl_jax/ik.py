@@ -32,6 +32,12 @@ HOMOTOPY_ITERS = 4
 #: seed is out of reach: the walk then starts at the nearest of them that converged.
 START_CANDIDATES = 8
 
+#: Grid points, evenly spread over a line's stretch within reach, solved from the seed where a
+#: walk left them out of the GTL (:func:`walk_pieces`): a piece of the GTL past a gap is found
+#: when it holds one, i.e. when it is longer than 1/15 of the stretch (2/15 reach through the
+#: first joint's axis: the paper arm's piece [1.73, 2] on the line through its base is 0.27 m).
+PIECE_CANDIDATES = 16
+
 #: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
 MAX_STEP = 0.3
 
@@ -379,6 +385,10 @@ class PointState(NamedTuple):
     # Sign of det(task Jacobian): +-1, 0 where singular. It is continuous along one IK branch, so a
     # change between neighbours that are both in the GTL marks a singular point between them.
     sign: jax.Array
+    # int32: the walk that reached the point: 0 from the walk's start, k > 0 from the k-th piece
+    # found past a gap (:func:`walk_pieces`). Neighbours in the GTL from different walks may be
+    # on different branches: the robot cannot track from one to the other.
+    piece: jax.Array
 
     @property
     def valid(self) -> jax.Array:
@@ -422,7 +432,7 @@ def _classify_inv(robot: Robot, line: Line, lam, q, pos, rot, jac6) -> tuple[Poi
     qw, in_range = wrap_to_range(robot, q)
     ok = jnp.all(jnp.isfinite(q))
     sign = jnp.where(ok, jnp.sign(det), 0.0)
-    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok, sign=sign), Ji
+    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok, sign=sign, piece=jnp.zeros((), jnp.int32)), Ji
 
 
 def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS) -> PointState:
@@ -431,13 +441,13 @@ def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, it
     return _classify(robot, line, lam, q, *pose)
 
 
-def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, PointState]:
     """Solve p(lam) from the seed by homotopy: targets moved in ``HOMOTOPY_STEPS`` steps from
     FK(seed) (``seed_pos``, if known) to p(lam), ``HOMOTOPY_ITERS`` Newton iterations each, then
     ``STEP_ITERS`` at p(lam) (one Newton loop in the program: its iteration count is traced).
 
     Returns:
-        q: (n,) configuration; converged: bool, the residual at p(lam) below ``converge_tol``.
+        q: (n,) configuration (not wrapped into the ranges: a walk's carry); its PointState.
     """
     start = _robot.site_pose(robot, seed)[0] if seed_pos is None else seed_pos
     goal = line.point(lam)
@@ -451,7 +461,17 @@ def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: ja
     iters = jnp.asarray([HOMOTOPY_ITERS] * HOMOTOPY_STEPS + [STEP_ITERS])
     pose0 = (jnp.zeros(3, seed.dtype), jnp.eye(3, dtype=seed.dtype), jnp.zeros((6, robot.n), seed.dtype))
     (q, pose), _ = jax.lax.scan(step, (seed, pose0), (fracs, iters))
-    return q, _classify(robot, line, lam, q, *pose).converged
+    return q, _classify(robot, line, lam, q, *pose)
+
+
+def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    """Solve p(lam) from the seed by homotopy (:func:`home_state`).
+
+    Returns:
+        q: (n,) configuration; converged: bool, the residual at p(lam) below ``converge_tol``.
+    """
+    q, st = home_state(robot, line, lam, seed, seed_pos)
+    return q, st.converged
 
 
 def _nearest(robot: Robot, line: Line, lam: jax.Array, seed_pos: jax.Array) -> jax.Array:
@@ -461,7 +481,7 @@ def _nearest(robot: Robot, line: Line, lam: jax.Array, seed_pos: jax.Array) -> j
 
 def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
     """:func:`_start` for a batch of lines (leading axis L), skipping the ``START_CANDIDATES``
-    homotopies where every line's nearest point converges (under ``vmap`` a per-line ``cond``
+    homotopies where every line's nearest point is in the GTL (under ``vmap`` a per-line ``cond``
     would run both branches; here the condition is one for the batch). Where some line's does not,
     only the spread candidates are solved next: the nearest points' solutions are reused.
 
@@ -480,7 +500,7 @@ def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> t
         return _choose(near[0][0], *(jnp.concatenate([a, b]) for a, b in zip(near, far)), N)
 
     near = jax.vmap(nearest)(lines)
-    return jax.lax.cond(jnp.all(near[2]), lambda: (near[0][:, 0], near[1][:, 0]), lambda: jax.vmap(spread)(lines, near))
+    return jax.lax.cond(jnp.all(near[2] == 0), lambda: (near[0][:, 0], near[1][:, 0]), lambda: jax.vmap(spread)(lines, near))
 
 
 def _spread_indices(N: int) -> jax.Array:
@@ -490,24 +510,28 @@ def _spread_indices(N: int) -> jax.Array:
 
 def _solve_candidates(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array, cand: jax.Array):
     """The grid points ``cand`` solved from the seed by homotopy, all at once (one homotopy's
-    sequential depth). Returns cand, their configurations and whether each converged."""
-    q, ok = jax.vmap(lambda i: home(robot, line, lam[i], seed, seed_pos))(cand)
-    return cand, q, ok
+    sequential depth). Returns cand, their configurations and each one's rank: 0 in the GTL,
+    1 converged only (out of range or singular), 2 not converged."""
+    q, st = jax.vmap(lambda i: home_state(robot, line, lam[i], seed, seed_pos))(cand)
+    return cand, q, jnp.where(st.valid, 0, jnp.where(st.converged, 1, 2))
 
 
-def _choose(i_near, cand, q, ok, N: int):
-    """Of the candidates (the nearest point first), the nearest point where it converged, else the
-    converged candidate nearest it (in lam), else the nearest point anyway."""
-    dist = jnp.where(ok, jnp.abs(cand - i_near), N).at[0].set(jnp.where(ok[0], -1, N))
-    j = jnp.argmin(dist)  # 0 (the nearest point) when it converged or when nothing did
+def _choose(i_near, cand, q, rank, N: int):
+    """Of the candidates (the nearest point first), the best ranked (in the GTL, else converged),
+    the nearest point first among equals, then the nearest to it in lam; the nearest point when
+    nothing converged. A start in the GTL matters: from a singular start (a line through the
+    first joint's axis) the walk finds nothing."""
+    dist = jnp.abs(cand - i_near).at[0].set(-1)
+    j = jnp.argmin(jnp.minimum(rank, 2) * (2 * N + 2) + dist)  # 0 (the nearest point) when nothing converged
     return cand[j], q[j]
 
 
 def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Where a walk starts: the grid point nearest the seed's tool point projected on the line,
-    solved from the seed by homotopy; where that does not converge (the point is out of reach),
-    the nearest (in lam) of ``START_CANDIDATES`` evenly spread grid points that does, else the
-    first anyway (the walk then carries it until it meets the workspace).
+    solved from the seed by homotopy; where that is not in the GTL (out of reach, out of range or
+    singular), the nearest (in lam) of ``START_CANDIDATES`` evenly spread grid points that is,
+    else that converges (see :func:`_choose`), else the first anyway (the walk then carries it
+    until it meets the workspace).
 
     Returns:
         i0: grid index; q: (n,) its configuration.
@@ -600,7 +624,8 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     homotopy) and walks outward in both directions, each point's Newton starting from its
     neighbour's solution plus a first-order predictor step along the branch (dq/dlam = J^-1 [b; 0]),
     so that it stops after two or three iterations. A point where Newton does not converge is left
-    out of the GTL and the walk carries the last converged configuration.
+    out of the GTL and the walk carries the last converged configuration. Pieces of the GTL past a
+    gap that the walk missed are walked from their own homotopy solutions (:func:`walk_pieces`).
 
     With ``stride`` s > 1 the same walk is computed with a sequential depth of about N/s + s per
     pass instead of N (parareal-style): the walk is cut into segments of s points; a coarse walk
@@ -630,7 +655,19 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     s = default_stride(N) if stride is None else check_stride(stride)
     loop = check_newton(default_newton() if newton is None else newton)
     i0, q_first = _start(robot, line, lam, seed) if start is None else start
-    dtype = seed.dtype
+    lines = jax.tree_util.tree_map(lambda x: x[None], line)  # a batch of one line for walk_pieces
+
+    def walk(starts):
+        return jax.vmap(lambda ln, i, q: _walk_line(robot, ln, lam, s, loop, i, q))(lines, *starts)
+
+    states = walk_pieces(robot, lines, lam, seed, (jnp.asarray(i0)[None], q_first[None]), walk)
+    return jax.tree_util.tree_map(lambda x: x[0], states)
+
+
+def _walk_line(robot: Robot, line: Line, lam: jax.Array, s: int, loop: str, i0: jax.Array, q_first: jax.Array) -> PointState:
+    """One walk of :func:`ik_along_line` (stride ``s``) from grid point i0 solved as q_first."""
+    N = lam.shape[0]
+    dtype = q_first.dtype
     advance = functools.partial(_advance, robot, line, lam, loop)
     first = _first_carry(robot, line, lam, i0, q_first)
     if s == 1:
@@ -715,6 +752,72 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     return jax.tree_util.tree_map(lambda z, x: z.at[flat(idx)].set(flat(x), mode="drop"), template, states)
 
 
+def _when(pred: jax.Array, fun: Callable, init):
+    """``fun(init)`` where ``pred``, else ``init``: a ``while_loop`` run at most once, not a
+    ``cond``. Under ``vmap`` a batched ``cond`` runs both branches for every member; the loop runs
+    ``fun`` for the batch only when some member's ``pred`` holds, and keeps the others' ``init``."""
+    return jax.lax.while_loop(lambda c: c[0], lambda c: (jnp.zeros_like(c[0]), fun(c[1])), (pred, init))[1]
+
+
+def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, starts: tuple[jax.Array, jax.Array], walk: Callable) -> PointState:
+    """Walks of L lines from their starts, then from every further piece of the GTL they missed.
+
+    A walk follows one branch; past a gap (a stretch out of range or beyond reach, a singular
+    point on the line such as the first joint's axis) its carried configuration is stale and
+    Newton from it may never converge again, or converge on another branch: the pieces beyond
+    are lost. So each of ``PIECE_CANDIDATES`` grid points spread over the stretch within reach
+    that is not in the GTL after the first walk is solved from the seed by homotopy (as the start
+    was); while
+    some line has such a point in the GTL, all lines are walked again, each from its first such
+    point, and a walk's states replace those not in the GTL where the new ones are (their
+    ``piece``: the round). Every piece of the GTL that holds a candidate, solved from the seed
+    into the GTL, is then walked from a solution on the seed's side, as the start's piece is.
+
+    Args:
+        robot: the arm (static).
+        lines: L paths (leading axis L).
+        lam: (N,) ascending positions [m].
+        seed: (n,) configuration on the wanted branch.
+        starts: (L,) grid indices and (L, n) configurations of the first walks.
+        walk: starts -> PointState with (L, N) leaves: one walk of every line.
+
+    Returns:
+        PointState with (L, N) leaves.
+    """
+    N = lam.shape[0]
+    states = walk(starts)
+    L = states.q.shape[0]
+    K = PIECE_CANDIDATES
+    a, b = jax.vmap(lambda ln: reach_interval(robot, ln, lam))(lines)
+    # K grid points evenly spread over each line's stretch within reach (none where it is empty).
+    frac = jnp.linspace(0.0, 1.0, K, dtype=lam.dtype)
+    cand = jnp.clip(jnp.round(a[:, None] + frac[None] * (b - a)[:, None].astype(lam.dtype)).astype(a.dtype), 0, N - 1)  # (L, K)
+    rows = jnp.arange(L)
+    lost = (b >= a)[:, None] & ~states.valid[rows[:, None], cand]
+    seed_pos = _robot.site_pose(robot, seed)[0]
+
+    def solve(_):  # the candidates from the seed (all, where any line has one lost: one batch)
+        q, st = jax.vmap(lambda ln, c: jax.vmap(lambda i: home_state(robot, ln, lam[i], seed, seed_pos))(c))(lines, cand)
+        return q, st.valid
+
+    q_cand, good = _when(jnp.any(lost), solve, (jnp.zeros((L, K, robot.n), seed.dtype), jnp.zeros((L, K), bool)))
+    usable = lost & good
+
+    def round_(c):
+        states, usable, r = c
+        k = jnp.argmax(usable, axis=1)  # each line's first usable candidate
+        found = usable[rows, k]
+        new = walk((cand[rows, k], q_cand[rows, k]))
+        take = found[:, None] & ~states.valid & new.valid
+        new = new._replace(piece=jnp.full_like(new.piece, r))
+        states = jax.tree_util.tree_map(lambda x, y: jnp.where(take.reshape(take.shape + (1,) * (x.ndim - 2)), x, y), new, states)
+        # A candidate the new walk reached is no longer lost.
+        return states, usable.at[rows, k].set(False) & ~states.valid[rows[:, None], cand], r + 1
+
+    states, _, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), round_, (states, usable, jnp.asarray(1, jnp.int32)))
+    return states
+
+
 #: Relative margin on the reach bound when a walk skips the points beyond it: they could only be
 #: hopeless (``_newton``), so skipping them changes nothing; the margin keeps every point that
 #: is not hopeless in despite the rounding of the interval's ends (it widens the kept interval by
@@ -754,20 +857,21 @@ def reach_interval(robot: Robot, path, lam: jax.Array) -> tuple[jax.Array, jax.A
     return a, hi
 
 
-def walk_lines(robot: Robot, lines, lam: jax.Array, starts: tuple[jax.Array, jax.Array], each: Callable, fill, newton: str | None = None):
+def walk_lines(robot: Robot, lines, lam: jax.Array, seed: jax.Array, starts: tuple[jax.Array, jax.Array], each: Callable, fill, newton: str | None = None):
     """The point-by-point walk of :func:`ik_along_line` (stride 1) of L lines at once, with
-    ``each(line, lam, state)`` evaluated at every point it visits.
+    ``each(line, lam, state)`` evaluated at every point within reach.
 
     Each line is walked only over the grid points within the reach bound (:func:`reach_interval`,
     in the walk's order): the loop runs as many steps as the batch's longest such stretch
     instead of N. The points left out are beyond reach, where the walk carries its state through
-    unchanged, so the states are those of ``vmap(ik_along_line)``; ``fill`` stands for ``each``'s
-    outputs there.
+    unchanged, so the states are those of ``vmap(ik_along_line)`` (pieces past gaps included:
+    :func:`walk_pieces`); ``fill`` stands for ``each``'s outputs there.
 
     Args:
         robot: the arm (static).
         lines: L paths (leading axis L).
         lam: (N,) ascending positions [m].
+        seed: (n,) configuration on the wanted branch.
         starts: (L,) grid indices and (L, n) configurations, from :func:`walk_starts`.
         each: (line, lam, PointState) -> pytree of arrays, for one point.
         fill: pytree of arrays with the shapes and dtypes of ``each``'s outputs: their values at
@@ -779,8 +883,21 @@ def walk_lines(robot: Robot, lines, lam: jax.Array, starts: tuple[jax.Array, jax
     """
     N = lam.shape[0]
     loop = check_newton(default_newton() if newton is None else newton)
-    i0, q_first = starts
     a, b = jax.vmap(lambda ln: reach_interval(robot, ln, lam))(lines)
+    states = walk_pieces(robot, lines, lam, seed, starts, lambda st: _walk_within_reach(robot, lines, lam, a, b, st, loop))
+    # ``each`` over all points at once (a wide batch, which XLA spreads over the CPU's cores; in
+    # blocks of the visited points inside a loop it ran a third slower).
+    out = jax.vmap(jax.vmap(lambda ln, l, st: each(ln, l, st), in_axes=(None, 0, 0)), in_axes=(0, None, 0))(lines, lam, states)
+    i = jnp.arange(N)[None, :]
+    visited = (i >= a[:, None]) & (i <= b[:, None])
+    return jax.tree_util.tree_map(lambda o, f: jnp.where(visited.reshape(visited.shape + (1,) * (o.ndim - 2)), o, f), out, fill)
+
+
+def _walk_within_reach(robot: Robot, lines, lam: jax.Array, a: jax.Array, b: jax.Array, starts: tuple[jax.Array, jax.Array], loop: str) -> PointState:
+    """One walk of each of L lines over its grid points a..b (within reach) from ``starts``:
+    PointState with (L, N) leaves in grid order, not converged beyond reach."""
+    N = lam.shape[0]
+    i0, q_first = starts
     # Visit f0 = max(i0, a), ..., b, then b0 = min(i0 - 1, b), ..., a: the points within reach in
     # the walk's order (i0, ..., N - 1, then i0 - 1, ..., 0), the start too where it is beyond
     # reach (the carry passes such points unchanged).
@@ -790,36 +907,31 @@ def walk_lines(robot: Robot, lines, lam: jax.Array, starts: tuple[jax.Array, jax
     first = jax.vmap(lambda ln, i, q: _first_carry(robot, ln, lam, i, q))(lines, i0, q_first)
     L = i0.shape[0]
     # The states in walk order: (N, L, ...), slot k of every line written at step k.
-    proto = PointState(q=q_first[0], converged=True, in_range=True, regular=True, sign=q_first[0][0])
+    proto = PointState(q=q_first[0], converged=True, in_range=True, regular=True, sign=q_first[0][0], piece=jnp.zeros((), jnp.int32))
     states = jax.tree_util.tree_map(lambda x: jnp.zeros((N, L) + jnp.shape(x), jnp.result_type(x)), proto)
-    where = jnp.zeros((N, L), i0.dtype)  # each slot's grid index
 
     def step_one(line, carry, k, f, bk, nf, first_l, cnt):
         idx = jnp.clip(jnp.where(k < nf, f + k, bk - (k - nf)), 0, N - 1)
         carry = jax.tree_util.tree_map(lambda u, v: jnp.where(k == nf, u, v), first_l, carry)
-        nxt, st = _advance(robot, line, lam, loop, carry, idx, k < cnt)
-        return nxt, (st, idx)
+        return _advance(robot, line, lam, loop, carry, idx, k < cnt)
 
     def walk(c):
-        k, carry, states, where = c
-        carry, (st, idx) = jax.vmap(step_one, in_axes=(0, 0, None, 0, 0, 0, 0, 0))(lines, carry, k, f0, b0, n_fwd, first, count)
+        k, carry, states = c
+        carry, st = jax.vmap(step_one, in_axes=(0, 0, None, 0, 0, 0, 0, 0))(lines, carry, k, f0, b0, n_fwd, first, count)
         states = jax.tree_util.tree_map(lambda buf, o: jax.lax.dynamic_update_index_in_dim(buf, o, k, 0), states, st)
-        return k + 1, carry, states, jax.lax.dynamic_update_index_in_dim(where, idx, k, 0)
+        return k + 1, carry, states
 
     steps = jnp.max(count)
-    _, _, states, where = jax.lax.while_loop(lambda c: c[0] < steps, walk, (jnp.asarray(0, i0.dtype), first, states, where))
+    _, _, states = jax.lax.while_loop(lambda c: c[0] < steps, walk, (jnp.asarray(0, i0.dtype), first, states))
 
-    # ``each`` over all slots at once (a wide batch, which XLA spreads over the CPU's cores; in
-    # blocks of the visited slots inside a loop it ran a third slower).
-    bufs = jax.vmap(jax.vmap(lambda ln, i, s: each(ln, lam[i], s)), in_axes=(None, 0, 0))(lines, where, states)
     # Back from walk order to grid order: point i of line l is at step slot(l, i).
     i = jnp.arange(N)[None, :]
     slot = jnp.where(i >= i0[:, None], i - f0[:, None], n_fwd[:, None] + b0[:, None] - i)
     visited = (i >= a[:, None]) & (i <= b[:, None])
     slot = jnp.where(visited, slot, 0)
 
-    def back(buf, f):
-        got = jnp.take_along_axis(jnp.moveaxis(buf, 0, 1), slot.reshape(slot.shape + (1,) * (buf.ndim - 2)), axis=1)
-        return jnp.where(visited.reshape(visited.shape + (1,) * (buf.ndim - 2)), got, f)
+    def back(buf):
+        return jnp.take_along_axis(jnp.moveaxis(buf, 0, 1), slot.reshape(slot.shape + (1,) * (buf.ndim - 2)), axis=1)
 
-    return jax.tree_util.tree_map(back, bufs, fill)
+    states = jax.tree_util.tree_map(back, states)
+    return states._replace(converged=states.converged & visited)

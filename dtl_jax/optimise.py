@@ -116,7 +116,7 @@ def _point_tangents(robot, limits, seed, speed, lam_r, q_near, path, dpath, dspe
 def _point_at(robot, limits, seed, q, lam, path):
     """Speed quantities at p(lam) with the converged q held, and that q and its site Jacobian:
     derivatives in (lam, path) come from the IK map's implicit-function rule."""
-    st = _ik.PointState(q=q, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, q.dtype))
+    st = _ik.PointState(q=q, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, q.dtype), piece=jnp.array(0, jnp.int32))
     return _speed.point_speed_and_pose(robot, limits, path, lam, st, seed)
 
 
@@ -190,7 +190,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # window leaves the GTL, crosses a singular split or has v_min above that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
-    cell_bad = ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0))
+    cell_bad = ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
     N = lam.shape[0]
     k = jnp.clip(window_k, 1, N - 1)
     starts = jnp.arange(N)

@@ -122,7 +122,7 @@ def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride, newton):
             return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), st.valid
 
         inf = jnp.asarray(jnp.inf, lam.dtype)
-        return _ik.walk_lines(robot, lines, lam, starts, each, (inf, inf, jnp.int8(-1), jnp.asarray(False)), newton)
+        return _ik.walk_lines(robot, lines, lam, seed, starts, each, (inf, inf, jnp.int8(-1), jnp.asarray(False)), newton)
 
     def one(ln, start):
         states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed, stride, start, newton)

@@ -108,7 +108,16 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # one interval and starts the next (two roots in the same gap), even where the rcond dip is
     # far narrower than the grid spacing.
     flip = p[:-1] & p[1:] & (states.sign[:-1] * states.sign[1:] < 0)
-    split = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
+    # Neighbours in P reached by different walks (``ik.walk_pieces``): on one branch when Newton
+    # from the left one's q lands on the right one's; else a change of branch, which the robot
+    # cannot track through: the left branch's stretch ends and the right one's starts there.
+    touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
+    (jk,) = jnp.nonzero(touch, size=max_intervals, fill_value=0)
+    st_k = jax.vmap(lambda k: _ik.solve_point(robot, line, lam[k + 1], states.q[k]))(jk)
+    same = st_k.converged & (jnp.max(jnp.abs(st_k.q - states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
+    junction = touch.at[jk].set(touch[jk] & ~same)
+    flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
+    split = flip_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
     # split's start. Starts and ends still alternate.
     slots = jnp.stack([change | split, split], axis=1).reshape(-1)
@@ -149,13 +158,17 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
 
     a = lam[true_i]
     b = jnp.where(rising, lam[lo_i], lam[hi_i])
-    # For a split, the false end is the singular point itself, found from the split's left side.
+    # For a singular split, the false end is the singular point itself, found from the split's
+    # left side; at a change of branch each side's stretch is bisected towards the other.
     lam_sing = jax.vmap(singular_point)(lam[lo_i], lam[hi_i], states.q[lo_i], states.sign[lo_i])
-    b = jnp.where(is_split, lam_sing, b)
+    b = jnp.where(flip_e[idx], lam_sing, b)
     root = jax.vmap(bisect)(a, b, states.q[true_i])
     root = jnp.where(at_edge, lam[true_i], root)
     start = root[0::2]
     end = root[1::2]
+    # Disjoint where two branches' stretches overlap about a change of branch: the next starts
+    # where the last ended.
+    start = start.at[1:].set(jnp.maximum(start[1:], end[:-1]))
     count = n_change // 2
     k = jnp.arange(max_intervals)
     return Intervals(

@@ -188,7 +188,7 @@ def test_walk_lines_skips_only_points_beyond_reach_and_gives_the_walks_states(pa
     starts = ik.walk_starts(rob, lines, lam, seed)
     each = lambda ln, l, st: (st.q, st.converged, st.valid, st.sign, jnp.asarray(True))  # noqa: E731
     fill = (jnp.full(rob.n, jnp.nan), jnp.asarray(False), jnp.asarray(False), jnp.asarray(0.0), jnp.asarray(False))
-    q, conv, valid, sign, visited = jax.jit(lambda ls, st: ik.walk_lines(rob, ls, lam, st, each, fill))(lines, starts)
+    q, conv, valid, sign, visited = jax.jit(lambda ls, st: ik.walk_lines(rob, ls, lam, seed, st, each, fill))(lines, starts)
     ref = jax.jit(jax.vmap(lambda ln, st: ik.ik_along_line(rob, ln, lam, seed, 1, st)))(lines, starts)
     visited = np.asarray(visited)
     np.testing.assert_array_equal(np.asarray(conv), np.asarray(ref.converged) & visited)
@@ -216,7 +216,7 @@ def test_walk_lines_on_arcs_walks_the_whole_grid(paper_layout):
     a, b = jax.vmap(lambda ln: ik.reach_interval(rob, ln, lam))(arcs)
     assert np.all(np.asarray(a) == 0) and np.all(np.asarray(b) == 96)
     each = lambda ln, l, st: (st.q, st.valid)  # noqa: E731
-    q, valid = ik.walk_lines(rob, arcs, lam, starts, each, (jnp.zeros(rob.n), jnp.asarray(False)))
+    q, valid = ik.walk_lines(rob, arcs, lam, seed, starts, each, (jnp.zeros(rob.n), jnp.asarray(False)))
     ref = jax.vmap(lambda ln, st: ik.ik_along_line(rob, ln, lam, seed, 1, st))(arcs, starts)
     np.testing.assert_array_equal(np.asarray(valid), np.asarray(ref.valid))
     assert np.asarray(valid).sum() > 100

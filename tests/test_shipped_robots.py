@@ -161,3 +161,33 @@ def test_wrist_singularity_inside_the_line_splits_the_gtl(direction):
     dtl = dtl_jax.dynamic_tracking_line(lay, 0.25)
     assert len(dtl) == 2 and dtl[0][1] <= b + 1e-9 and dtl[1][0] >= c - 1e-9
     assert dtl[0][0] >= a - 1e-9 and dtl[1][1] <= d + 1e-9
+
+
+def _ur_pose_error(q, target, R0):
+    T, _ = ur_dh(q)
+    dR = R0.T @ T[:3, :3]
+    return np.concatenate([T[:3, 3] - target, 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])])
+
+
+@pytest.mark.xdist_group("ur5e")  # beside the UR5e cases above: one compile of its queries
+def test_a_line_near_the_base_axis_keeps_both_pieces_of_the_gtl():
+    """The shipped UR5e layout's line moved to 0.1 m from the base axis: near lam = 0 the wrist
+    centre passes over the base axis (the shoulder singularity), and a walk from one side cannot
+    follow its branch across. Both sides are in the GTL all the same: UR's DH chain solved for the
+    held pose by bounded least squares (scipy, from the layout's seed, within the joint ranges)
+    reaches y = +-0.3, +-0.5 at regular configurations, and the GTL holds all four points, in two
+    pieces that are mirror images (the belt's tool pose is symmetric under y -> -y)."""
+    from scipy.optimize import least_squares
+
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml").with_conveyor(offset=0.1)
+    gtl = dtl_jax.geometric_tracking_line(lay)
+    R0 = np.diag([1.0, -1.0, -1.0])  # the flange pointing down: pi about x
+    lo, hi = lay.robot.q_lower, lay.robot.q_upper
+    for y in (-0.5, -0.3, 0.3, 0.5):
+        sol = least_squares(_ur_pose_error, np.asarray(lay.seed), bounds=(lo, hi), args=(np.array([0.1, y, 0.0]), R0), xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        assert np.linalg.norm(sol.fun) < 1e-9, (y, sol.fun)
+        J = sol.jac
+        assert 1 / np.linalg.cond(J) > 1e-3  # far from singular
+        assert any(a < y < b for a, b in gtl), (y, gtl)
+    assert len(gtl) == 2
+    np.testing.assert_allclose(gtl[0], (-gtl[1][1], -gtl[1][0]), atol=1e-9)

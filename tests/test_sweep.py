@@ -185,6 +185,11 @@ def _agree_to_float32(f32, layout):
     np.testing.assert_allclose(f32.vmin[inside], f64.vmin[inside], rtol=F32_RTOL)
 
 
+#: A configuration this close to a joint range's end [rad] is on it (the walks' q agree to
+#: ~1e-12 rad; a grid point placed on an end by construction is within ~1e-15 of it).
+EDGE_RAD = 1e-9
+
+
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
 def test_a_far_seed_and_the_strided_walk_give_the_same_arrays(paper_layout):
     """A seed whose tool point, (1.78, 0.86), projects out of reach on the lines at d > 0.91 finds
@@ -202,15 +207,20 @@ def test_a_far_seed_and_the_strided_walk_give_the_same_arrays(paper_layout):
     kw = dict(offsets=offsets, lam=lam, chunk_points=3 * 301)
     ref = dtl_jax.sweep(paper_layout, **kw)
     one = dtl_jax.sweep(far, **kw)
-    np.testing.assert_array_equal(ref.in_gtl[0, 0].any(axis=1), [False] + [True] * 7 + [False])
-    np.testing.assert_array_equal(one.in_gtl, ref.in_gtl)
-    np.testing.assert_array_equal(one.binding, ref.binding)
-    # Both stop Newton at 64 eps (1 + reach) of residual: q, and so eps, agree to ~1e-12.
-    np.testing.assert_allclose(one.eps, ref.eps, rtol=1e-9)
-
     rob, line = far.robot, speed.line_of(far, jnp.float64)
     feet = jnp.asarray([[0.0, d, 0.0] for d in offsets])
     walks = {s: jax.jit(jax.vmap(lambda f, s=s: ik.ik_along_line(rob, line._replace(foot=f), jnp.asarray(lam), jnp.asarray(far.seed), s)))(feet) for s in (1, 7)}
+    # A point on a joint range's end (lam = 0 at d = -1: q1 = 7 pi / 6, the upper end) is in or
+    # out by rounding, which differs between walks from different starts: compared elsewhere.
+    lo, hi = jax.vmap(jax.vmap(lambda q: ik.range_end_distances(rob, q)))(walks[1].q)
+    firm = ~(np.asarray(jnp.minimum(lo, hi).min(-1)) < EDGE_RAD)
+    assert (~firm).sum() <= 2
+    np.testing.assert_array_equal(ref.in_gtl[0, 0].any(axis=1), [False] + [True] * 7 + [False])
+    np.testing.assert_array_equal(one.in_gtl[0, 0][firm], ref.in_gtl[0, 0][firm])
+    both = one.in_gtl[0, 0] & ref.in_gtl[0, 0]
+    np.testing.assert_array_equal(one.binding[0, 0][both], ref.binding[0, 0][both])
+    # Both stop Newton at 64 eps (1 + reach) of residual: q, and so eps, agree to ~1e-12.
+    np.testing.assert_allclose(one.eps[0, 0][both], ref.eps[0, 0][both], rtol=1e-9)
     np.testing.assert_array_equal(walks[1].valid, one.in_gtl[0, 0])
     np.testing.assert_array_equal(walks[7].valid, walks[1].valid)
     np.testing.assert_array_equal(walks[7].converged, walks[1].converged)

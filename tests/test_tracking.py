@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 
 import dtl_jax
-from twolink_reference import TwoLink, dtl_reference
+from twolink_reference import TwoLink, dtl_reference, gtl_reference
 
 REF = TwoLink()
 
-#: GTL ends sit at the workspace edge, a fold singularity where Newton converges only linearly
-#: and the rcond threshold (1e-6) stops the GTL a hair inside: measured offset ~6e-10 m.
+#: GTL ends at the workspace edge sit on a fold singularity, where Newton converges only
+#: linearly: points up to ``ik.converge_tol`` (~5e-10 m) beyond the edge count as reached, so
+#: the ends lie that far outside it (measured ~6e-10 m). Ends at a joint range's end are exact.
 GTL_TOL = 5e-9
 #: DTL roots: both sides bisect to below 1e-12; eps near a root is smooth (slope ~1 s/m^2), so
 #: rounding in eps (~1e-13) moves the root by ~1e-13. 1e-9 is the issue's accuracy.
@@ -22,6 +23,19 @@ def test_gtl_is_eq38(paper_layout, d):
     half = np.sqrt(4 - d**2)  # eq. (38); the q1 range and the inner hole do not cut these lines
     assert len(gtl) == 1
     np.testing.assert_allclose(gtl[0], (-half, half), atol=GTL_TOL)
+
+
+@pytest.mark.parametrize("d", [0.0, 1e-5, -0.3, 0.3])
+def test_gtl_in_pieces_on_lines_near_the_base(paper_layout, d):
+    """Lines through or near the base: the q1 range and the fold at the base (q2 = pi, beyond
+    q2's range) cut the line into two pieces, which a walk from one cannot cross into the other
+    (through the base it meets a singular point; past it, the other elbow). Both pieces, against
+    the closed form's dense-grid reference."""
+    gtl = dtl_jax.geometric_tracking_line(paper_layout.with_conveyor(offset=d))
+    ref = gtl_reference(REF, d)
+    assert len(ref) == 2 and ref[1][0] - ref[0][1] > 0.5  # two pieces, far apart
+    assert len(gtl) == 2, gtl
+    np.testing.assert_allclose(gtl, ref, atol=GTL_TOL)
 
 
 def test_dtl_matches_dense_grid_reference(paper_layout):
@@ -79,3 +93,65 @@ def test_tracking_lines_is_both_calls_from_one_evaluation(paper_layout):
     np.testing.assert_allclose(gtl[0], (-np.sqrt(4 - 1.3**2), np.sqrt(4 - 1.3**2)), atol=GTL_TOL)
     with pytest.raises(ValueError, match="speed must be a positive finite number"):
         dtl_jax.tracking.tracking_lines(lay, -1.0)
+
+
+BOTH_ELBOWS = """
+<mujoco>
+  <compiler angle="radian"/>
+  <option gravity="0 0 0"/>
+  <worldbody>
+    <body name="l1">
+      <joint name="a" type="hinge" axis="0 0 1" range="-3.1 3.1"/>
+      <inertial pos="0.5 0 0" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
+      <body name="l2" pos="1 0 0">
+        <joint name="b" type="hinge" axis="0 0 1" range="-3.0 3.0"/>
+        <inertial pos="0.5 0 0" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
+        <site name="tool" pos="1 0 0"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout):
+    """Two walks' pieces that touch (``ik.walk_pieces``) are one stretch only where they are one
+    branch. An arm with both elbows in range, on the line y = 1.3: the elbow-up states left of
+    lam = 0 spliced to the elbow-down ones right of it (as a second walk's piece) give two
+    stretches, split between the two grid points about 0; the elbow-up states spliced to
+    themselves under the same piece numbers give one, the whole chord of eq. (38)."""
+    import jax
+    import jax.numpy as jnp
+
+    from dtl_jax import speed, tracking
+
+    (tmp_path / "arm.xml").write_text(BOTH_ELBOWS)
+    text = (paper_layout.source.read_text()).replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"')
+    assert 'mjcf = "arm.xml"' in text
+    (tmp_path / "l.toml").write_text(text)
+    lay = dtl_jax.load_layout(tmp_path / "l.toml")
+    rob, dtype = lay.robot, jnp.float64
+    lim, line = speed.limits_of(lay, dtype), speed.line_of(lay, dtype)
+    lam = jnp.linspace(-2.0, 2.0, 401)
+    up = speed.evaluate_line(rob, lim, line, lam, jnp.asarray([0.7, 1.7]))
+    down = speed.evaluate_line(rob, lim, line, lam, jnp.asarray([2.4, -1.7]))
+    assert np.all(np.asarray(up[0].q[:, 1])[np.asarray(up[0].valid)] > 0) and np.all(np.asarray(down[0].q[:, 1])[np.asarray(down[0].valid)] < 0)
+    right = np.asarray(lam) > 0
+
+    def splice(a, b):
+        (sa, pa), (sb, pb) = a, b
+        cut = lambda x, y: jnp.where(right.reshape((-1,) + (1,) * (x.ndim - 1)), y, x)  # noqa: E731
+        # det J's sign set alike on both sides: on a six-axis arm two branches can share it, so
+        # the split must not rest on the sign change that tells the two-link's elbows apart.
+        st = jax.tree_util.tree_map(cut, sa, sb)._replace(piece=jnp.where(right, 1, 0).astype(jnp.int32), sign=jnp.where(sa.valid | sb.valid, 1.0, 0.0))
+        return st, jax.tree_util.tree_map(cut, pa, pb)
+
+    half = np.sqrt(4 - 1.3**2)
+    seed = jnp.asarray([0.7, 1.7])
+    two = tracking.refine_intervals(rob, lim, line, lam, seed, *splice(up, down), jnp.asarray(0.0)).as_list()
+    one = tracking.refine_intervals(rob, lim, line, lam, seed, *splice(up, up), jnp.asarray(0.0)).as_list()
+    assert len(two) == 2 and len(one) == 1, (two, one)
+    for iv in (two, one):
+        assert abs(iv[0][0] + half) < GTL_TOL and abs(iv[-1][1] - half) < GTL_TOL
+    k = int(np.argmax(right))  # the right piece's first grid point
+    assert float(lam[k - 1]) <= two[0][1] <= two[1][0] <= float(lam[k])  # split between them, disjoint

@@ -147,3 +147,20 @@ def speed_band(arm: TwoLink, p, b):
             a, c = (-np.inf, np.inf) if abs(g[i]) <= tau[i] else (np.inf, -np.inf)
         lo, hi = max(lo, a), min(hi, c)
     return (np.sqrt(lo), np.sqrt(hi)) if lo <= hi else None
+
+
+def gtl_reference(arm: TwoLink, d: float, spacing: float = 1e-3):
+    """GTL on the line y = d along x: dense-grid brackets of ``in_gtl`` of the closed-form IK
+    (the q2 >= 0 branch), each refined by bisection of the predicate."""
+    R = sum(arm.l)
+    inside = lambda x: arm.in_gtl(arm.ik(np.array([x, d])))  # noqa: E731
+    lam = np.arange(-R - spacing, R + 2 * spacing, spacing)
+    ok = np.array([inside(x) for x in lam])
+    roots = []
+    for i in np.nonzero(np.diff(ok.astype(int)))[0]:
+        a, b = lam[i], lam[i + 1]  # the predicate differs at a and b
+        for _ in range(80):
+            m = 0.5 * (a + b)
+            a, b = (m, b) if inside(m) == inside(a) else (a, m)
+        roots.append(0.5 * (a + b))
+    return list(zip(roots[0::2], roots[1::2]))
