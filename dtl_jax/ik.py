@@ -37,6 +37,8 @@ START_CANDIDATES = 8
 #: when it holds one, i.e. when it is longer than 1/15 of the stretch (2/15 reach through the
 #: first joint's axis: the paper arm's piece [1.73, 2] on the line through its base is 0.27 m).
 PIECE_CANDIDATES = 16
+#: Homotopies per batch when solving lost candidates (``walk_pieces``).
+PIECE_BLOCK = 64
 
 #: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
 MAX_STEP = 0.3
@@ -752,13 +754,6 @@ def _walk_line(robot: Robot, line: Line, lam: jax.Array, s: int, loop: str, i0: 
     return jax.tree_util.tree_map(lambda z, x: z.at[flat(idx)].set(flat(x), mode="drop"), template, states)
 
 
-def _when(pred: jax.Array, fun: Callable, init):
-    """``fun(init)`` where ``pred``, else ``init``: a ``while_loop`` run at most once, not a
-    ``cond``. Under ``vmap`` a batched ``cond`` runs both branches for every member; the loop runs
-    ``fun`` for the batch only when some member's ``pred`` holds, and keeps the others' ``init``."""
-    return jax.lax.while_loop(lambda c: c[0], lambda c: (jnp.zeros_like(c[0]), fun(c[1])), (pred, init))[1]
-
-
 def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, starts: tuple[jax.Array, jax.Array], walk: Callable) -> PointState:
     """Walks of L lines from their starts, then from every further piece of the GTL they missed.
 
@@ -766,12 +761,13 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     point on the line such as the first joint's axis) its carried configuration is stale and
     Newton from it may never converge again, or converge on another branch: the pieces beyond
     are lost. So each of ``PIECE_CANDIDATES`` grid points spread over the stretch within reach
-    that is not in the GTL after the first walk is solved from the seed by homotopy (as the start
-    was); while
-    some line has such a point in the GTL, all lines are walked again, each from its first such
-    point, and a walk's states replace those not in the GTL where the new ones are (their
-    ``piece``: the round). Every piece of the GTL that holds a candidate, solved from the seed
-    into the GTL, is then walked from a solution on the seed's side, as the start's piece is.
+    that is not in the GTL after the first walk, past a break in it (a point not converged or
+    singular, or a change of det J's sign, between the start and it), is solved from the seed by
+    homotopy (as the start was). While some line has such a point in the GTL, all lines are
+    walked again, each from its first such point, and a walk's states replace those not in the
+    GTL where the new ones are (their ``piece``: the round). Every piece of the GTL that holds a
+    candidate past a break is so walked from a solution on the seed's side, as the start's is.
+    One ``walk`` serves every round (one copy of it in the program: compile time).
 
     Args:
         robot: the arm (static).
@@ -785,36 +781,67 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         PointState with (L, N) leaves.
     """
     N = lam.shape[0]
-    states = walk(starts)
-    L = states.q.shape[0]
+    i_first, q_first = jnp.asarray(starts[0]), starts[1]
+    L = i_first.shape[0]
     K = PIECE_CANDIDATES
-    a, b = jax.vmap(lambda ln: reach_interval(robot, ln, lam))(lines)
-    # K grid points evenly spread over each line's stretch within reach (none where it is empty).
-    frac = jnp.linspace(0.0, 1.0, K, dtype=lam.dtype)
-    cand = jnp.clip(jnp.round(a[:, None] + frac[None] * (b - a)[:, None].astype(lam.dtype)).astype(a.dtype), 0, N - 1)  # (L, K)
     rows = jnp.arange(L)
-    lost = (b >= a)[:, None] & ~states.valid[rows[:, None], cand]
+    a, b = jax.vmap(lambda ln: reach_interval(robot, ln, lam))(lines)
+    # K grid points evenly spread over each line's stretch within reach, at the middles of K
+    # equal cells (its ends lie in the reach margin, beyond the workspace; none where it is empty).
+    frac = (jnp.arange(K, dtype=lam.dtype) + 0.5) / K
+    cand = jnp.clip(jnp.round(a[:, None] + frac[None] * (b - a)[:, None].astype(lam.dtype)), 0, N - 1).astype(i_first.dtype)  # (L, K)
     seed_pos = _robot.site_pose(robot, seed)[0]
 
-    def solve(_):  # the candidates from the seed (all, where any line has one lost: one batch)
-        q, st = jax.vmap(lambda ln, c: jax.vmap(lambda i: home_state(robot, ln, lam[i], seed, seed_pos))(c))(lines, cand)
-        return q, st.valid
+    def lost_after_first(states):
+        """The first walk's lost candidates, solved from the seed: (L, K, n) q and usable."""
+        # A candidate reached on the walk's branch unbroken (every point from the start to it
+        # converged and regular, det J's sign unchanged) is out of the GTL on that branch:
+        # continuation defines the branch there, and nothing is lost.
+        broken = ~(states.converged & states.regular)
+        flips = jnp.concatenate([jnp.zeros((L, 1), bool), states.sign[:, 1:] * states.sign[:, :-1] < 0], axis=1)  # between k-1 and k
+        P, E = jnp.cumsum(broken, axis=1), jnp.cumsum(flips, axis=1)
+        i0 = jnp.broadcast_to(i_first[:, None], cand.shape)
+        lo, hi = jnp.minimum(cand, i0), jnp.maximum(cand, i0)
+        at = lambda X, i: jnp.take_along_axis(X, i, axis=1)  # noqa: E731
+        unbroken = (at(P, hi) - at(P, lo) + at(broken, lo) == 0) & (at(E, hi) - at(E, lo) == 0)
+        lost = (b >= a)[:, None] & ~states.valid[rows[:, None], cand] & ~unbroken
+        # Solved in blocks of B: where few lines have any (a sweep's chunk grazing the
+        # workspace), a block, not a homotopy at every candidate of the chunk.
+        B = min(L * K, PIECE_BLOCK)
+        count = jnp.sum(lost)
+        (pairs,) = jnp.nonzero(lost.reshape(-1), size=L * K, fill_value=0)  # the lost (line, candidate) pairs first
 
-    q_cand, good = _when(jnp.any(lost), solve, (jnp.zeros((L, K, robot.n), seed.dtype), jnp.zeros((L, K), bool)))
-    usable = lost & good
+        def block(c):
+            j, q_cand, good = c
+            sel = jax.lax.dynamic_slice(pairs, (j * B,), (B,))
+            real = j * B + jnp.arange(B) < count
+            l, k = sel // K, sel % K
+            q, st = jax.vmap(lambda l, k: home_state(robot, jax.tree_util.tree_map(lambda x: x[l], lines), lam[cand[l, k]], seed, seed_pos))(l, k)
+            l = jnp.where(real, l, L)  # index L: dropped by the scatter
+            return j + 1, q_cand.at[l, k].set(q, mode="drop"), good.at[l, k].set(st.valid, mode="drop")
+
+        init = (jnp.asarray(0, count.dtype), jnp.zeros((L, K, robot.n), seed.dtype), jnp.zeros((L, K), bool))
+        _, q_cand, good = jax.lax.while_loop(lambda c: c[0] * B < count, block, init)
+        return q_cand, lost & good
 
     def round_(c):
-        states, usable, r = c
-        k = jnp.argmax(usable, axis=1)  # each line's first usable candidate
-        found = usable[rows, k]
-        new = walk((cand[rows, k], q_cand[rows, k]))
-        take = found[:, None] & ~states.valid & new.valid
+        """Round r: walk from (i, q) where ``found``, merge; then the next round's starts."""
+        states, i, q, found, usable, q_cand, r = c
+        new = walk((i, q))
+        # The first walk's states everywhere (out of the GTL too: why a point is out), later
+        # walks' where they reach a point the GTL lacked.
+        take = found[:, None] & ((~states.valid & new.valid) | (r == 0))
         new = new._replace(piece=jnp.full_like(new.piece, r))
         states = jax.tree_util.tree_map(lambda x, y: jnp.where(take.reshape(take.shape + (1,) * (x.ndim - 2)), x, y), new, states)
-        # A candidate the new walk reached is no longer lost.
-        return states, usable.at[rows, k].set(False) & ~states.valid[rows[:, None], cand], r + 1
+        q_cand, usable = jax.lax.cond(r == 0, lambda: lost_after_first(states), lambda: (q_cand, usable))
+        usable = usable & ~states.valid[rows[:, None], cand]  # a candidate a walk reached is no longer lost
+        k = jnp.argmax(usable, axis=1)  # each line's first usable candidate
+        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], usable.at[rows, k].set(False), q_cand, r + 1
 
-    states, _, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), round_, (states, usable, jnp.asarray(1, jnp.int32)))
+    shapes = jax.eval_shape(walk, (i_first, q_first))
+    none = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)  # nothing in the GTL yet
+    init = (none, i_first, q_first.astype(seed.dtype), jnp.ones(L, bool), jnp.zeros((L, K), bool), jnp.zeros((L, K, robot.n), seed.dtype), jnp.asarray(0, jnp.int32))
+    states = jax.lax.while_loop(lambda c: (c[6] == 0) | jnp.any(c[3]), round_, init)[0]
     return states
 
 
