@@ -7,8 +7,9 @@ continuation); every change of P between neighbours is refined by bisection to `
 changes because eps crosses 1/v this is the root of eps(lam) = 1/v of problem (36); where it
 changes at a joint-range end or the workspace edge it is that end. A singular point inside the line
 (a wrist singularity, say) is found even between two grid points, by the sign change of det J
-along the branch: it splits the GTL there, and every DTL with it. Other intervals narrower than
-the grid spacing can be missed (``grid`` sets the spacing).
+along the branch: it splits the GTL there, and every DTL with it. Pieces of the GTL past a gap
+come from further walks (``ik.walk_pieces``); two that touch but are not one branch are split where
+they meet. Other intervals narrower than the grid spacing can be missed (``grid`` sets the spacing).
 """
 
 from __future__ import annotations
