@@ -32,10 +32,11 @@ HOMOTOPY_ITERS = 4
 #: seed is out of reach: the walk then starts at the nearest of them that converged.
 START_CANDIDATES = 8
 
-#: Grid points, evenly spread over a line's stretch within reach, solved from the seed where a
-#: walk left them out of the GTL (:func:`walk_pieces`): a piece of the GTL past a gap is found
-#: when it holds one, i.e. when it is longer than 1/15 of the stretch (2/15 reach through the
-#: first joint's axis: the paper arm's piece [1.73, 2] on the line through its base is 0.27 m).
+#: Grid points at the middles of equal cells of a line's stretch within reach, solved from the
+#: seed where the first walk left them out of the GTL past a break (:func:`walk_pieces`): a piece
+#: of the GTL there is found when it holds one, i.e. when it is longer than 1/16 of the stretch
+#: (1/8 reach through the first joint's axis: the paper arm's piece [1.73, 2] on the line through
+#: its base is 0.27 m).
 PIECE_CANDIDATES = 16
 #: Homotopies per batch when solving lost candidates (``walk_pieces``).
 PIECE_BLOCK = 64

@@ -95,25 +95,6 @@ def test_tracking_lines_is_both_calls_from_one_evaluation(paper_layout):
         dtl_jax.tracking.tracking_lines(lay, -1.0)
 
 
-BOTH_ELBOWS = """
-<mujoco>
-  <compiler angle="radian"/>
-  <option gravity="0 0 0"/>
-  <worldbody>
-    <body name="l1">
-      <joint name="a" type="hinge" axis="0 0 1" range="-3.1 3.1"/>
-      <inertial pos="0.5 0 0" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
-      <body name="l2" pos="1 0 0">
-        <joint name="b" type="hinge" axis="0 0 1" range="-3.0 3.0"/>
-        <inertial pos="0.5 0 0" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
-        <site name="tool" pos="1 0 0"/>
-      </body>
-    </body>
-  </worldbody>
-</mujoco>
-"""
-
-
 def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout):
     """Two walks' pieces that touch (``ik.walk_pieces``) are one stretch only where they are one
     branch. An arm with both elbows in range, on the line y = 1.3: the elbow-up states left of
@@ -125,7 +106,10 @@ def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout)
 
     from dtl_jax import speed, tracking
 
-    (tmp_path / "arm.xml").write_text(BOTH_ELBOWS)
+    # The paper arm with q2's range opened to both elbows.
+    arm = (paper_layout.mjcf.read_text()).replace('range="0 2.5132741228718345"', 'range="-3.0 3.0"')
+    assert 'range="-3.0 3.0"' in arm
+    (tmp_path / "arm.xml").write_text(arm)
     text = (paper_layout.source.read_text()).replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"')
     assert 'mjcf = "arm.xml"' in text
     (tmp_path / "l.toml").write_text(text)

@@ -156,11 +156,5 @@ def gtl_reference(arm: TwoLink, d: float, spacing: float = 1e-3):
     inside = lambda x: arm.in_gtl(arm.ik(np.array([x, d])))  # noqa: E731
     lam = np.arange(-R - spacing, R + 2 * spacing, spacing)
     ok = np.array([inside(x) for x in lam])
-    roots = []
-    for i in np.nonzero(np.diff(ok.astype(int)))[0]:
-        a, b = lam[i], lam[i + 1]  # the predicate differs at a and b
-        for _ in range(80):
-            m = 0.5 * (a + b)
-            a, b = (m, b) if inside(m) == inside(a) else (a, m)
-        roots.append(0.5 * (a + b))
+    roots = [bisect(lambda x: 1.0 if inside(x) else -1.0, lam[i], lam[i + 1]) for i in np.nonzero(np.diff(ok.astype(int)))[0]]
     return list(zip(roots[0::2], roots[1::2]))
