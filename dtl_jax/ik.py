@@ -248,7 +248,7 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         JtJ = linalg.gram(J)
         # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
         mu = 1e-9 * (jnp.trace(JtJ) / n + 1e-12)
-        dq = linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), linalg.matvec(J.T, r))
+        dq = linalg.solve_spd(JtJ + mu * jnp.eye(n, dtype=q.dtype), linalg.matvec(J.T, r))
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
         dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
@@ -256,6 +256,26 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         # A stopped iterate stays, with its kinematics (the same values: no second evaluation needed).
         return jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), c, nxt)
 
+    if loop == "while" and unrolled == 0:
+        # One copy of the kinematics in the program (homotopies, refinement): each pass
+        # evaluates at its iterate, then steps from it unless it stops there; the same iterates.
+        zero = jnp.zeros((), target.dtype)
+        pose0 = (jnp.zeros(3, q.dtype) + zero, jnp.eye(3, dtype=q.dtype) + zero, jnp.zeros((6, n), q.dtype) + zero)
+
+        def compact(c):
+            q, k, _, _, _ = c
+            _, _, done, pose, r = evaluate(q, k)
+            J = task_jacobian(robot, pose[2])
+            JtJ = linalg.gram(J)
+            mu = 1e-9 * (jnp.trace(JtJ) / n + 1e-12)
+            dq = linalg.solve_spd(JtJ + mu * jnp.eye(n, dtype=q.dtype), linalg.matvec(J.T, r))
+            norm = jnp.linalg.norm(dq)
+            dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
+            dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
+            return q - dq, jnp.where(done, k, k + 1), done, pose, r
+
+        c = jax.lax.while_loop(lambda c: ~c[2], compact, (q, jnp.asarray(0), jnp.asarray(False), pose0, jnp.zeros(len(robot.task_rows), q.dtype) + zero))
+        return c[0], c[3]
     # Under vmap this runs until every batch member has stopped (or ``iters``): with the
     # continuation's predictor that is two or three iterations instead of ``iters``.
     c = evaluate(q, jnp.asarray(0))

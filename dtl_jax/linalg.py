@@ -62,6 +62,40 @@ def solve(A: jax.Array, b: jax.Array) -> jax.Array:
     return solve_det(A, b)[0]
 
 
+def solve_spd(A: jax.Array, b: jax.Array) -> jax.Array:
+    """x with A x = b for a symmetric positive definite A, by Cholesky (A = L L^T), unrolled.
+
+    No pivoting, so a fraction of :func:`solve`'s operations (no selects: the Newton steps'
+    J^T J + mu I, whose program size this sets). Only A's lower triangle is read.
+
+    Args:
+        A: (n, n) symmetric positive definite matrix.
+        b: (n,) right-hand side.
+
+    Returns:
+        x (n,); large where A is nearly singular, non-finite where A_jj <= 0 (callers mask
+        those points).
+    """
+    n = A.shape[0]
+    a = _entries(A)
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = a[j][j] - _sum([L[j][k] * L[j][k] for k in range(j)]) if j else a[j][j]
+        # Rounding can leave a pivot of a nearly singular A at or below 0: floored at A_jj's
+        # rounding level, the solution is large but finite, as elimination's would be.
+        L[j][j] = jnp.sqrt(jnp.maximum(d, jnp.finfo(A.dtype).eps * a[j][j]))
+        for i in range(j + 1, n):
+            s = a[i][j] - _sum([L[i][k] * L[j][k] for k in range(j)]) if j else a[i][j]
+            L[i][j] = s / L[j][j]
+    y = [None] * n
+    for i in range(n):  # L y = b
+        y[i] = ((b[i] - _sum([L[i][k] * y[k] for k in range(i)])) if i else b[i]) / L[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):  # L^T x = y
+        x[i] = ((y[i] - _sum([L[k][i] * x[k] for k in range(i + 1, n)])) if i < n - 1 else y[i]) / L[i][i]
+    return jnp.stack(x)
+
+
 def solve_det(A: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
     """:func:`solve` and det(A) from the same elimination (0 where a pivot is exactly 0).
 

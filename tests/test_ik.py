@@ -130,15 +130,20 @@ def test_unrolled_newton_gives_the_while_loops_solutions(paper_layout):
     q0 = np.concatenate([REF.ik(np.array([0.8, 1.3]))[None].repeat(61, 0), [[0.3, 0.0]]])
     eye = jnp.eye(3)
 
-    def newton(loop):
-        f = jax.jit(jax.vmap(lambda t, q: ik._newton(rob, jnp.append(t, 0.0), eye, q, ik.STEP_ITERS, loop=loop)[0]))
+    def newton(loop, unrolled=0):
+        f = jax.jit(jax.vmap(lambda t, q: ik._newton(rob, jnp.append(t, 0.0), eye, q, ik.STEP_ITERS, unrolled=unrolled, loop=loop)[0]))
         q = np.asarray(f(jnp.asarray(targets), jnp.asarray(q0)))
         return q, np.linalg.norm(np.stack([REF.fk(x) for x in q]) - targets, axis=1) < ik.converge_tol(rob)
 
     q_while, ok_while = newton("while")
     q_fixed, ok_fixed = newton("fixed")
+    # The walk's loop (its first iterations straight-line) against the homotopies' (one
+    # kinematics evaluation in the loop body): the same iterates.
+    q_walk, ok_walk = newton("while", ik.WHILE_UNROLLED)
     np.testing.assert_array_equal(ok_fixed, ok_while)
+    np.testing.assert_array_equal(ok_walk, ok_while)
     np.testing.assert_allclose(q_fixed[ok_while], q_while[ok_while], rtol=0, atol=Q_TOL)
+    np.testing.assert_allclose(q_walk[ok_while], q_while[ok_while], rtol=0, atol=Q_TOL)
     assert 10 < ok_while.sum() < len(targets) - 2  # both kinds are in the batch
     assert not ok_while[-2] and np.all(np.isfinite(q_fixed))  # out of reach; and no NaN anywhere
     with pytest.raises(ValueError, match="newton must be one of"):

@@ -66,3 +66,27 @@ def test_vmapped_solve_is_the_same_point_by_point():
     batched = np.asarray(jax.jit(jax.vmap(linalg.solve))(jnp.asarray(A), jnp.asarray(b)))
     for i in range(16):
         np.testing.assert_allclose(batched[i], np.linalg.solve(A[i], b[i]), rtol=RTOL, atol=1e-12)
+
+
+@SETTINGS
+@given(st.integers(1, 6), st.integers(0, 10**6))
+def test_solve_spd_matches_numpy(n, seed):
+    # Newton's J^T J + mu I: SPD with condition number up to 1e8 (J's singular values in
+    # [1e-2, 1e2]); Cholesky is backward stable, so agreement to ~1e-16 * cond: 1e-7 relative.
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    J = U @ np.diag(np.logspace(-2, 2, n)) @ V
+    A, b = J.T @ J, rng.normal(size=n)
+    x = np.asarray(linalg.solve_spd(jnp.asarray(A), jnp.asarray(b)))
+    ref = np.linalg.solve(A, b)
+    np.testing.assert_allclose(x, ref, rtol=1e-6, atol=1e-6 * np.abs(ref).max())
+
+
+def test_solve_spd_of_a_singular_matrix_is_large_but_finite():
+    # J^T J of a rank-deficient J: the floored pivot keeps the step finite (Newton clips it) where
+    # elimination's would be too, instead of NaN from the square root of a rounding-negative pivot.
+    J = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]])
+    for dtype in (jnp.float64, jnp.float32):
+        x = np.asarray(linalg.solve_spd(jnp.asarray(J.T @ J, dtype), jnp.asarray([1.0, 0.0, 0.0], dtype)))
+        assert np.all(np.isfinite(x)) and np.abs(x).max() > 1e3

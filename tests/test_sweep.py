@@ -88,9 +88,11 @@ def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
         assert p.in_gtl.any()
         np.testing.assert_array_equal(s.in_gtl[o, k, d], p.in_gtl)
         np.testing.assert_array_equal(s.binding[o, k, d], p.binding)
-        np.testing.assert_allclose(s.eps[o, k, d], p.eps, rtol=1e-12)
-        np.testing.assert_allclose(s.vbar[o, k, d], p.vbar, rtol=1e-12)
-        np.testing.assert_allclose(s.vmin[o, k, d], p.vmin, rtol=1e-12)
+        # Two programs with the same iterates up to rounding, which J's conditioning amplifies
+        # near the workspace's edge (eps ~ 500 beside ~2 inside: ~1e-12 there); as the map's 1e-9.
+        np.testing.assert_allclose(s.eps[o, k, d], p.eps, rtol=1e-9)
+        np.testing.assert_allclose(s.vbar[o, k, d], p.vbar, rtol=1e-9)
+        np.testing.assert_allclose(s.vmin[o, k, d], p.vmin, rtol=1e-9)
     # Closed form on a rotated line: foot (0.1, -0.2) + 0.9 n, direction (S, S).
     foot = np.array([0.1, -0.2]) + 0.9 * np.array([-S, S])
     j = 150
