@@ -91,14 +91,23 @@ def test_band_matches_closed_form(layouts, offset):
 
 def test_dtl_uses_the_band(layouts):
     """DTL(v) = {v_min <= v <= vbar}: slow speeds lose the stretch where only a band is feasible."""
-    lay = layouts[-0.6]
+    offset = -0.6
+    lay = layouts[offset]
     lam = np.linspace(-2.0, 2.0, 4001)
-    prof = dtl_jax.speed_profile(lay, lam)
+    # The band from the closed form (GTL membership and [v_min, vbar]) at every grid point.
+    band = np.full((lam.size, 2), np.nan)
+    for i, x in enumerate(lam):
+        q = REF.ik(np.array([x, offset]))
+        ref = speed_band(REF, np.array([x, offset]), np.array([1.0, 0.0])) if q is not None and REF.in_gtl(q) else None
+        if ref is not None:
+            band[i] = ref
     for v in (0.3, 0.8):
         got = dtl_jax.dynamic_tracking_line(lay, v)
-        inside = prof.in_gtl & (prof.vmin <= v) & (prof.vbar >= v)
+        inside = (band[:, 0] <= v) & (band[:, 1] >= v)  # NaN (out of the GTL, or no speed) compares False
         # Every grid point inside is in an interval, and every point outside is not (up to the grid).
         covered = np.zeros_like(inside)
         for a, c in got:
             covered |= (lam >= a - 1e-9) & (lam <= c + 1e-9)
         assert np.array_equal(covered, inside), v
+    # Not trivial: at 0.3 m/s some points fast enough for vbar are too slow for v_min.
+    assert np.sum((band[:, 1] >= 0.3) & (band[:, 0] > 0.3)) > 10
