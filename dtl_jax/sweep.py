@@ -25,7 +25,7 @@ from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program, caller_config
-from dtl_jax.layout import UNIT_TOL, Layout
+from dtl_jax.layout import FAR_REACHES, UNIT_TOL, Layout
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
@@ -229,6 +229,8 @@ def sweep(
         directions = _vectors("directions", c.direction if directions is None else directions, unit=True)
         directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
         normals = _normals(layout, directions)
+    _near_base(rob, origins, "origins", f"the distance of the {'centre' if arc else 'origin'} from the robot's base")
+    _near_base(rob, offsets[:, None], "offsets", "the radius" if arc else "|offset|", relative=False)
     if lam is None:
         if arc:
             lam = np.linspace(-np.pi * offsets.max(), np.pi * offsets.max(), _tracking.GRID)
@@ -490,6 +492,17 @@ def _lines(layout: Layout, offsets: np.ndarray, dtype):
     c = layout.conveyor
     feet = jnp.asarray(np.asarray(c.origin)[None, :] + offsets[:, None] * np.asarray(c.normal)[None, :], dtype)
     return line, feet
+
+
+def _near_base(robot, x: np.ndarray, name: str, what: str, relative: bool = True) -> None:
+    """Refuse distances beyond ``layout.FAR_REACHES`` reaches, as a layout's conveyor does (far
+    beyond reach, float32 cannot place the line to the workspace's scale): of the points ``x``
+    (K, 3) from the base (``relative``), or of the values ``x`` (K, 1)."""
+    dist = np.linalg.norm(x - np.asarray(robot.base)[None, :] if relative else x, axis=1)
+    bound = FAR_REACHES * robot.reach
+    bad = np.flatnonzero(~(dist <= bound))
+    if bad.size:
+        raise ValueError(f"{name}[{bad[0]}]: {what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {dist[bad[0]]:.6g} m")
 
 
 def _check_axis(name: str, x) -> np.ndarray:

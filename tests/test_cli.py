@@ -157,3 +157,17 @@ def test_an_analysis_without_an_answer_exits_2_but_other_runtime_errors_propagat
     monkeypatch.setattr(tracking, "tracking_lines", broken)
     with pytest.raises(RuntimeError, match="INTERNAL"):
         cli.main(["dtl", LAY])
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--offsets", "0.5:3e5:3", "offsets[2]: |offset| must be at most 200000 m (100000 x the robot's reach 2 m), got 300000 m"),
+        ("--origins", "0,0,0;0,-3e5,0", "origins[1]: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach 2 m), got 300000 m"),
+    ],
+)
+def test_a_sweep_far_from_the_robot_is_bad_input(tmp_path, capsys, flag, value, message):
+    """The sweep's own offsets and origins obey the layout's bound (``layout.FAR_REACHES``)."""
+    assert cli.main(["sweep", str(LAYOUTS / "paper_2link.toml"), flag, value, "--lam", "-2:2:11", "--out", str(tmp_path / "s.npz")]) == 2
+    assert capsys.readouterr().err == f"dtl-jax: error: {message}\n"
+    assert not (tmp_path / "s.npz").exists()
