@@ -9,7 +9,7 @@ from dtl_jax.layout import Conveyor, Layout, LayoutError, bundled_layout, bundle
 from dtl_jax.optimise import PlacementResult, dtl_length, max_line_speed, optimise_placement, placement_objective
 from dtl_jax.paper import reproduce_paper
 from dtl_jax.plots import plot_cell, plot_contour, plot_placement, plot_profile, plot_regions, save_figure
-from dtl_jax.speed import BINDING_NAMES, SpeedProfile, speed_profile
+from dtl_jax.speed import BINDING_NAMES, OUTSIDE_NAMES, SpeedProfile, speed_profile
 from dtl_jax.sweep import ContourMap, Sweep, TrackingRegion, contour_map, load_sweep, sweep, tracking_region  # noqa: F811 (the function sweep shadows its module's name here)
 from dtl_jax.tracking import AnalysisError, dynamic_tracking_line, geometric_tracking_line, search_range
 
@@ -18,6 +18,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AnalysisError",
     "BINDING_NAMES",
+    "OUTSIDE_NAMES",
     "ContourMap",
     "Conveyor",
     "Layout",

@@ -250,10 +250,11 @@ def _run(args) -> None:
                 "units": {"lam": "m", "vbar": "m/s", "vmin": "m/s", "eps": "s/m"},
                 "offset": lay.conveyor.offset, "speed": v, "gtl": [list(i) for i in gtl], "dtl": [list(i) for i in dtl],
                 "lam": fin(prof.lam), "vbar": fin(prof.vbar), "vmin": fin(prof.vmin), "eps": fin(prof.eps),
-                "binding": prof.binding_names, "binding_joint": [int(j) for j in prof.binding_joint],
+                "binding": prof.binding_names, "binding_joint": [int(j) for j in prof.binding_joint], "outside": prof.outside_names,
             })
         if args.cell:
             dtl_jax.save_figure(dtl_jax.plot_cell(lay), args.cell)
+        _note_empty(lay, gtl, prof)
         print(f"GTL {gtl}\nDTL({v:g}) {dtl}")
     elif args.command == "contour":
         lo, hi = dtl_jax.search_range(lay)
@@ -277,7 +278,24 @@ def _run(args) -> None:
         import json
 
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
+        _note_empty(lay, gtl)
         print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed, "gtl": gtl, "dtl": dtl}))
+
+
+def _note_empty(lay, gtl, prof=None) -> None:
+    """Where the GTL is empty, say why on stderr: how many points of the line's search grid are
+    unreachable, out of a joint range or singular (an answer of [] alone leaves a user guessing)."""
+    if gtl:
+        return
+    import numpy as np
+
+    import dtl_jax
+
+    if prof is None:
+        prof = dtl_jax.speed_profile(lay, np.linspace(*dtl_jax.search_range(lay), dtl_jax.tracking.GRID))
+    counts = np.bincount(prof.outside, minlength=len(dtl_jax.OUTSIDE_NAMES))
+    why = ", ".join(f"{counts[k]} {name}" for k, name in enumerate(dtl_jax.OUTSIDE_NAMES) if k)
+    print(f"dtl-jax: note: no point of the line is in the GTL (of {prof.lam.size} points: {why})", file=sys.stderr)
 
 
 def _cache(args) -> None:

@@ -30,10 +30,14 @@ from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.robot import Robot
 
-__all__ = ["BINDING_NAMES", "SpeedProfile", "speed_profile"]
+__all__ = ["BINDING_NAMES", "OUTSIDE_NAMES", "SpeedProfile", "speed_profile"]
 
 #: Codes of ``SpeedProfile.binding``; -1 is outside the GTL (or no feasible speed).
 BINDING_NAMES = ("velocity", "acceleration", "torque")
+#: Why a point is outside the GTL (``SpeedProfile.outside``): 1 IK did not converge (beyond
+#: reach, or no solution on the walk's branch), 2 a joint out of its range, 3 a singular
+#: configuration; 0 (the empty name) inside.
+OUTSIDE_NAMES = ("", "unreachable", "joint range", "singular")
 
 
 class Limits(NamedTuple):
@@ -231,6 +235,8 @@ class SpeedProfile:
         binding_joint: (N,) int, the joint that sets vbar; -1 outside.
         f_lam, f_lamlam: (N, n) dq/dlam [rad/m] and d2q/dlam2 [rad/m^2].
         h, g: (N, n) the parametric dynamics of eq. (15): tau = v^2 h + g [N m].
+        outside: (N,) int8, why a point is outside the GTL: index into ``OUTSIDE_NAMES`` (0
+            inside; else the first that holds of not converged, out of range, singular).
     """
 
     lam: np.ndarray
@@ -248,11 +254,25 @@ class SpeedProfile:
     f_lamlam: np.ndarray
     h: np.ndarray
     g: np.ndarray
+    outside: np.ndarray
 
     @property
     def binding_names(self) -> list[str]:
         """Name of the binding constraint at each point ("" outside the GTL)."""
         return [BINDING_NAMES[b] if b >= 0 else "" for b in self.binding]
+
+    @property
+    def outside_names(self) -> list[str]:
+        """Why each point is outside the GTL ("" inside), from ``OUTSIDE_NAMES``."""
+        return [OUTSIDE_NAMES[k] for k in self.outside]
+
+
+def outside_codes(converged, in_range, regular) -> np.ndarray:
+    """Why points are outside the GTL, from the IK states' flags ((N,) bool each): (N,) int8
+    indices into ``OUTSIDE_NAMES``, the first that holds of not converged, out of range,
+    singular (0: in the GTL)."""
+    converged, in_range, regular = (np.asarray(x, bool) for x in (converged, in_range, regular))
+    return np.where(~converged, 1, np.where(~in_range, 2, np.where(~regular, 3, 0))).astype(np.int8)
 
 
 #: Smallest padded grid size (the tracking-line grid), so profiles share its compiled code.
@@ -295,9 +315,11 @@ def speed_profile(layout: Layout, lam) -> SpeedProfile:
     inv = np.empty_like(order)
     inv[order] = np.arange(order.size)
     pick = lambda x: np.asarray(x)[: lam.size][inv]  # noqa: E731
+    outside = outside_codes(*(pick(x) for x in (states.converged, states.in_range, states.regular)))
     return SpeedProfile(
         lam=lam.astype(dtype),
         q=pick(states.q),
         in_gtl=pick(states.valid),
+        outside=outside,
         **{f: pick(getattr(speeds, f)) for f in ("vbar", "vmin", "eps", "eps_velocity", "eps_acceleration", "eps_torque", "binding", "binding_joint", "f_lam", "f_lamlam", "h", "g")},
     )

@@ -1,6 +1,8 @@
 """Every command's bad input: exit code 2, one line on stderr naming the culprit and what is
 allowed, no traceback, nothing written, and all of it found before any computation."""
 
+import json
+
 import pytest
 
 from conftest import LAYOUTS
@@ -171,3 +173,14 @@ def test_a_sweep_far_from_the_robot_is_bad_input(tmp_path, capsys, flag, value, 
     assert cli.main(["sweep", str(LAYOUTS / "paper_2link.toml"), flag, value, "--lam", "-2:2:11", "--out", str(tmp_path / "s.npz")]) == 2
     assert capsys.readouterr().err == f"dtl-jax: error: {message}\n"
     assert not (tmp_path / "s.npz").exists()
+
+
+def test_an_empty_gtl_says_why(capsys):
+    """dtl with the line beyond reach (offset 2.5 m, reach 2 m): the answer [] and, on stderr,
+    every point of the search grid counted as unreachable."""
+    from dtl_jax.tracking import GRID
+
+    assert cli.main(["dtl", str(LAYOUTS / "paper_2link.toml"), "--offset", "2.5"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["gtl"] == [] and json.loads(out)["dtl"] == []
+    assert err == f"dtl-jax: note: no point of the line is in the GTL (of {GRID} points: {GRID} unreachable, 0 joint range, 0 singular)\n"

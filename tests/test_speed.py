@@ -79,3 +79,28 @@ def test_bad_lam_is_rejected(paper_layout):
         dtl_jax.speed_profile(paper_layout, [])
     with pytest.raises(ValueError, match="finite"):
         dtl_jax.speed_profile(paper_layout, [0.0, np.nan])
+
+
+def test_why_a_point_is_outside_the_gtl(paper_layout):
+    """``outside`` against the closed form on the line d = 0.3: beyond reach (|p| > 2) the IK has
+    no solution; within |p| < 2 cos(2 pi / 5) = 0.618 the elbow needs q2 > 4 pi / 5, out of its
+    range; in between the point is in the GTL. (No grid point lies within 2.6e-3 m of either
+    boundary, so the grid's classification is not a matter of rounding.)"""
+    from dtl_jax.speed import outside_codes
+
+    lam = np.linspace(-2.2, 2.2, 441)
+    prof = dtl_jax.speed_profile(paper_layout.with_conveyor(offset=0.3), lam)
+    ref = []
+    for x in lam:
+        q = REF.ik(np.array([x, 0.3]))
+        ref.append(1 if q is None else 0 if REF.in_gtl(q) else 2)
+    np.testing.assert_array_equal(prof.outside, ref)
+    assert set(prof.outside_names) == {"", "unreachable", "joint range"}
+    assert np.array_equal(prof.outside == 0, prof.in_gtl)
+    # The precedence, written out for every combination of the IK's flags.
+    table = {  # (converged, in range, regular) -> reason
+        (1, 1, 1): "", (1, 1, 0): "singular", (1, 0, 1): "joint range", (1, 0, 0): "joint range",
+        (0, 1, 1): "unreachable", (0, 1, 0): "unreachable", (0, 0, 1): "unreachable", (0, 0, 0): "unreachable",
+    }
+    flags = np.array(list(table), bool)
+    assert [dtl_jax.OUTSIDE_NAMES[k] for k in outside_codes(*flags.T)] == list(table.values())
