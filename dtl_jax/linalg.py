@@ -63,10 +63,12 @@ def solve(A: jax.Array, b: jax.Array) -> jax.Array:
 
 
 def solve_spd(A: jax.Array, b: jax.Array) -> jax.Array:
-    """x with A x = b for a symmetric positive definite A, by Cholesky (A = L L^T), unrolled.
+    """x with A x = b for a symmetric positive definite A, by LDL^T (square-root-free
+    Cholesky), unrolled.
 
-    No pivoting, so a fraction of :func:`solve`'s operations (no selects: the Newton steps'
-    J^T J + mu I, whose program size this sets). Only A's lower triangle is read.
+    No pivoting and no square roots: a fraction of :func:`solve`'s operations (no selects; the
+    Newton steps' J^T J + mu I, whose program size this sets) and n divisions. Only A's lower
+    triangle is read.
 
     Args:
         A: (n, n) symmetric positive definite matrix.
@@ -78,21 +80,26 @@ def solve_spd(A: jax.Array, b: jax.Array) -> jax.Array:
     """
     n = A.shape[0]
     a = _entries(A)
-    L = [[None] * n for _ in range(n)]
+    L = [[None] * n for _ in range(n)]  # unit lower triangular: L[i][k] for k < i
+    D, inv_d = [None] * n, [None] * n
     for j in range(n):
-        d = a[j][j] - _sum([L[j][k] * L[j][k] for k in range(j)]) if j else a[j][j]
-        # Rounding can leave a pivot of a nearly singular A at or below 0: floored at A_jj's
+        # A_ij - sum_k L_ik L_jk D_k, with W_jk = L_jk D_k formed once per row j.
+        W = [L[j][k] * D[k] for k in range(j)]
+        d = a[j][j] - _sum([L[j][k] * W[k] for k in range(j)]) if j else a[j][j]
+        # Rounding can leave a nearly singular A's pivot at or below 0: floored at A_jj's
         # rounding level, the solution is large but finite, as elimination's would be.
-        L[j][j] = jnp.sqrt(jnp.maximum(d, jnp.finfo(A.dtype).eps * a[j][j]))
+        D[j] = jnp.maximum(d, jnp.finfo(A.dtype).eps * a[j][j])
+        inv_d[j] = 1.0 / D[j]
         for i in range(j + 1, n):
-            s = a[i][j] - _sum([L[i][k] * L[j][k] for k in range(j)]) if j else a[i][j]
-            L[i][j] = s / L[j][j]
+            s = a[i][j] - _sum([L[i][k] * W[k] for k in range(j)]) if j else a[i][j]
+            L[i][j] = s * inv_d[j]
     y = [None] * n
     for i in range(n):  # L y = b
-        y[i] = ((b[i] - _sum([L[i][k] * y[k] for k in range(i)])) if i else b[i]) / L[i][i]
+        y[i] = b[i] - _sum([L[i][k] * y[k] for k in range(i)]) if i else b[i]
     x = [None] * n
-    for i in reversed(range(n)):  # L^T x = y
-        x[i] = ((y[i] - _sum([L[k][i] * x[k] for k in range(i + 1, n)])) if i < n - 1 else y[i]) / L[i][i]
+    for i in reversed(range(n)):  # D L^T x = y
+        z = y[i] * inv_d[i]
+        x[i] = z - _sum([L[k][i] * x[k] for k in range(i + 1, n)]) if i < n - 1 else z
     return jnp.stack(x)
 
 
