@@ -24,6 +24,7 @@ next process loads it instead of tracing and compiling again.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -80,6 +81,30 @@ def caller_config():
             yield
 
     return apply
+
+
+@contextlib.contextmanager
+def in_background(fn: Callable, *args):
+    """Run ``fn(*args)`` in a second thread (with this thread's JAX settings, see
+    :func:`caller_config`) while the ``with`` body runs; on leaving it, wait for the thread and
+    raise its exception if it raised one. Where the body raises, the thread is left to finish
+    (a daemon: it holds no result anyone waits for)."""
+    apply = caller_config()
+    err: list[BaseException] = []
+
+    def run():
+        try:
+            with apply():
+                fn(*args)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            err.append(exc)
+
+    t = threading.Thread(target=run, name="dtl_jax-prepare", daemon=True)
+    t.start()
+    yield
+    t.join()
+    if err:
+        raise err[0]
 
 
 #: Executables a Program keeps in memory (the oldest are dropped beyond it, with the static
@@ -280,6 +305,12 @@ def _read(path: Path, key_digest: bytes):
     return payload
 
 
+def _entry_path(folder: Path, key: str) -> tuple[bytes, Path]:
+    """An entry's key digest and file."""
+    kd = hashlib.sha256(key.encode()).digest()
+    return kd, folder / (kd.hex()[:40] + SUFFIX)
+
+
 def _write(path: Path, key_digest: bytes, payload: bytes) -> None:
     """Write an entry atomically (a temporary file renamed into place)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -345,6 +376,8 @@ class Program:
         self._jits: dict = {}
         self.name = name or f"{fun.__module__}.{fun.__qualname__}"
         self._memory: dict = {}
+        self._lowered: dict = {}  # traces made for out_shapes, until their compilation
+        self._payloads: dict = {}  # entries read for out_shapes, until they are loaded
         self._signature = inspect.signature(fun)
         self.stats = Stats()
         self._first = threading.RLock()  # held while a new signature is compiled
@@ -362,8 +395,9 @@ class Program:
     def lower(self, *args, **kwargs):
         return self.jit.lower(*args, **kwargs)
 
-    def __call__(self, *args):
-        folder = _dir
+    def _call_key(self, args):
+        """(statics, dynamic args, treedef, signature, memory key) of a call; None inside another
+        transformation (tracers), or where a static argument is unhashable (memory key None)."""
         if self.static_argnums and len(args) <= max(self.static_argnums):  # static defaults, as arguments
             params = list(self._signature.parameters.values())
             args = args + tuple(p.default for p in params[len(args) : max(self.static_argnums) + 1])
@@ -371,14 +405,69 @@ class Program:
         dynamic = tuple(a for i, a in enumerate(args) if i not in self.static_argnums)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return self._inner(*args)  # inside another transformation: part of its program
+            return None
         sig = (treedef, tuple(_aval(x) for x in leaves), _devices(leaves))
         # Robots (hashed by identity) by id, kept alive with the entry; numbers, names by value.
         mem_key = (tuple(("id", id(s)) if hasattr(s, "cache_fingerprint") else s for s in statics), sig, _context())
         try:
             hash(mem_key)
         except TypeError:  # an unhashable static argument: jax.jit's own error
+            mem_key = None
+        return args, statics, dynamic, treedef, sig, mem_key
+
+    def __call__(self, *args):
+        call = self._call_key(args)
+        if call is None:
+            return self._inner(*args)  # inside another transformation: part of its program
+        if call[5] is None:
             return self.jit(*args)
+        return self._executable(call)(*call[2])
+
+    def prepare(self, *args) -> None:
+        """Make the executable for a call with ``args`` ready (loaded from the cache folder, or
+        traced and compiled) without running it: from a second thread, so that one program
+        compiles or loads while another does (XLA compiles without Python's lock)."""
+        call = self._call_key(args)
+        if call is not None and call[5] is not None:
+            self._executable(call)
+
+    def out_shapes(self, *args):
+        """The outputs' shapes and dtypes (a pytree of ``jax.ShapeDtypeStruct``) of a call with
+        ``args``, without running it: from the executable in memory, else from its entry in the
+        cache folder (no loading), else by tracing (kept for the call's compilation)."""
+        call = self._call_key(args)
+        if call is None:
+            return self._inner.eval_shape(*args)
+        if call[5] is None:
+            return self.jit.eval_shape(*args)
+        args, statics, dynamic, treedef, sig, mem_key = call
+        compiled = self._recall(mem_key, statics)
+        if compiled is not None:
+            return compiled.out_info
+        folder = _dir
+        key = self._disk_key(statics, treedef, sig)
+        if folder is not None and key is not None:
+            try:
+                kd, path = _entry_path(folder, key)
+                payload = _read(path, kd)
+                if payload is not None:
+                    entry = pickle.loads(payload)
+                    if len(entry) == 4:
+                        with _lock:
+                            self._payloads[key] = payload  # read once: the call loads from it
+                        return entry[2].unflatten([jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in entry[3]])
+            except Exception:  # noqa: BLE001 - an unreadable entry: the call rebuilds it, with its warning
+                pass
+        with _lock:
+            lowered = self._lowered.get(mem_key)
+        if lowered is None:
+            lowered = self.jit.lower(*args)
+            with _lock:
+                self._lowered[mem_key] = lowered
+        return lowered.out_info
+
+    def _executable(self, call):
+        args, statics, dynamic, treedef, sig, mem_key = call
         compiled = self._recall(mem_key, statics)
         if compiled is None:
             # A new signature is compiled (or loaded) once: threads calling at once wait for it
@@ -386,12 +475,13 @@ class Program:
             with self._first:
                 compiled = self._recall(mem_key, statics)
                 if compiled is None:
-                    compiled = self._compile(folder, args, statics, treedef, sig)
+                    compiled = self._compile(_dir, args, statics, treedef, sig, mem_key)
                     with _lock:
                         self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
+                        self._lowered.pop(mem_key, None)
                         while len(self._memory) > MEMORY_ENTRIES:  # the oldest go (robots, models with them)
                             self._memory.pop(next(iter(self._memory)))
-        return compiled(*dynamic)
+        return compiled
 
     def _recall(self, mem_key, statics):
         hit = self._memory.get(mem_key)
@@ -399,17 +489,28 @@ class Program:
             return hit[1]
         return None
 
-    def _compile(self, folder: Path | None, args, statics, treedef, sig):
+    def _disk_key(self, statics, treedef, sig) -> str | None:
+        """The entry's key text, or None for static arguments without a stable fingerprint."""
+        fps = [_fingerprint(s) for s in statics]
+        if any(f is None for f in fps):
+            return None
+        return "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(_context()), repr(sorted(compiler_options(self.cpu_options).items()))])
+
+    def _lower(self, args, mem_key):
+        with _lock:
+            lowered = self._lowered.pop(mem_key, None)
+        return self.jit.lower(*args) if lowered is None else lowered
+
+    def _compile(self, folder: Path | None, args, statics, treedef, sig, mem_key=None):
         """The executable for ``args``: from the cache folder, or traced and compiled (and
         written there); without a folder, or for static arguments without a stable
         fingerprint, compiled and kept in memory only."""
-        fps = [_fingerprint(s) for s in statics]
-        if folder is None or any(f is None for f in fps):
-            compiled = self.jit.lower(*args).compile()
+        key = self._disk_key(statics, treedef, sig)
+        if folder is None or key is None:
+            compiled = self._lower(args, mem_key).compile()
             self.stats.compiled += 1
             return compiled
-        key = "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(_context()), repr(sorted(compiler_options(self.cpu_options).items()))])
-        return self._load_or_compile(folder, key, args)
+        return self._load_or_compile(folder, key, args, mem_key)
 
     @functools.cached_property
     def _inner(self):
@@ -417,15 +518,16 @@ class Program:
         a top-level program takes options)."""
         return jax.jit(self.fun, static_argnums=self.static_argnums)
 
-    def _load_or_compile(self, folder: Path, key: str, args):
+    def _load_or_compile(self, folder: Path, key: str, args, mem_key=None):
         from jax.experimental import serialize_executable as se
 
-        kd = hashlib.sha256(key.encode()).digest()
-        path = folder / (kd.hex()[:40] + SUFFIX)
+        kd, path = _entry_path(folder, key)
         try:
-            payload = _read(path, kd)
+            with _lock:
+                payload = self._payloads.pop(key, None)
+            payload = _read(path, kd) if payload is None else payload
             if payload is not None:
-                blob, in_tree, out_tree = pickle.loads(payload)
+                blob, in_tree, out_tree = pickle.loads(payload)[:3]
                 compiled = se.deserialize_and_load(blob, in_tree, out_tree)
                 self.stats.loaded += 1
                 return compiled
@@ -434,11 +536,13 @@ class Program:
         except Exception as exc:  # noqa: BLE001 - any unreadable entry is rebuilt, never used
             self.stats.rebuilt += 1
             warnings.warn(f"dtl_jax: program cache entry {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
-        compiled = self.jit.lower(*args).compile()
+        compiled = self._lower(args, mem_key).compile()
         self.stats.compiled += 1
         try:
             blob, in_tree, out_tree = se.serialize(compiled)
-            _write(path, kd, pickle.dumps((blob, in_tree, out_tree), protocol=pickle.HIGHEST_PROTOCOL))
+            # The outputs' shapes and dtypes too: ``out_shapes`` reads them without loading.
+            outs = [(tuple(x.shape), x.dtype.str) for x in jax.tree_util.tree_leaves(compiled.out_info)]
+            _write(path, kd, pickle.dumps((blob, in_tree, out_tree, outs), protocol=pickle.HIGHEST_PROTOCOL))
         except OSError as exc:
             self.stats.write_failed += 1
             _warn_once(str(folder), f"dtl_jax: cannot use the program cache in {folder} ({exc}); continuing without it")

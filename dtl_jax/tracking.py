@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dtl_jax import cache as _cache
 from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax.cache import Program
@@ -189,7 +190,13 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     rob = layout.robot
     lo, hi = search_range(layout)
     args = (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
-    states, sp = _speed.evaluate_line_jit(rob, *args)
+    v0 = jnp.asarray(speeds[0] if speeds else 0.0, dtype)
+    # The refinement's program compiles (or loads) in a second thread while the evaluation's
+    # does: its arguments' shapes are the evaluation's outputs, known before it runs.
+    shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
+    like = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+    with _cache.in_background(_refine_jit.prepare, rob, *args, *like, v0):
+        states, sp = _speed.evaluate_line_jit(rob, *args)
     out = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list() for v in speeds]
     if layout.conveyor.path == "arc":
         out = [_wrap(ivs, lo, hi) for ivs in out]

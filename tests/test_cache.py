@@ -327,3 +327,59 @@ def test_a_thread_local_setting_is_part_of_the_key(monkeypatch):
     with jax.enable_x64(False):
         assert p(x).dtype == jnp.float32
     assert p(x).dtype == jnp.float64 and p.stats.compiled == 2
+
+
+TRACES = []
+
+
+def _counted_program():
+    """A Program of a new function object each time (JAX keeps traces per function: a new one is
+    traced anew, as in a new process), with the same name (the same cache entry)."""
+
+    def counted(k, x):
+        TRACES.append(k)  # once per trace
+        return _f(k, x)
+
+    return cache.Program(counted, static_argnums=(0,), name="tests.counted")
+
+
+@pytest.mark.parametrize("on", [True, False], ids=["cache-on", "cache-off"])
+def test_out_shapes_without_running_and_prepare_without_running(on, folder):
+    """``out_shapes`` gives the outputs' shapes and dtypes before any call: by a trace that the
+    call's compilation then reuses (one trace in all), from the executable in memory, and in a
+    new process from the entry's record without loading it. ``prepare`` compiles or loads so
+    that the call does neither."""
+    if not on:
+        cache.disable_cache()
+    want = [(x.shape, x.dtype) for x in jax.tree_util.tree_leaves(_f(3, X))]
+    got = lambda s: [(x.shape, x.dtype) for x in jax.tree_util.tree_leaves(s)]  # noqa: E731
+    TRACES.clear()
+    p = _counted_program()
+    assert got(p.out_shapes(3, X)) == want and TRACES == [3]
+    _same(p(3, X), _f(3, X))
+    assert TRACES == [3] and p.stats.compiled == 1  # the trace was reused
+    assert got(p.out_shapes(3, X)) == want  # from memory
+    q = _counted_program()  # a new process
+    assert got(q.out_shapes(3, X)) == want
+    # With the cache on, from the entry (no trace, nothing loaded); off, by a trace.
+    assert (q.stats.loaded, q.stats.compiled) == (0, 0) and TRACES == ([3] if on else [3, 3])
+    q.prepare(3, X)
+    assert (q.stats.loaded, q.stats.compiled) == ((1, 0) if on else (0, 1))
+    _same(q(3, X), _f(3, X))
+    assert (q.stats.loaded, q.stats.compiled) == ((1, 0) if on else (0, 1))  # prepared: nothing more
+    assert TRACES == ([3] if on else [3, 3])  # off, prepare compiled out_shapes' trace
+
+
+def test_in_background_runs_with_the_callers_settings_and_raises_its_error():
+    seen = []
+    with jax.numpy_rank_promotion("raise"):
+        with cache.in_background(lambda: seen.append(jax.numpy_rank_promotion.value)):
+            pass
+    assert seen == ["raise"]
+
+    def fail():
+        raise ValueError("from the second thread")
+
+    with pytest.raises(ValueError, match="from the second thread"):
+        with cache.in_background(fail):
+            pass
