@@ -86,9 +86,9 @@ def caller_config():
 @contextlib.contextmanager
 def in_background(fn: Callable, *args):
     """Run ``fn(*args)`` in a second thread (with this thread's JAX settings, see
-    :func:`caller_config`) while the ``with`` body runs; on leaving it, wait for the thread and
-    raise its exception if it raised one. Where the body raises, the thread is left to finish
-    (a daemon: it holds no result anyone waits for)."""
+    :func:`caller_config`) while the ``with`` body runs; on leaving it, wait for the thread (also
+    where the body raised: that exception then propagates) and raise the thread's exception if
+    it raised one."""
     apply = caller_config()
     err: list[BaseException] = []
 
@@ -99,10 +99,12 @@ def in_background(fn: Callable, *args):
         except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
             err.append(exc)
 
-    t = threading.Thread(target=run, name="dtl_jax-prepare", daemon=True)
+    t = threading.Thread(target=run, name="dtl_jax-prepare")
     t.start()
-    yield
-    t.join()
+    try:
+        yield
+    finally:
+        t.join()  # also where the body raised: no thread left compiling at interpreter exit
     if err:
         raise err[0]
 
@@ -110,6 +112,8 @@ def in_background(fn: Callable, *args):
 #: Executables a Program keeps in memory (the oldest are dropped beyond it, with the static
 #: arguments they keep alive: a loop over many robots does not hold every model).
 MEMORY_ENTRIES = 64
+#: Traces or entries ``Program.out_shapes`` keeps for calls not yet made (per Program).
+PENDING_ENTRIES = 4
 
 
 class CacheWarning(UserWarning):
@@ -376,8 +380,9 @@ class Program:
         self._jits: dict = {}
         self.name = name or f"{fun.__module__}.{fun.__qualname__}"
         self._memory: dict = {}
-        self._lowered: dict = {}  # traces made for out_shapes, until their compilation
-        self._payloads: dict = {}  # entries read for out_shapes, until they are loaded
+        # What out_shapes found for a call not yet made (its trace, or its entry's bytes), by
+        # memory key, for that call's compilation or loading; at most PENDING_ENTRIES.
+        self._pending: dict = {}
         self._signature = inspect.signature(fun)
         self.stats = Stats()
         self._first = threading.RLock()  # held while a new signature is compiled
@@ -396,8 +401,9 @@ class Program:
         return self.jit.lower(*args, **kwargs)
 
     def _call_key(self, args):
-        """(statics, dynamic args, treedef, signature, memory key) of a call; None inside another
-        transformation (tracers), or where a static argument is unhashable (memory key None)."""
+        """(args with static defaults filled in, statics, dynamic args, treedef, signature,
+        memory key) of a call; None inside another transformation (tracers); the memory key is
+        None where a static argument is unhashable."""
         if self.static_argnums and len(args) <= max(self.static_argnums):  # static defaults, as arguments
             params = list(self._signature.parameters.values())
             args = args + tuple(p.default for p in params[len(args) : max(self.static_argnums) + 1])
@@ -453,18 +459,23 @@ class Program:
                 if payload is not None:
                     entry = pickle.loads(payload)
                     if len(entry) == 4:
-                        with _lock:
-                            self._payloads[key] = payload  # read once: the call loads from it
-                        return entry[2].unflatten([jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in entry[3]])
+                        self._keep(mem_key, ("payload", key, payload))  # read once: the call loads from it
+                        return entry[2].unflatten([jax.ShapeDtypeStruct(shape, jax.numpy.dtype(dtype)) for shape, dtype in entry[3]])
             except Exception:  # noqa: BLE001 - an unreadable entry: the call rebuilds it, with its warning
                 pass
         with _lock:
-            lowered = self._lowered.get(mem_key)
-        if lowered is None:
-            lowered = self.jit.lower(*args)
-            with _lock:
-                self._lowered[mem_key] = lowered
+            kept = self._pending.get(mem_key)
+        if kept is not None and kept[0] == "lowered":
+            return kept[1].out_info
+        lowered = self.jit.lower(*args)
+        self._keep(mem_key, ("lowered", lowered))
         return lowered.out_info
+
+    def _keep(self, mem_key, item) -> None:
+        with _lock:
+            self._pending[mem_key] = item
+            while len(self._pending) > PENDING_ENTRIES:  # calls that never came: the oldest go
+                self._pending.pop(next(iter(self._pending)))
 
     def _executable(self, call):
         args, statics, dynamic, treedef, sig, mem_key = call
@@ -475,12 +486,15 @@ class Program:
             with self._first:
                 compiled = self._recall(mem_key, statics)
                 if compiled is None:
-                    compiled = self._compile(_dir, args, statics, treedef, sig, mem_key)
+                    with _lock:
+                        pending = self._pending.pop(mem_key, None)
+                    compiled = self._compile(_dir, args, statics, treedef, sig, pending)
                     with _lock:
                         self._memory[mem_key] = (statics, compiled)  # statics kept alive: their ids stay theirs
-                        self._lowered.pop(mem_key, None)
                         while len(self._memory) > MEMORY_ENTRIES:  # the oldest go (robots, models with them)
                             self._memory.pop(next(iter(self._memory)))
+        with _lock:
+            self._pending.pop(mem_key, None)  # found in memory: what out_shapes kept is not needed
         return compiled
 
     def _recall(self, mem_key, statics):
@@ -496,21 +510,19 @@ class Program:
             return None
         return "\n".join([self.name, *fps, str(treedef), *sig[1], sig[2], _versions(), _source_digest(), _settings(), repr(_context()), repr(sorted(compiler_options(self.cpu_options).items()))])
 
-    def _lower(self, args, mem_key):
-        with _lock:
-            lowered = self._lowered.pop(mem_key, None)
-        return self.jit.lower(*args) if lowered is None else lowered
-
-    def _compile(self, folder: Path | None, args, statics, treedef, sig, mem_key=None):
+    def _compile(self, folder: Path | None, args, statics, treedef, sig, pending=None):
         """The executable for ``args``: from the cache folder, or traced and compiled (and
         written there); without a folder, or for static arguments without a stable
-        fingerprint, compiled and kept in memory only."""
+        fingerprint, compiled and kept in memory only. ``pending``: what :meth:`out_shapes`
+        kept for this call (its trace, or its entry's bytes)."""
         key = self._disk_key(statics, treedef, sig)
+        lowered = pending[1] if pending is not None and pending[0] == "lowered" else None
+        payload = pending[2] if pending is not None and pending[0] == "payload" and pending[1] == key else None
         if folder is None or key is None:
-            compiled = self._lower(args, mem_key).compile()
+            compiled = (self.jit.lower(*args) if lowered is None else lowered).compile()
             self.stats.compiled += 1
             return compiled
-        return self._load_or_compile(folder, key, args, mem_key)
+        return self._load_or_compile(folder, key, args, lowered, payload)
 
     @functools.cached_property
     def _inner(self):
@@ -518,13 +530,11 @@ class Program:
         a top-level program takes options)."""
         return jax.jit(self.fun, static_argnums=self.static_argnums)
 
-    def _load_or_compile(self, folder: Path, key: str, args, mem_key=None):
+    def _load_or_compile(self, folder: Path, key: str, args, lowered=None, payload=None):
         from jax.experimental import serialize_executable as se
 
         kd, path = _entry_path(folder, key)
         try:
-            with _lock:
-                payload = self._payloads.pop(key, None)
             payload = _read(path, kd) if payload is None else payload
             if payload is not None:
                 blob, in_tree, out_tree = pickle.loads(payload)[:3]
@@ -536,12 +546,12 @@ class Program:
         except Exception as exc:  # noqa: BLE001 - any unreadable entry is rebuilt, never used
             self.stats.rebuilt += 1
             warnings.warn(f"dtl_jax: program cache entry {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
-        compiled = self._lower(args, mem_key).compile()
+        compiled = (self.jit.lower(*args) if lowered is None else lowered).compile()
         self.stats.compiled += 1
         try:
             blob, in_tree, out_tree = se.serialize(compiled)
             # The outputs' shapes and dtypes too: ``out_shapes`` reads them without loading.
-            outs = [(tuple(x.shape), x.dtype.str) for x in jax.tree_util.tree_leaves(compiled.out_info)]
+            outs = [(tuple(x.shape), x.dtype.name) for x in jax.tree_util.tree_leaves(compiled.out_info)]
             _write(path, kd, pickle.dumps((blob, in_tree, out_tree, outs), protocol=pickle.HIGHEST_PROTOCOL))
         except OSError as exc:
             self.stats.write_failed += 1

@@ -254,8 +254,8 @@ def _run(args) -> None:
             })
         if args.cell:
             dtl_jax.save_figure(dtl_jax.plot_cell(lay), args.cell)
+        print(f"GTL {gtl}\nDTL({v:g}) {dtl}", flush=True)
         _note_empty(lay, gtl, prof)
-        print(f"GTL {gtl}\nDTL({v:g}) {dtl}")
     elif args.command == "contour":
         lo, hi = dtl_jax.search_range(lay)
         c = lay.conveyor
@@ -278,13 +278,14 @@ def _run(args) -> None:
         import json
 
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
-        _note_empty(lay, gtl)
-        print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed, "gtl": gtl, "dtl": dtl}))
+        print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed, "gtl": gtl, "dtl": dtl}), flush=True)
+        _note_empty(lay, gtl)  # after the answer: a diagnostic never costs it
 
 
 def _note_empty(lay, gtl, prof=None) -> None:
-    """Where the GTL is empty, say why on stderr: how many points of the line's search grid are
-    unreachable, out of a joint range or singular (an answer of [] alone leaves a user guessing)."""
+    """Where the GTL is empty, say why on stderr: how many points of a grid over the line (the
+    profile's, else the search grid) are not reached, out of a joint range or singular (an
+    answer of [] alone leaves a user guessing)."""
     if gtl:
         return
     import numpy as np
@@ -295,7 +296,7 @@ def _note_empty(lay, gtl, prof=None) -> None:
         prof = dtl_jax.speed_profile(lay, np.linspace(*dtl_jax.search_range(lay), dtl_jax.tracking.GRID))
     counts = np.bincount(prof.outside, minlength=len(dtl_jax.OUTSIDE_NAMES))
     why = ", ".join(f"{counts[k]} {name}" for k, name in enumerate(dtl_jax.OUTSIDE_NAMES) if k)
-    print(f"dtl-jax: note: no point of the line is in the GTL (of {prof.lam.size} points: {why})", file=sys.stderr)
+    print(f"dtl-jax: note: no point of the line is in the GTL (of {prof.lam.size} grid points: {why})", file=sys.stderr)
 
 
 def _cache(args) -> None:

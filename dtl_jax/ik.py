@@ -240,10 +240,9 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         done = (jnp.linalg.norm(r) < tol) | (k >= iters) | hopeless
         return q, k, done, pose, r
 
-    def body(c):
-        """One step from an iterate that has not stopped (a no-op on one that has), then the
-        kinematics at the new iterate."""
-        q, k, done, pose, r = c
+    def step(q, done, pose, r):
+        """The Newton step from iterate q (its kinematics ``pose``, residual r); 0 where it
+        stopped (``done``) or the step is not finite."""
         J = task_jacobian(robot, pose[2])
         JtJ = linalg.gram(J)
         # Tiny Levenberg damping: no effect at regular points, keeps the step finite at singular ones.
@@ -251,8 +250,13 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         dq = linalg.solve_spd(JtJ + mu * jnp.eye(n, dtype=q.dtype), linalg.matvec(J.T, r))
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
-        dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
-        nxt = evaluate(q - dq, k + 1)
+        return jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
+
+    def body(c):
+        """One step from an iterate that has not stopped (a no-op on one that has), then the
+        kinematics at the new iterate."""
+        q, k, done, pose, r = c
+        nxt = evaluate(q - step(q, done, pose, r), k + 1)
         # A stopped iterate stays, with its kinematics (the same values: no second evaluation needed).
         return jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), c, nxt)
 
@@ -265,14 +269,7 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
         def compact(c):
             q, k, _, _, _ = c
             _, _, done, pose, r = evaluate(q, k)
-            J = task_jacobian(robot, pose[2])
-            JtJ = linalg.gram(J)
-            mu = 1e-9 * (jnp.trace(JtJ) / n + 1e-12)
-            dq = linalg.solve_spd(JtJ + mu * jnp.eye(n, dtype=q.dtype), linalg.matvec(J.T, r))
-            norm = jnp.linalg.norm(dq)
-            dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
-            dq = jnp.where(jnp.all(jnp.isfinite(dq)) & ~done, dq, 0.0)
-            return q - dq, jnp.where(done, k, k + 1), done, pose, r
+            return q - step(q, done, pose, r), jnp.where(done, k, k + 1), done, pose, r
 
         c = jax.lax.while_loop(lambda c: ~c[2], compact, (q, jnp.asarray(0), jnp.asarray(False), pose0, jnp.zeros(len(robot.task_rows), q.dtype) + zero))
         return c[0], c[3]

@@ -34,10 +34,10 @@ __all__ = ["BINDING_NAMES", "OUTSIDE_NAMES", "SpeedProfile", "speed_profile"]
 
 #: Codes of ``SpeedProfile.binding``; -1 is outside the GTL (or no feasible speed).
 BINDING_NAMES = ("velocity", "acceleration", "torque")
-#: Why a point is outside the GTL (``SpeedProfile.outside``): 1 IK did not converge (beyond
-#: reach, or no solution on the walk's branch), 2 a joint out of its range, 3 a singular
-#: configuration; 0 (the empty name) inside.
-OUTSIDE_NAMES = ("", "unreachable", "joint range", "singular")
+#: Why a point is outside the GTL (``SpeedProfile.outside``): 1 not reached (IK did not
+#: converge: beyond reach, or no solution on the walk's branch there), 2 a joint out of its
+#: range, 3 a singular configuration; 0 (the empty name) inside.
+OUTSIDE_NAMES = ("", "not reached", "joint range", "singular")
 
 
 class Limits(NamedTuple):

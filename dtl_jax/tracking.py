@@ -192,7 +192,8 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     args = (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
     v0 = jnp.asarray(speeds[0] if speeds else 0.0, dtype)
     # The refinement's program compiles (or loads) in a second thread while the evaluation's
-    # does: its arguments' shapes are the evaluation's outputs, known before it runs.
+    # does: its arguments' shapes are the evaluation's outputs, known before it runs (none of
+    # them weakly typed, so the stand-ins' signature is the call's: tests/test_tracking.py).
     shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
     like = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
     with _cache.in_background(_refine_jit.prepare, rob, *args, *like, v0):

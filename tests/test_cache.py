@@ -383,3 +383,16 @@ def test_in_background_runs_with_the_callers_settings_and_raises_its_error():
     with pytest.raises(ValueError, match="from the second thread"):
         with cache.in_background(fail):
             pass
+
+
+def test_out_shapes_keeps_little_for_calls_that_never_come(folder):
+    """What ``out_shapes`` keeps for a call (its trace) goes with the call, and for calls never
+    made at most ``PENDING_ENTRIES`` stay (the oldest go): no robot or model held for good."""
+    p = _counted_program()
+    for m in range(cache.PENDING_ENTRIES + 3):
+        p.out_shapes(3, X[: m + 1])
+    assert len(p._pending) == cache.PENDING_ENTRIES
+    p(3, X[:7])  # the newest: its kept trace is used and dropped
+    assert len(p._pending) == cache.PENDING_ENTRIES - 1 and p.stats.compiled == 1
+    p.out_shapes(3, X[:7])  # in memory now: nothing kept
+    assert len(p._pending) == cache.PENDING_ENTRIES - 1

@@ -177,10 +177,10 @@ def test_a_sweep_far_from_the_robot_is_bad_input(tmp_path, capsys, flag, value, 
 
 def test_an_empty_gtl_says_why(capsys):
     """dtl with the line beyond reach (offset 2.5 m, reach 2 m): the answer [] and, on stderr,
-    every point of the search grid counted as unreachable."""
+    every point of the search grid counted as not reached."""
     from dtl_jax.tracking import GRID
 
     assert cli.main(["dtl", str(LAYOUTS / "paper_2link.toml"), "--offset", "2.5"]) == 0
     out, err = capsys.readouterr()
     assert json.loads(out)["gtl"] == [] and json.loads(out)["dtl"] == []
-    assert err == f"dtl-jax: note: no point of the line is in the GTL (of {GRID} points: {GRID} unreachable, 0 joint range, 0 singular)\n"
+    assert err == f"dtl-jax: note: no point of the line is in the GTL (of {GRID} grid points: {GRID} not reached, 0 joint range, 0 singular)\n"

@@ -72,7 +72,8 @@ def test_vmapped_solve_is_the_same_point_by_point():
 @given(st.integers(1, 6), st.integers(0, 10**6))
 def test_solve_spd_matches_numpy(n, seed):
     # Newton's J^T J + mu I: SPD with condition number up to 1e8 (J's singular values in
-    # [1e-2, 1e2]); Cholesky is backward stable, so agreement to ~1e-16 * cond: 1e-7 relative.
+    # [1e-2, 1e2]); LDL^T of an SPD matrix is backward stable, so agreement to ~1e-16 * cond: 1e-7
+    # relative.
     rng = np.random.default_rng(seed)
     U, _ = np.linalg.qr(rng.normal(size=(n, n)))
     V, _ = np.linalg.qr(rng.normal(size=(n, n)))
@@ -85,7 +86,7 @@ def test_solve_spd_matches_numpy(n, seed):
 
 def test_solve_spd_of_a_singular_matrix_is_large_but_finite():
     # J^T J of a rank-deficient J: the floored pivot keeps the step finite (Newton clips it) where
-    # elimination's would be too, instead of NaN from the square root of a rounding-negative pivot.
+    # elimination's would be too, instead of inf or NaN from a pivot that rounding left at or below 0.
     J = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]])
     for dtype in (jnp.float64, jnp.float32):
         x = np.asarray(linalg.solve_spd(jnp.asarray(J.T @ J, dtype), jnp.asarray([1.0, 0.0, 0.0], dtype)))

@@ -95,12 +95,12 @@ def test_why_a_point_is_outside_the_gtl(paper_layout):
         q = REF.ik(np.array([x, 0.3]))
         ref.append(1 if q is None else 0 if REF.in_gtl(q) else 2)
     np.testing.assert_array_equal(prof.outside, ref)
-    assert set(prof.outside_names) == {"", "unreachable", "joint range"}
+    assert set(prof.outside_names) == {"", "not reached", "joint range"}
     assert np.array_equal(prof.outside == 0, prof.in_gtl)
     # The precedence, written out for every combination of the IK's flags.
     table = {  # (converged, in range, regular) -> reason
         (1, 1, 1): "", (1, 1, 0): "singular", (1, 0, 1): "joint range", (1, 0, 0): "joint range",
-        (0, 1, 1): "unreachable", (0, 1, 0): "unreachable", (0, 0, 1): "unreachable", (0, 0, 0): "unreachable",
+        (0, 1, 1): "not reached", (0, 1, 0): "not reached", (0, 0, 1): "not reached", (0, 0, 0): "not reached",
     }
     flags = np.array(list(table), bool)
     assert [dtl_jax.OUTSIDE_NAMES[k] for k in outside_codes(*flags.T)] == list(table.values())

@@ -89,7 +89,10 @@ def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
         np.testing.assert_array_equal(s.in_gtl[o, k, d], p.in_gtl)
         np.testing.assert_array_equal(s.binding[o, k, d], p.binding)
         # Two programs with the same iterates up to rounding, which J's conditioning amplifies
-        # near the workspace's edge (eps ~ 500 beside ~2 inside: ~1e-12 there); as the map's 1e-9.
+        # near the workspace's edge (eps ~ 500 beside ~2 inside: 1.8e-12 seen there): 1e-12
+        # inside, the map's 1e-9 near the edge.
+        inner = p.eps < 50
+        np.testing.assert_allclose(s.eps[o, k, d][inner], p.eps[inner], rtol=1e-12)
         np.testing.assert_allclose(s.eps[o, k, d], p.eps, rtol=1e-9)
         np.testing.assert_allclose(s.vbar[o, k, d], p.vbar, rtol=1e-9)
         np.testing.assert_allclose(s.vmin[o, k, d], p.vmin, rtol=1e-9)

@@ -139,3 +139,23 @@ def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout)
         assert abs(iv[0][0] + half) < GTL_TOL and abs(iv[-1][1] - half) < GTL_TOL
     k = int(np.argmax(right))  # the right piece's first grid point
     assert float(lam[k - 1]) <= two[0][1] <= two[1][0] <= float(lam[k])  # split between them, disjoint
+
+
+def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout):
+    """The refinement is compiled in a second thread while the evaluation compiles, from
+    stand-ins shaped like the evaluation's outputs: their signature is the call's, so each
+    program compiles once (a stand-in of another shape, dtype or weak type would compile the
+    refinement a second time, silently), and the answer is the one of a robot already compiled."""
+    import shutil
+
+    from conftest import LAYOUTS
+    from dtl_jax import speed, tracking
+
+    shutil.copytree(LAYOUTS / "robots", tmp_path / "robots")
+    shutil.copy(LAYOUTS / "paper_2link.toml", tmp_path / "fresh.toml")
+    lay = dtl_jax.load_layout(tmp_path / "fresh.toml")  # a new path: a new robot, nothing compiled for it
+    before = speed.evaluate_line_jit.stats.compiled, tracking._refine_jit.stats.compiled
+    got = tracking.tracking_lines(lay, 0.4)
+    after = speed.evaluate_line_jit.stats.compiled, tracking._refine_jit.stats.compiled
+    assert (after[0] - before[0], after[1] - before[1]) == (1, 1)
+    assert got == tracking.tracking_lines(paper_layout, 0.4)
