@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dtl_jax import cache as _cache
 from dtl_jax import ik as _ik
 from dtl_jax import linalg
 from dtl_jax import robot as _robot
@@ -694,7 +695,9 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
     v = layout.conveyor.speed if speed is None else speed
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
         raise ValueError(f"speed: must be a positive finite number [m/s], got {speed!r}")
-    res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress)
+    # The final DTL query's programs compile (or load) in a second thread during the search.
+    with _cache.in_background(_tracking.prepare_queries, layout):
+        res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress)
     best = placement_layout(layout, res["params"]).with_speed(float(v))
     dtl = _tracking.dynamic_tracking_line(best)
     return PlacementResult(layout=best, speed=float(v), dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)
@@ -721,7 +724,8 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     """
     if isinstance(window, bool) or not isinstance(window, (int, float, np.floating)) or not (window > 0 and np.isfinite(window)):
         raise ValueError(f"window: must be a positive finite length [m], got {window!r}")
-    res = _search(layout, 0.0, float(window), vary, bounds, starts, steps, optimizer, progress)
+    with _cache.in_background(_tracking.prepare_queries, layout):  # as in optimise_placement
+        res = _search(layout, 0.0, float(window), vary, bounds, starts, steps, optimizer, progress)
     best = placement_layout(layout, res["params"])
 
     def has_window(v):

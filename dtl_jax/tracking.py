@@ -184,19 +184,38 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
 _refine_jit = Program(refine_intervals, static_argnums=(0,), cpu_options=_speed.QUERY_CPU_OPTIONS)
 
 
-def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> list[list[tuple[float, float]]]:
-    """The intervals for each of ``speeds`` (0: the GTL) from one evaluation of the line."""
+def _query_args(layout: Layout, grid: int):
     dtype = jnp.result_type(float)
     rob = layout.robot
     lo, hi = search_range(layout)
-    args = (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
-    v0 = jnp.asarray(speeds[0] if speeds else 0.0, dtype)
-    # The refinement's program compiles (or loads) in a second thread while the evaluation's
-    # does: its arguments' shapes are the evaluation's outputs, known before it runs (none of
-    # them weakly typed, so the stand-ins' signature is the call's: tests/test_tracking.py).
-    shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
+    return dtype, (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
+
+
+def _prepare_refine(rob: Robot, args, dtype, shapes) -> None:
+    # The refinement's arguments' shapes are the evaluation's outputs (``shapes``), known before
+    # it runs (none of them weakly typed, so the stand-ins' signature is the call's:
+    # tests/test_tracking.py).
     like = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-    with _cache.in_background(_refine_jit.prepare, rob, *args, *like, v0):
+    _refine_jit.prepare(rob, *args, *like, jnp.asarray(0.0, dtype))
+
+
+def prepare_queries(layout: Layout, *, grid: int = GRID) -> None:
+    """Compile (or load) the programs of the layout's GTL/DTL queries without running them:
+    for a caller with other work meanwhile (``cache.in_background``; the placement search does
+    so while its own program compiles). Any conveyor of the same robot and path kind uses them."""
+    dtype, args = _query_args(layout, grid)
+    _prepare_refine(layout.robot, args, dtype, _speed.evaluate_line_jit.out_shapes(layout.robot, *args))
+    _speed.evaluate_line_jit.prepare(layout.robot, *args)  # from out_shapes' trace, if it made one
+
+
+def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> list[list[tuple[float, float]]]:
+    """The intervals for each of ``speeds`` (0: the GTL) from one evaluation of the line."""
+    rob = layout.robot
+    dtype, args = _query_args(layout, grid)
+    # The refinement's program compiles (or loads) in a second thread while the evaluation's
+    # does (out_shapes here, first: its trace, if it makes one, is the evaluation's).
+    shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
+    with _cache.in_background(_prepare_refine, rob, args, dtype, shapes):
         states, sp = _speed.evaluate_line_jit(rob, *args)
     out = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list() for v in speeds]
     if layout.conveyor.path == "arc":

@@ -159,3 +159,24 @@ def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout):
     after = speed.evaluate_line_jit.stats.compiled, tracking._refine_jit.stats.compiled
     assert (after[0] - before[0], after[1] - before[1]) == (1, 1)
     assert got == tracking.tracking_lines(paper_layout, 0.4)
+
+
+def test_prepare_queries_leaves_nothing_to_compile(tmp_path, paper_layout):
+    """``prepare_queries`` (run by the placement search beside its own compilation) compiles
+    both programs of a GTL/DTL query, so that the query itself compiles nothing."""
+    import shutil
+
+    from conftest import LAYOUTS
+    from dtl_jax import speed, tracking
+
+    shutil.copytree(LAYOUTS / "robots", tmp_path / "robots")
+    shutil.copy(LAYOUTS / "paper_2link.toml", tmp_path / "prepared.toml")
+    lay = dtl_jax.load_layout(tmp_path / "prepared.toml")
+    count = lambda: (speed.evaluate_line_jit.stats.compiled, tracking._refine_jit.stats.compiled)  # noqa: E731
+    before = count()
+    tracking.prepare_queries(lay)
+    prepared = count()
+    assert (prepared[0] - before[0], prepared[1] - before[1]) == (1, 1)
+    got = tracking.dynamic_tracking_line(lay.with_conveyor(offset=1.1), 0.4)  # another conveyor: the same programs
+    assert count() == prepared
+    assert got == tracking.dynamic_tracking_line(paper_layout.with_conveyor(offset=1.1), 0.4)
