@@ -219,7 +219,7 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
         states, sp = _speed.evaluate_line_jit(rob, *args)
     out = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list() for v in speeds]
     if layout.conveyor.path == "arc":
-        out = [_wrap(ivs, lo, hi) for ivs in out]
+        out = [_wrap(ivs, *search_range(layout)) for ivs in out]
     return out
 
 
