@@ -272,7 +272,7 @@ def _run(args) -> None:
             import json
 
             meta = json.dumps(metadata(lay) | {"units": {"offsets": "m", "lam": "m", "vbar": "m/s", "vmin": "m/s"}})
-            atomic_write(args.npz, lambda f: np.savez(f, offsets=cm.offsets, lam=cm.lam, vbar=cm.vbar, vmin=cm.vmin, in_gtl=cm.in_gtl, binding=cm.binding, meta=np.array(meta)))
+            atomic_write(args.npz, lambda f: np.savez(f, offsets=cm.offsets, lam=cm.lam, vbar=cm.vbar, vmin=cm.vmin, in_gtl=cm.in_gtl, binding=cm.binding, outside=cm.outside, meta=np.array(meta)))
         print(f"wrote {args.out}")
     elif args.command == "dtl":
         import json

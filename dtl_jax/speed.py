@@ -267,12 +267,12 @@ class SpeedProfile:
         return [OUTSIDE_NAMES[k] for k in self.outside]
 
 
-def outside_codes(converged, in_range, regular) -> np.ndarray:
-    """Why points are outside the GTL, from the IK states' flags ((N,) bool each): (N,) int8
-    indices into ``OUTSIDE_NAMES``, the first that holds of not converged, out of range,
-    singular (0: in the GTL)."""
-    converged, in_range, regular = (np.asarray(x, bool) for x in (converged, in_range, regular))
-    return np.where(~converged, 1, np.where(~in_range, 2, np.where(~regular, 3, 0))).astype(np.int8)
+def outside_codes(converged, in_range, regular) -> jax.Array:
+    """Why points are outside the GTL, from the IK states' flags (bool arrays of one shape):
+    int8 indices into ``OUTSIDE_NAMES``, the first that holds of not converged, out of range,
+    singular (0: in the GTL). On host or device arrays, traced or not."""
+    converged, in_range, regular = (jnp.asarray(x, bool) for x in (converged, in_range, regular))
+    return jnp.where(~converged, 1, jnp.where(~in_range, 2, jnp.where(~regular, 3, 0))).astype(jnp.int8)
 
 
 #: Smallest padded grid size (the tracking-line grid), so profiles share its compiled code.
@@ -315,7 +315,7 @@ def speed_profile(layout: Layout, lam) -> SpeedProfile:
     inv = np.empty_like(order)
     inv[order] = np.arange(order.size)
     pick = lambda x: np.asarray(x)[: lam.size][inv]  # noqa: E731
-    outside = outside_codes(*(pick(x) for x in (states.converged, states.in_range, states.regular)))
+    outside = np.asarray(outside_codes(*(pick(x) for x in (states.converged, states.in_range, states.regular))))
     return SpeedProfile(
         lam=lam.astype(dtype),
         q=pick(states.q),

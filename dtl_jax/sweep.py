@@ -30,7 +30,8 @@ from dtl_jax.layout import FAR_REACHES, UNIT_TOL, Layout
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
 #: Units of the arrays a sweep stores (also written into its NPZ file).
-SWEEP_UNITS = {"origins": "m", "directions": "1", "normals": "1", "offsets": "m", "lam": "m", "eps": "s/m", "vmin": "m/s", "binding": "index into BINDING_NAMES, -1 outside", "in_gtl": "bool"}
+SWEEP_UNITS = {"origins": "m", "directions": "1", "normals": "1", "offsets": "m", "lam": "m", "eps": "s/m", "vmin": "m/s", "binding": "index into BINDING_NAMES, -1 outside", "in_gtl": "bool",
+               "outside": "index into OUTSIDE_NAMES (why a point is outside the GTL), -1 not recorded"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +50,8 @@ class Sweep:
         vmin: (O, K, D, N) minimum feasible line speed [m/s] (0 in the paper's case, inf where none).
         binding: (O, K, D, N) int8, the binding constraint (index into ``BINDING_NAMES``; -1 outside).
         in_gtl: (O, K, D, N) bool, inside the geometric tracking line.
+        outside: (O, K, D, N) int8, why a point is outside the GTL: index into
+            ``OUTSIDE_NAMES`` (0 inside; -1 in a sweep saved before it was recorded).
         meta: layout name, file, TOML text and hash, versions, dtype, date.
     """
 
@@ -61,6 +64,7 @@ class Sweep:
     vmin: np.ndarray
     binding: np.ndarray
     in_gtl: np.ndarray
+    outside: np.ndarray
     meta: dict
 
     @property
@@ -88,10 +92,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     """
     with np.load(path, allow_pickle=False) as z:
         names = [f.name for f in dataclasses.fields(Sweep)]
-        missing = [n for n in names if n not in z.files]
+        missing = [n for n in names if n not in z.files and n != "outside"]
         if missing:
             raise ValueError(f"{path}: not a dtl_jax sweep (no {', '.join(missing)})")
-        kw = {n: z[n] for n in names if n != "meta"}
+        kw = {n: z[n] for n in names if n != "meta" and n in z.files}
+        # A sweep saved before ``outside`` was recorded: 0 inside the GTL, -1 (not recorded) out.
+        kw.setdefault("outside", np.where(kw["in_gtl"], 0, -1).astype(np.int8))
         meta = json.loads(str(z["meta"]))
     meta.pop("units", None)
     return Sweep(**kw, meta=meta)
@@ -119,14 +125,14 @@ def _sweep_lines(robot, limits, line, feet, dirs, lam, seed, stride, newton):
         # The walk over the points within reach only, then each visited point's speed.
         def each(ln, l, st):
             sp = _speed.point_speed(robot, limits, ln, l, st, seed)
-            return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), st.valid
+            return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), _speed.outside_codes(st.converged, st.in_range, st.regular)
 
         inf = jnp.asarray(jnp.inf, lam.dtype)
-        return _ik.walk_lines(robot, lines, lam, seed, starts, each, (inf, inf, jnp.int8(-1), jnp.asarray(False)), newton)
+        return _ik.walk_lines(robot, lines, lam, seed, starts, each, (inf, inf, jnp.int8(-1), jnp.int8(1)), newton)
 
     def one(ln, start):
         states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed, stride, start, newton)
-        return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), states.valid
+        return sp.eps, sp.vmin, sp.binding.astype(jnp.int8), _speed.outside_codes(states.converged, states.in_range, states.regular)
 
     return jax.vmap(one)(lines, starts)
 
@@ -274,8 +280,8 @@ def sweep(
     eps = np.empty((L, N), dtype)
     vmin = np.empty((L, N), dtype)
     binding = np.empty((L, N), np.int8)
-    in_gtl = np.empty((L, N), bool)
-    arrays = (eps, vmin, binding, in_gtl)
+    outside = np.empty((L, N), np.int8)
+    arrays = (eps, vmin, binding, outside)
 
     def collect(i, out, bar):
         """Copy chunk i's results into the arrays (waiting for them); returns the chunks done."""
@@ -294,7 +300,7 @@ def sweep(
 
     def save_checkpoint(n_done):
         if checkpoint is not None:
-            _io.atomic_write(checkpoint, lambda f: np.savez(f, key=np.array(key), done=np.array(n_done), eps=eps, vmin=vmin, binding=binding, in_gtl=in_gtl))
+            _io.atomic_write(checkpoint, lambda f: np.savez(f, key=np.array(key), done=np.array(n_done), eps=eps, vmin=vmin, binding=binding, outside=outside))
 
     from tqdm.auto import tqdm
 
@@ -376,7 +382,7 @@ def sweep(
     return Sweep(
         origins=origins.astype(dtype), directions=directions.astype(dtype), normals=normals.astype(dtype),
         offsets=offsets.astype(dtype), lam=lam.astype(dtype),
-        eps=eps.reshape(shape), vmin=vmin.reshape(shape), binding=binding.reshape(shape), in_gtl=in_gtl.reshape(shape),
+        eps=eps.reshape(shape), vmin=vmin.reshape(shape), binding=binding.reshape(shape), in_gtl=(outside == 0).reshape(shape), outside=outside.reshape(shape),
         meta=meta,
     )
 
@@ -436,7 +442,7 @@ def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_
     h.update(src.read_bytes() if src is not None and src.is_file() else repr(layout).encode())
     for a in (origins, directions, offsets, lam):
         h.update(np.ascontiguousarray(a, np.float64).tobytes())
-    h.update(f"{np.dtype(dtype)} {lines_per_chunk}".encode())
+    h.update(f"{np.dtype(dtype)} {lines_per_chunk} outside".encode())  # "outside": the arrays it holds
     return h.hexdigest()
 
 
@@ -448,7 +454,7 @@ def _load_checkpoint(path, key, arrays, lines_per_chunk) -> int:
                 raise ValueError(f"{path}: checkpoint of another sweep (layout, axes, dtype or chunk size differ): remove it or drop resume")
             done = int(z["done"])
             n = min(arrays[0].shape[0], done * lines_per_chunk)
-            for dst, name in zip(arrays, ("eps", "vmin", "binding", "in_gtl")):
+            for dst, name in zip(arrays, ("eps", "vmin", "binding", "outside")):
                 dst[:n] = z[name][:n]
     except (OSError, KeyError, EOFError) as exc:
         raise ValueError(f"{path}: not a readable sweep checkpoint ({exc})") from None
@@ -476,6 +482,7 @@ class ContourMap:
         eps: (D, N) 1 / vbar [s/m].
         in_gtl: (D, N) bool, inside the geometric tracking line.
         binding: (D, N) int, binding constraint (index into ``BINDING_NAMES``; -1 outside).
+        outside: (D, N) int8, why a point is outside the GTL (index into ``OUTSIDE_NAMES``; 0 inside).
     """
 
     offsets: np.ndarray
@@ -485,6 +492,7 @@ class ContourMap:
     eps: np.ndarray
     in_gtl: np.ndarray
     binding: np.ndarray
+    outside: np.ndarray
 
 
 def _lines(layout: Layout, offsets: np.ndarray, dtype):
@@ -525,7 +533,7 @@ def contour_map(layout: Layout, offsets, lam, **sweep_kw) -> ContourMap:
         ContourMap with (D, N) arrays.
     """
     s = sweep(layout, offsets=offsets, lam=lam, **sweep_kw)
-    return ContourMap(offsets=s.offsets, lam=s.lam, vbar=s.vbar[0, 0], vmin=s.vmin[0, 0], eps=s.eps[0, 0], in_gtl=s.in_gtl[0, 0], binding=s.binding[0, 0])
+    return ContourMap(offsets=s.offsets, lam=s.lam, vbar=s.vbar[0, 0], vmin=s.vmin[0, 0], eps=s.eps[0, 0], in_gtl=s.in_gtl[0, 0], binding=s.binding[0, 0], outside=s.outside[0, 0])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -88,6 +88,7 @@ def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
         assert p.in_gtl.any()
         np.testing.assert_array_equal(s.in_gtl[o, k, d], p.in_gtl)
         np.testing.assert_array_equal(s.binding[o, k, d], p.binding)
+        np.testing.assert_array_equal(s.outside[o, k, d], p.outside)
         # Two programs with the same iterates up to rounding, which J's conditioning amplifies
         # near the workspace's edge (eps ~ 500 beside ~2 inside: 1.8e-12 seen there): 1e-12
         # inside, the map's 1e-9 near the edge.
@@ -104,8 +105,14 @@ def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
 
     s.save(tmp_path / "s.npz")
     back = dtl_jax.load_sweep(tmp_path / "s.npz")
-    for f in ("origins", "directions", "normals", "offsets", "lam", "eps", "vmin", "binding", "in_gtl"):
+    for f in ("origins", "directions", "normals", "offsets", "lam", "eps", "vmin", "binding", "in_gtl", "outside"):
         np.testing.assert_array_equal(getattr(back, f), getattr(s, f))
+    assert set(np.unique(s.outside)) == {0, 1} and np.array_equal(s.outside == 0, s.in_gtl)  # in the GTL or beyond reach here
+    # A sweep saved before ``outside`` was recorded still loads: -1 (not recorded) outside the GTL.
+    with np.load(tmp_path / "s.npz") as z:
+        np.savez(tmp_path / "old.npz", **{k: z[k] for k in z.files if k != "outside"})
+    old = dtl_jax.load_sweep(tmp_path / "old.npz")
+    np.testing.assert_array_equal(old.outside, np.where(s.in_gtl, 0, -1))
     assert back.meta["layout"] == "paper-2link" and "[conveyor]" in back.meta["layout_toml"]
     with np.load(tmp_path / "s.npz") as z:
         assert '"eps": "s/m"' in str(z["meta"])
