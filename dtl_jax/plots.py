@@ -18,7 +18,7 @@ from dtl_jax import robot as _robot
 from dtl_jax._io import atomic_write
 from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
-from dtl_jax.speed import BINDING_NAMES, SpeedProfile
+from dtl_jax.speed import BINDING_NAMES, OUTSIDE_NAMES, SpeedProfile
 from dtl_jax.sweep import ContourMap, TrackingRegion
 
 __all__ = ["cell_geometry", "plot_cell", "plot_contour", "plot_placement", "plot_profile", "plot_regions", "save_figure", "workspace_points"]
@@ -158,7 +158,8 @@ def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion]
 
 
 def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
-    """Contour map of vbar over (offset d, lam) (paper Fig. 4), labelled in m/s."""
+    """Contour map of vbar over (offset d, lam) (paper Fig. 4), labelled in m/s; where the arm
+    reaches the line but is out of the GTL, hatched by the reason (joint range, singular)."""
     fig = Figure(figsize=(6.4, 5.2))
     ax = fig.subplots()
     vb = np.where(cmap.in_gtl, cmap.vbar, 0.0).T
@@ -170,6 +171,18 @@ def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
     cf = ax.contourf(D, Lm, vb, levels=np.concatenate([[0.0], levels, [max(top, levels[-1]) * 1.001]]), cmap="viridis", alpha=0.35)
     cs = ax.contour(D, Lm, vb, levels=levels, colors="k", linewidths=0.7)
     ax.clabel(cs, fmt="%.1f", fontsize=7)
+    # Why the arm cannot track outside the GTL where it reaches the line: hatched by reason (a
+    # joint range moves with the seed or the ranges; the reach does not). Unhatched: not reached.
+    from matplotlib.patches import Patch
+
+    hatched = []
+    for code, hatch in ((OUTSIDE_NAMES.index("joint range"), "////"), (OUTSIDE_NAMES.index("singular"), "xx")):
+        mask = (np.asarray(cmap.outside) == code).T
+        if mask.any():
+            ax.contourf(D, Lm, mask.astype(float), levels=[0.5, 1.5], colors="none", hatches=[hatch])
+            hatched.append(Patch(facecolor="none", edgecolor="k", hatch=hatch, label=f"out of the GTL: {OUTSIDE_NAMES[code]}"))
+    if hatched:
+        ax.legend(handles=hatched, loc="upper right", fontsize=7)
     fig.colorbar(cf, ax=ax, label=r"$\bar v$ [m/s]")
     ax.set_xlabel("offset d [m]")
     ax.set_ylabel(r"$\lambda$ [m]")
