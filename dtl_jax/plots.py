@@ -42,7 +42,8 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
 
 
 def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str = "") -> Figure:
-    """lam-vbar plot (paper Fig. 2): vbar coloured by binding constraint, v_min, GTL and DTLs marked.
+    """lam-vbar plot (paper Fig. 2): vbar coloured by binding constraint, v_min, GTL and DTLs
+    marked; where the line is reached but out of the GTL, hatched by the reason.
 
     Args:
         profile: the speed profile.
@@ -72,6 +73,10 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
             ax.plot([lo, lo], [0, v], color="tab:purple", lw=0.6, ls="--")
             ax.plot([hi, hi], [0, v], color="tab:purple", lw=0.6, ls="--")
             ax.text(0.5 * (lo + hi), v + 0.015 * top, f"DTL({v:g}) [{lo:.2f}, {hi:.2f}]", ha="center", va="bottom", fontsize=8, color="tab:purple")
+    # Where the line is reached but not tracked, the reason, as hatched spans.
+    for code, hatch in ((OUTSIDE_NAMES.index("joint range"), "////"), (OUTSIDE_NAMES.index("singular"), "xx")):
+        for n, (i, j) in enumerate(_runs(np.asarray(profile.outside) == code)):
+            ax.axvspan(lam[i], lam[j], facecolor="none", edgecolor="0.5", hatch=hatch, lw=0, zorder=1, label=f"out of the GTL: {OUTSIDE_NAMES[code]}" if n == 0 else None)
     ax.set_xlabel(r"$\lambda$ [m]")
     ax.set_ylabel(r"$\bar v$ [m/s]")
     ax.set_ylim(-0.16 * top, 1.15 * top)
@@ -79,6 +84,13 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
     ax.legend(loc="upper right", fontsize=7, markerscale=3)
     ax.set_title(title)
     return fig
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """First and last indices of each run of True in a 1-D mask (ascending order)."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
 
 
 def workspace_points(layout: Layout, samples: int = 200_000, seed: int = 0) -> np.ndarray:

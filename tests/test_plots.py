@@ -19,3 +19,21 @@ def test_contour_map_hatches_points_out_of_the_gtl_by_reason(paper_layout, tmp_p
     far = dtl_jax.contour_map(paper_layout, np.linspace(1.0, 1.3, 4), np.linspace(-2.0, 2.0, 81))
     assert set(np.unique(far.outside)) == {0, 1}
     assert dtl_jax.plot_contour(far).axes[0].get_legend() is None
+
+
+def test_profile_hatches_the_joint_range_stretch(paper_layout):
+    """The paper arm's line d = 0.3: one stretch out of the joint ranges (q2 > 4 pi / 5 near the
+    base, then q1 < -pi / 6), the closed form's, as one hatched span named once in the legend."""
+    from dtl_jax.plots import _runs
+    from twolink_reference import TwoLink
+
+    assert _runs(np.array([0, 1, 1, 0, 1, 0, 0, 1], bool)) == [(1, 2), (4, 4), (7, 7)] and _runs(np.zeros(3, bool)) == []
+    ref = TwoLink()
+    lam = np.linspace(-2.2, 2.2, 441)
+    out_of_range = [ref.ik(np.array([x, 0.3])) is not None and not ref.in_gtl(ref.ik(np.array([x, 0.3]))) for x in lam]
+    lay = paper_layout.with_conveyor(offset=0.3)
+    prof = dtl_jax.speed_profile(lay, lam)
+    assert _runs(prof.outside == OUTSIDE_NAMES.index("joint range")) == _runs(np.array(out_of_range)) and len(_runs(np.array(out_of_range))) == 1
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.4)
+    labels = [t.get_text() for t in dtl_jax.plot_profile(prof, gtl, {0.4: dtl}).axes[0].get_legend().get_texts()]
+    assert labels.count("out of the GTL: joint range") == 1

@@ -83,9 +83,10 @@ def test_bad_lam_is_rejected(paper_layout):
 
 def test_why_a_point_is_outside_the_gtl(paper_layout):
     """``outside`` against the closed form on the line d = 0.3: beyond reach (|p| > 2) the IK has
-    no solution; within |p| < 2 cos(2 pi / 5) = 0.618 the elbow needs q2 > 4 pi / 5, out of its
-    range; in between the point is in the GTL. (No grid point lies within 2.6e-3 m of either
-    boundary, so the grid's classification is not a matter of rounding.)"""
+    no solution; within |p| < 2 cos(2 pi / 5) = 0.618 the elbow needs q2 > 4 pi / 5, and from
+    there to lam ~ 1.46 the shoulder q1 < -pi / 6: out of the ranges; elsewhere the point is in
+    the GTL. (No grid point lies on a boundary, so the grid's classification is not a matter of
+    rounding.)"""
     from dtl_jax.speed import outside_codes
 
     lam = np.linspace(-2.2, 2.2, 441)
