@@ -84,11 +84,11 @@ def caller_config():
 
 
 @contextlib.contextmanager
-def in_background(fn: Callable, *args):
+def in_background(fn: Callable, *args, quiet: bool = False):
     """Run ``fn(*args)`` in a second thread (with this thread's JAX settings, see
     :func:`caller_config`) while the ``with`` body runs; on leaving it, wait for the thread (also
     where the body raised: that exception then propagates) and raise the thread's exception if
-    it raised one."""
+    it raised one; ``quiet``: drop its ``Exception`` instead, for work that only saves time)."""
     apply = caller_config()
     err: list[BaseException] = []
 
@@ -96,6 +96,9 @@ def in_background(fn: Callable, *args):
         try:
             with apply():
                 fn(*args)
+        except Exception as exc:  # noqa: BLE001 - re-raised in the caller's thread (unless quiet)
+            if not quiet:
+                err.append(exc)
         except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
             err.append(exc)
 

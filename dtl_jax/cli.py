@@ -271,7 +271,7 @@ def _run(args) -> None:
         if args.npz:
             import json
 
-            meta = json.dumps(metadata(lay) | {"units": {"offsets": "m", "lam": "m", "vbar": "m/s", "vmin": "m/s"}})
+            meta = json.dumps(metadata(lay) | {"units": {"offsets": "m", "lam": "m", "vbar": "m/s", "vmin": "m/s", "in_gtl": "bool", "binding": "index into BINDING_NAMES, -1 outside", "outside": "index into OUTSIDE_NAMES (why a point is outside the GTL)"}})
             atomic_write(args.npz, lambda f: np.savez(f, offsets=cm.offsets, lam=cm.lam, vbar=cm.vbar, vmin=cm.vmin, in_gtl=cm.in_gtl, binding=cm.binding, outside=cm.outside, meta=np.array(meta)))
         print(f"wrote {args.out}")
     elif args.command == "dtl":

@@ -612,6 +612,13 @@ def dtl_length(layout: Layout, speed: float | None = None) -> float:
     return float(sum(b - a for a, b in _tracking.dynamic_tracking_line(layout, speed)))
 
 
+def _check_search(layout, vary, bounds, steps) -> None:
+    """The search's argument checks (those of :func:`_search`), alone."""
+    _check_vary(layout, vary, bounds)
+    if int(steps) < 0:
+        raise ValueError(f"steps: must be >= 0, got {steps!r}")
+
+
 def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progress):
     import time
 
@@ -695,8 +702,10 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
     v = layout.conveyor.speed if speed is None else speed
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
         raise ValueError(f"speed: must be a positive finite number [m/s], got {speed!r}")
-    # The final DTL query's programs compile (or load) in a second thread during the search.
-    with _cache.in_background(_tracking.prepare_queries, layout):
+    _check_search(layout, vary, bounds, steps)  # bad arguments before any compiling
+    # The final DTL query's programs compile (or load) in a second thread during the search (a
+    # speed-up only: its failure costs no result; the final query reports any real error).
+    with _cache.in_background(_tracking.prepare_queries, layout, quiet=True):
         res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress)
     best = placement_layout(layout, res["params"]).with_speed(float(v))
     dtl = _tracking.dynamic_tracking_line(best)
@@ -724,7 +733,8 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     """
     if isinstance(window, bool) or not isinstance(window, (int, float, np.floating)) or not (window > 0 and np.isfinite(window)):
         raise ValueError(f"window: must be a positive finite length [m], got {window!r}")
-    with _cache.in_background(_tracking.prepare_queries, layout):  # as in optimise_placement
+    _check_search(layout, vary, bounds, steps)
+    with _cache.in_background(_tracking.prepare_queries, layout, quiet=True):  # as in optimise_placement
         res = _search(layout, 0.0, float(window), vary, bounds, starts, steps, optimizer, progress)
     best = placement_layout(layout, res["params"])
 

@@ -73,10 +73,14 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
             ax.plot([lo, lo], [0, v], color="tab:purple", lw=0.6, ls="--")
             ax.plot([hi, hi], [0, v], color="tab:purple", lw=0.6, ls="--")
             ax.text(0.5 * (lo + hi), v + 0.015 * top, f"DTL({v:g}) [{lo:.2f}, {hi:.2f}]", ha="center", va="bottom", fontsize=8, color="tab:purple")
-    # Where the line is reached but not tracked, the reason, as hatched spans.
+    # Where the line is reached but not tracked, the reason, as hatched spans: each run of grid
+    # points to the midpoints with its neighbours (a single singular point gets a width too).
+    order = np.argsort(lam, kind="stable")
+    ls, codes = np.asarray(lam)[order], np.asarray(profile.outside)[order]
+    mid = np.concatenate([ls[:1], 0.5 * (ls[1:] + ls[:-1]), ls[-1:]])  # (N + 1,) cell edges
     for code, hatch in ((OUTSIDE_NAMES.index("joint range"), "////"), (OUTSIDE_NAMES.index("singular"), "xx")):
-        for n, (i, j) in enumerate(_runs(np.asarray(profile.outside) == code)):
-            ax.axvspan(lam[i], lam[j], facecolor="none", edgecolor="0.5", hatch=hatch, lw=0, zorder=1, label=f"out of the GTL: {OUTSIDE_NAMES[code]}" if n == 0 else None)
+        for n, (i, j) in enumerate(_runs(codes == code)):
+            ax.axvspan(mid[i], mid[j + 1], facecolor="none", edgecolor="0.5", hatch=hatch, lw=0, zorder=1, label=f"out of the GTL: {OUTSIDE_NAMES[code]}" if n == 0 else None)
     ax.set_xlabel(r"$\lambda$ [m]")
     ax.set_ylabel(r"$\bar v$ [m/s]")
     ax.set_ylim(-0.16 * top, 1.15 * top)

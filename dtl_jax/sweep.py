@@ -31,7 +31,7 @@ __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chun
 
 #: Units of the arrays a sweep stores (also written into its NPZ file).
 SWEEP_UNITS = {"origins": "m", "directions": "1", "normals": "1", "offsets": "m", "lam": "m", "eps": "s/m", "vmin": "m/s", "binding": "index into BINDING_NAMES, -1 outside", "in_gtl": "bool",
-               "outside": "index into OUTSIDE_NAMES (why a point is outside the GTL), -1 not recorded"}
+               "outside": "index into OUTSIDE_NAMES (why a point is outside the GTL); -1 not recorded (no index)"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,7 +198,7 @@ def sweep(
             perpendicular to its direction.
         origins: (O, 3) conveyor origins [m]; for an arc, its centres (and no ``directions``).
         chunk_points: points per chunk (default :func:`default_chunk_points` per device); bounds
-            the working memory, which is about 10 bytes per output point plus the work space of
+            the working memory, which is about 11 bytes per output point (19 in float64) plus the work space of
             each chunk in flight (one per CPU worker thread).
         devices: devices to shard over (default all local devices of the default backend).
         progress: show a tqdm bar (default: when stderr is a terminal).
@@ -442,7 +442,7 @@ def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_
     h.update(src.read_bytes() if src is not None and src.is_file() else repr(layout).encode())
     for a in (origins, directions, offsets, lam):
         h.update(np.ascontiguousarray(a, np.float64).tobytes())
-    h.update(f"{np.dtype(dtype)} {lines_per_chunk} outside".encode())  # "outside": the arrays it holds
+    h.update(f"{np.dtype(dtype)} {lines_per_chunk}".encode())
     return h.hexdigest()
 
 
@@ -454,8 +454,11 @@ def _load_checkpoint(path, key, arrays, lines_per_chunk) -> int:
                 raise ValueError(f"{path}: checkpoint of another sweep (layout, axes, dtype or chunk size differ): remove it or drop resume")
             done = int(z["done"])
             n = min(arrays[0].shape[0], done * lines_per_chunk)
-            for dst, name in zip(arrays, ("eps", "vmin", "binding", "outside")):
+            for dst, name in zip(arrays[:3], ("eps", "vmin", "binding")):
                 dst[:n] = z[name][:n]
+            # A checkpoint written before ``outside`` was recorded holds in_gtl: -1 (not
+            # recorded) outside the GTL, as load_sweep reads such a sweep.
+            arrays[3][:n] = z["outside"][:n] if "outside" in z.files else np.where(z["in_gtl"][:n], 0, -1)
     except (OSError, KeyError, EOFError) as exc:
         raise ValueError(f"{path}: not a readable sweep checkpoint ({exc})") from None
     return done

@@ -7,9 +7,17 @@ from dtl_jax import OUTSIDE_NAMES
 
 
 def test_contour_map_hatches_points_out_of_the_gtl_by_reason(paper_layout, tmp_path):
-    """The paper arm's offsets 0.2-1.3 m: near the base the elbow needs q2 > 4 pi / 5 (out of
-    its range), which the map hatches and names; beyond reach nothing is hatched."""
-    cm = dtl_jax.contour_map(paper_layout, np.linspace(0.2, 1.3, 12), np.linspace(-2.0, 2.0, 81))
+    """The paper arm's offsets 0.2-1.3 m: near the base the joints leave their ranges (q2 past
+    4 pi / 5, q1 below -pi / 6), which the map hatches and names; beyond reach nothing is."""
+    from twolink_reference import TwoLink
+
+    ref = TwoLink()
+    cm = dtl_jax.contour_map(paper_layout, np.linspace(0.2, 1.3, 11), np.linspace(-2.0, 2.0, 81))
+    # The map's reasons are the closed form's (no grid point on |p| = 2, where the stretched
+    # arm is singular and Newton converges too slowly to tell): 1 no IK solution,
+    # 2 out of the ranges, 0 in the GTL.
+    want = [[1 if (q := ref.ik(np.array([x, d]))) is None else 0 if ref.in_gtl(q) else 2 for x in cm.lam] for d in cm.offsets]
+    np.testing.assert_array_equal(cm.outside, want)
     assert (cm.outside == OUTSIDE_NAMES.index("joint range")).any() and (cm.outside == OUTSIDE_NAMES.index("not reached")).any()
     fig = dtl_jax.plot_contour(cm)
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]

@@ -26,6 +26,7 @@ def test_contour_map_rows_equal_profiles(paper_layout):
     for i, d in enumerate(offsets):
         prof = dtl_jax.speed_profile(paper_layout.with_conveyor(offset=d), lam)
         np.testing.assert_array_equal(cm.in_gtl[i], prof.in_gtl)
+        np.testing.assert_array_equal(cm.outside[i], prof.outside)
         # The map's walks start from its batch's homotopies (ik.walk_starts), the profile's from its
         # own: q agree to Newton's stop (64 eps (1 + reach)), vbar to 1e-12 but where vbar -> 0 at a
         # GTL end (seen: 1.03e-12 at vbar = 0.0056 m/s).
@@ -107,7 +108,7 @@ def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
     back = dtl_jax.load_sweep(tmp_path / "s.npz")
     for f in ("origins", "directions", "normals", "offsets", "lam", "eps", "vmin", "binding", "in_gtl", "outside"):
         np.testing.assert_array_equal(getattr(back, f), getattr(s, f))
-    assert set(np.unique(s.outside)) == {0, 1} and np.array_equal(s.outside == 0, s.in_gtl)  # in the GTL or beyond reach here
+    assert set(np.unique(s.outside)) == {0, 1}  # in the GTL or beyond reach here (joint ranges: the contour map's test)
     # A sweep saved before ``outside`` was recorded still loads: -1 (not recorded) outside the GTL.
     with np.load(tmp_path / "s.npz") as z:
         np.savez(tmp_path / "old.npz", **{k: z[k] for k in z.files if k != "outside"})
@@ -254,7 +255,7 @@ def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, mo
     monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: 1)
     full = dtl_jax.sweep(paper_layout, **kw)  # 3 chunks of 3 lines, one after another
     monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: min(workers, n))
-    for name in ("eps", "vmin", "binding", "in_gtl"):
+    for name in ("eps", "vmin", "binding", "in_gtl", "outside"):
         np.testing.assert_array_equal(getattr(dtl_jax.sweep(paper_layout, **kw), name), getattr(full, name))
     real, calls, feet = sweep_mod._sweep_jit, [], []
 
@@ -289,8 +290,19 @@ def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, mo
     monkeypatch.setattr(sweep_mod, "_sweep_jit", counted)
     back = dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **kw)
     assert len(calls) == 1  # only the last chunk
-    for name in ("eps", "vmin", "binding", "in_gtl"):
+    for name in ("eps", "vmin", "binding", "in_gtl", "outside"):
         np.testing.assert_array_equal(getattr(back, name), getattr(full, name))
+    # A checkpoint written before ``outside`` was recorded (in_gtl instead) resumes too: its
+    # lines get -1 (not recorded) outside the GTL, the rest their codes.
+    with np.load(ck) as z:
+        np.savez(ck, **{k: z[k] for k in z.files if k != "outside"}, in_gtl=z["outside"] == 0)
+    calls.clear()
+    legacy = dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **kw)
+    assert len(calls) == 1
+    kept = np.arange(8) < 6  # the checkpoint's two chunks of 3 lines
+    np.testing.assert_array_equal(legacy.eps, full.eps)
+    np.testing.assert_array_equal(legacy.outside[0, 0][kept], np.where(full.in_gtl[0, 0][kept], 0, -1))
+    np.testing.assert_array_equal(legacy.outside[0, 0][~kept], full.outside[0, 0][~kept])
     with pytest.raises(ValueError, match="checkpoint of another sweep"):
         dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **dict(kw, offsets=np.linspace(0.8, 1.6, 9)))
 
@@ -339,5 +351,5 @@ def test_worker_threads_run_under_the_callers_thread_local_settings(paper_layout
         threads = dtl_jax.sweep(paper_layout, **kw)
     assert seen == ["float32"] * 3
     assert one.eps.dtype == threads.eps.dtype == np.float32
-    for name in ("eps", "vmin", "binding", "in_gtl"):
+    for name in ("eps", "vmin", "binding", "in_gtl", "outside"):
         np.testing.assert_array_equal(getattr(threads, name), getattr(one, name))
