@@ -522,10 +522,14 @@ class Program:
         lowered = pending[1] if pending is not None and pending[0] == "lowered" else None
         payload = pending[2] if pending is not None and pending[0] == "payload" and pending[1] == key else None
         if folder is None or key is None:
-            compiled = (self.jit.lower(*args) if lowered is None else lowered).compile()
-            self.stats.compiled += 1
-            return compiled
+            return self._compile_trace(args, lowered)
         return self._load_or_compile(folder, key, args, lowered, payload)
+
+    def _compile_trace(self, args, lowered=None):
+        """Compile ``lowered`` (a kept trace of ``args``), else a new trace of ``args``."""
+        compiled = (self.jit.lower(*args) if lowered is None else lowered).compile()
+        self.stats.compiled += 1
+        return compiled
 
     @functools.cached_property
     def _inner(self):
@@ -549,8 +553,7 @@ class Program:
         except Exception as exc:  # noqa: BLE001 - any unreadable entry is rebuilt, never used
             self.stats.rebuilt += 1
             warnings.warn(f"dtl_jax: program cache entry {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
-        compiled = (self.jit.lower(*args) if lowered is None else lowered).compile()
-        self.stats.compiled += 1
+        compiled = self._compile_trace(args, lowered)
         try:
             blob, in_tree, out_tree = se.serialize(compiled)
             # The outputs' shapes and dtypes too: ``out_shapes`` reads them without loading.

@@ -227,11 +227,20 @@ def _unit(c, key, source, what):
     return v
 
 
+def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
+    """What is wrong with a conveyor distance ``value`` [m] beyond ``FAR_REACHES`` reaches of
+    the robot (None if nothing): the layout's and the sweep's check."""
+    bound = FAR_REACHES * robot.reach
+    if value <= bound:
+        return None
+    return f"{what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {value:.6g} m"
+
+
 def _near(key: str, value: float, what: str, robot: _robot.Robot, source) -> None:
     """Refuse a conveyor distance [m] beyond ``FAR_REACHES`` reaches of the robot."""
-    bound = FAR_REACHES * robot.reach
-    if not value <= bound:
-        raise LayoutError(source, f"conveyor.{key}", f"{what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {value:.6g} m")
+    msg = far_reach_error(robot, what, value)
+    if msg is not None:
+        raise LayoutError(source, f"conveyor.{key}", msg)
 
 
 def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:

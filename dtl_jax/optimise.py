@@ -612,11 +612,13 @@ def dtl_length(layout: Layout, speed: float | None = None) -> float:
     return float(sum(b - a for a, b in _tracking.dynamic_tracking_line(layout, speed)))
 
 
-def _check_search(layout, vary, bounds, steps) -> None:
-    """The search's argument checks (those of :func:`_search`), alone."""
-    _check_vary(layout, vary, bounds)
+def _check_search(layout, vary, bounds, steps):
+    """The search's argument checks: (vary, bounds) as :func:`_check_vary` gives them, steps as
+    an int >= 0."""
+    vary, bounds = _check_vary(layout, vary, bounds)
     if int(steps) < 0:
         raise ValueError(f"steps: must be >= 0, got {steps!r}")
+    return vary, bounds, int(steps)
 
 
 def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progress):
@@ -624,10 +626,7 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
 
     import optax
 
-    vary, bounds = _check_vary(layout, vary, bounds)
-    if int(steps) < 0:
-        raise ValueError(f"steps: must be >= 0, got {steps!r}")
-    steps = int(steps)
+    vary, bounds, steps = _check_search(layout, vary, bounds, steps)
     theta0, lo, hi = _starts(layout, vary, bounds, starts)
     rob = layout.robot
     args = _batch_args(layout, lo, hi, np.full(theta0.shape[0], speed), window)

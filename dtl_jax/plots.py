@@ -41,6 +41,10 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
     return path
 
 
+#: Hatches of the points out of the GTL where the line is reached (``OUTSIDE_NAMES`` codes).
+_OUTSIDE_HATCHES = ((OUTSIDE_NAMES.index("joint range"), "////"), (OUTSIDE_NAMES.index("singular"), "xx"))
+
+
 def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str = "") -> Figure:
     """lam-vbar plot (paper Fig. 2): vbar coloured by binding constraint, v_min, GTL and DTLs
     marked; where the line is reached but out of the GTL, hatched by the reason.
@@ -78,7 +82,7 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
     order = np.argsort(lam, kind="stable")
     ls, codes = np.asarray(lam)[order], np.asarray(profile.outside)[order]
     mid = np.concatenate([ls[:1], 0.5 * (ls[1:] + ls[:-1]), ls[-1:]])  # (N + 1,) cell edges
-    for code, hatch in ((OUTSIDE_NAMES.index("joint range"), "////"), (OUTSIDE_NAMES.index("singular"), "xx")):
+    for code, hatch in _OUTSIDE_HATCHES:
         for n, (i, j) in enumerate(_runs(codes == code)):
             ax.axvspan(mid[i], mid[j + 1], facecolor="none", edgecolor="0.5", hatch=hatch, lw=0, zorder=1, label=f"out of the GTL: {OUTSIDE_NAMES[code]}" if n == 0 else None)
     ax.set_xlabel(r"$\lambda$ [m]")
@@ -192,7 +196,7 @@ def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
     from matplotlib.patches import Patch
 
     hatched = []
-    for code, hatch in ((OUTSIDE_NAMES.index("joint range"), "////"), (OUTSIDE_NAMES.index("singular"), "xx")):
+    for code, hatch in _OUTSIDE_HATCHES:
         mask = (np.asarray(cmap.outside) == code).T
         if mask.any():
             ax.contourf(D, Lm, mask.astype(float), levels=[0.5, 1.5], colors="none", hatches=[hatch])

@@ -25,7 +25,7 @@ from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program, caller_config
-from dtl_jax.layout import FAR_REACHES, UNIT_TOL, Layout
+from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
@@ -510,10 +510,10 @@ def _near_base(robot, x: np.ndarray, name: str, what: str, relative: bool = True
     beyond reach, float32 cannot place the line to the workspace's scale): of the points ``x``
     (K, 3) from the base (``relative``), or of the values ``x`` (K, 1)."""
     dist = np.linalg.norm(x - np.asarray(robot.base)[None, :] if relative else x, axis=1)
-    bound = FAR_REACHES * robot.reach
-    bad = np.flatnonzero(~(dist <= bound))
-    if bad.size:
-        raise ValueError(f"{name}[{bad[0]}]: {what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {dist[bad[0]]:.6g} m")
+    for i, d in enumerate(dist):
+        msg = far_reach_error(robot, what, float(d))
+        if msg is not None:
+            raise ValueError(f"{name}[{i}]: {msg}")
 
 
 def _check_axis(name: str, x) -> np.ndarray:

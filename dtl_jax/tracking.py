@@ -185,10 +185,12 @@ _refine_jit = Program(refine_intervals, static_argnums=(0,), cpu_options=_speed.
 
 
 def _query_args(layout: Layout, grid: int):
+    """The dtype, the query programs' arguments (limits, line, lam grid, seed) and the search
+    range (lo, hi) [m] the grid spans."""
     dtype = jnp.result_type(float)
     rob = layout.robot
     lo, hi = search_range(layout)
-    return dtype, (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype))
+    return dtype, (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype), jnp.linspace(lo, hi, grid, dtype=dtype), jnp.asarray(_speed.seed_of(layout, rob), dtype)), (lo, hi)
 
 
 def _prepare_refine(rob: Robot, args, dtype, shapes) -> None:
@@ -203,7 +205,7 @@ def prepare_queries(layout: Layout, *, grid: int = GRID) -> None:
     """Compile (or load) the programs of the layout's GTL/DTL queries without running them:
     for a caller with other work meanwhile (``cache.in_background``; the placement search does
     so while its own program compiles). Any conveyor of the same robot and path kind uses them."""
-    dtype, args = _query_args(layout, grid)
+    dtype, args, _ = _query_args(layout, grid)
     _prepare_refine(layout.robot, args, dtype, _speed.evaluate_line_jit.out_shapes(layout.robot, *args))
     _speed.evaluate_line_jit.prepare(layout.robot, *args)  # from out_shapes' trace, if it made one
 
@@ -211,7 +213,7 @@ def prepare_queries(layout: Layout, *, grid: int = GRID) -> None:
 def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> list[list[tuple[float, float]]]:
     """The intervals for each of ``speeds`` (0: the GTL) from one evaluation of the line."""
     rob = layout.robot
-    dtype, args = _query_args(layout, grid)
+    dtype, args, (lo, hi) = _query_args(layout, grid)
     # The refinement's program compiles (or loads) in a second thread while the evaluation's
     # does (out_shapes here, first: its trace, if it makes one, is the evaluation's).
     shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
@@ -219,7 +221,7 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
         states, sp = _speed.evaluate_line_jit(rob, *args)
     out = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list() for v in speeds]
     if layout.conveyor.path == "arc":
-        out = [_wrap(ivs, *search_range(layout)) for ivs in out]
+        out = [_wrap(ivs, lo, hi) for ivs in out]
     return out
 
 
