@@ -21,6 +21,13 @@ def _matrix(seed, n, m=None):
     return rng.normal(size=(n, n if m is None else m))
 
 
+def _conditioned(rng, n):
+    """A random (n, n) matrix with singular values log-spaced over [1e-2, 1e2]."""
+    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    return U @ np.diag(np.logspace(-2, 2, n)) @ V
+
+
 @SETTINGS
 @given(st.integers(1, 6), st.integers(0, 10**6), st.integers(1, 3))
 def test_products_match_numpy(n, seed, m):
@@ -38,9 +45,7 @@ def test_solve_and_det_match_numpy(n, seed):
     rng = np.random.default_rng(seed)
     # Conditioning bounded (singular values in [1e-2, 1e2]); rows in an order that makes partial
     # pivoting swap at every step (largest first column entry last).
-    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
-    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
-    A = U @ np.diag(np.logspace(-2, 2, n)) @ V
+    A = _conditioned(rng, n)
     A = A[np.argsort(np.abs(A[:, 0]))]
     b, Bm = rng.normal(size=n), rng.normal(size=(n, 2))
     x, d = linalg.solve_det(jnp.asarray(A), jnp.asarray(b))
@@ -75,9 +80,7 @@ def test_solve_spd_matches_numpy(n, seed):
     # [1e-2, 1e2]); LDL^T of an SPD matrix is backward stable, so agreement to ~1e-16 * cond: 1e-7
     # relative.
     rng = np.random.default_rng(seed)
-    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
-    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
-    J = U @ np.diag(np.logspace(-2, 2, n)) @ V
+    J = _conditioned(rng, n)
     A, b = J.T @ J, rng.normal(size=n)
     x = np.asarray(linalg.solve_spd(jnp.asarray(A), jnp.asarray(b)))
     ref = np.linalg.solve(A, b)
