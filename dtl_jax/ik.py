@@ -353,7 +353,7 @@ def nearest_reachable(robot: Robot, target: jax.Array, target_rot: jax.Array, q0
         # Damping a thousandth of the mean curvature: Newton-like where J is regular, a gradient
         # step along the singular directions at the workspace boundary where the minimum lies.
         mu = 1e-3 * jnp.trace(JtJ) / n + 1e-12
-        dq = linalg.solve(JtJ + mu * jnp.eye(n, dtype=q.dtype), g)
+        dq = linalg.solve_spd(JtJ + mu * jnp.eye(n, dtype=q.dtype), g)
         norm = jnp.linalg.norm(dq)
         dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
         return q - jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0), None

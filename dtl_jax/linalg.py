@@ -103,11 +103,30 @@ def solve_spd(A: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
+#: Largest n solved entry by entry (:func:`solve_det`); larger ones by array steps.
+ENTRIES_MAX_N = 3
+
+
 def solve_det(A: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
     """:func:`solve` and det(A) from the same elimination (0 where a pivot is exactly 0).
 
-    Entry by entry (see :func:`matmul`); the pivot row is chosen by selects, not a gather.
+    For n <= ``ENTRIES_MAX_N`` entry by entry (see :func:`matmul`), the pivot row chosen by
+    selects, not a gather. For larger n each pivot step is a few operations on the whole
+    (n, n + k) array [A | b] (the pivot row found by argmax and swapped in by selects on row
+    masks), unrolled over the static n: entry by entry, every entry of the result became its own
+    fusion that recomputed the elimination up to it (XLA duplicates cheap producers into each
+    consumer, and an elimination's entries all feed each other): a 6x6 inverse was 13,000
+    instructions and 3.3 s of compile time, and 5x the run time inside a walk's loop
+    (BENCHMARKS.md, "Elimination as array steps"). For n <= 3 that duplication is small and
+    entries are faster.
     """
+    if A.shape[0] <= ENTRIES_MAX_N:
+        return _solve_det_entries(A, b)
+    return _solve_det_rows(A, b)
+
+
+def _solve_det_entries(A: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """:func:`solve_det` entry by entry (see :func:`matmul`); the pivot row chosen by selects."""
     n = A.shape[0]
     vec = b.ndim == 1
     B = b[:, None] if vec else b
@@ -153,6 +172,39 @@ def _prod(terms):
     for t in terms[1:]:
         out = out * t
     return out
+
+
+def _solve_det_rows(A: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """:func:`solve_det` by pivot steps on the whole (n, n + k) array [A | b]."""
+    n = A.shape[0]
+    vec = b.ndim == 1
+    M = jnp.concatenate([A, b[:, None] if vec else b], axis=1)
+    rows = jnp.arange(n)
+    sign = jnp.ones((), A.dtype)
+    pivots = []
+    for k in range(n):
+        # Partial pivoting: row k trades places with the row of largest |entry| in column k at or
+        # below k (the first such row on ties: argmax's choice).
+        p = jnp.argmax(jnp.where(rows >= k, jnp.abs(M[:, k]), -1.0))
+        at_p, at_k = (rows == p)[:, None], (rows == k)[:, None]
+        row_p = jnp.sum(jnp.where(at_p, M, 0.0), axis=0)
+        M = jnp.where(at_k, row_p, jnp.where(at_p, M[k], M))
+        sign = jnp.where(p != k, -sign, sign)
+        pivots.append(row_p[k])
+        # Rows below k lose their column-k entry (the rows at and above it keep theirs).
+        f = jnp.where(rows > k, M[:, k] / row_p[k], 0.0)
+        M = M - f[:, None] * row_p
+    U = M[:, :n]
+    x = [None] * n
+    for k in reversed(range(n)):  # back substitution, a row of the right-hand side at a time
+        acc = M[k, n:]
+        for j in range(k + 1, n):
+            acc = acc - U[k, j] * x[j]
+        x[k] = acc / U[k, k]
+    X = jnp.stack(x)
+    piv = jnp.stack(pivots)
+    d = jnp.where(jnp.any(piv == 0), 0.0, sign * jnp.prod(piv))
+    return (X[:, 0] if vec else X), d
 
 
 def det(A: jax.Array) -> jax.Array:

@@ -39,18 +39,23 @@ def test_products_match_numpy(n, seed, m):
     assert np.array_equal(G, G.T)
 
 
+#: Both eliminations (``solve_det`` picks one by n), each checked at every size.
+ELIMINATIONS = {"entries": linalg._solve_det_entries, "rows": linalg._solve_det_rows}
+
+
 @SETTINGS
-@given(st.integers(1, 6), st.integers(0, 10**6))
-def test_solve_and_det_match_numpy(n, seed):
+@given(st.integers(1, 6), st.integers(0, 10**6), st.sampled_from(sorted(ELIMINATIONS)))
+def test_solve_and_det_match_numpy(n, seed, how):
+    solve_det = ELIMINATIONS[how]
     rng = np.random.default_rng(seed)
     # Conditioning bounded (singular values in [1e-2, 1e2]); rows in an order that makes partial
     # pivoting swap at every step (largest first column entry last).
     A = _conditioned(rng, n)
     A = A[np.argsort(np.abs(A[:, 0]))]
     b, Bm = rng.normal(size=n), rng.normal(size=(n, 2))
-    x, d = linalg.solve_det(jnp.asarray(A), jnp.asarray(b))
+    x, d = solve_det(jnp.asarray(A), jnp.asarray(b))
     np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=RTOL, atol=RTOL * np.abs(np.linalg.solve(A, b)).max())
-    np.testing.assert_allclose(linalg.solve(jnp.asarray(A), jnp.asarray(Bm)), np.linalg.solve(A, Bm), rtol=RTOL, atol=RTOL * 100)
+    np.testing.assert_allclose(solve_det(jnp.asarray(A), jnp.asarray(Bm))[0], np.linalg.solve(A, Bm), rtol=RTOL, atol=RTOL * 100)
     np.testing.assert_allclose(float(d), np.linalg.det(A), rtol=RTOL)
     np.testing.assert_allclose(float(linalg.det(jnp.asarray(A))), np.linalg.det(A), rtol=RTOL)
 
@@ -60,17 +65,20 @@ def test_solve_and_det_match_numpy(n, seed):
 def test_an_exactly_singular_matrix_has_det_zero_and_rcond_zero(n, seed):
     A = _matrix(seed, n)
     A[:, -1] = 0.0  # a zero column: some pivot is exactly 0
+    for solve_det in ELIMINATIONS.values():
+        assert float(solve_det(jnp.asarray(A), jnp.zeros(n))[1]) == 0.0
     assert float(linalg.det(jnp.asarray(A))) == 0.0
     assert float(linalg.rcond(jnp.asarray(A))) == 0.0
 
 
 def test_vmapped_solve_is_the_same_point_by_point():
     """The walk calls these under vmap: the batched program gives each point's own numbers."""
-    A = np.stack([_matrix(s, 4) for s in range(16)])
-    b = np.random.default_rng(0).normal(size=(16, 4))
-    batched = np.asarray(jax.jit(jax.vmap(linalg.solve))(jnp.asarray(A), jnp.asarray(b)))
-    for i in range(16):
-        np.testing.assert_allclose(batched[i], np.linalg.solve(A[i], b[i]), rtol=RTOL, atol=1e-12)
+    for n in (3, 4):  # one of each elimination
+        A = np.stack([_matrix(s, n) for s in range(16)])
+        b = np.random.default_rng(0).normal(size=(16, n))
+        batched = np.asarray(jax.jit(jax.vmap(linalg.solve))(jnp.asarray(A), jnp.asarray(b)))
+        for i in range(16):
+            np.testing.assert_allclose(batched[i], np.linalg.solve(A[i], b[i]), rtol=RTOL, atol=1e-12)
 
 
 @SETTINGS
