@@ -146,6 +146,22 @@ def _writable(path: Path | None, flag: str, *, directory: bool = False) -> None:
         raise UsageError(f"{flag} {path}: the directory {target} is not writable")
 
 
+def _distinct_outputs(args) -> None:
+    """Refuse two outputs that are one file, or an output that is the input layout: one result
+    would overwrite another (or the layout), and be lost."""
+    seen = {}
+    if getattr(args, "layout", None) is not None:
+        seen[Path(args.layout).resolve()] = "the input layout"
+    for flag in ("out", "json", "npz", "figure", "cell"):
+        path = getattr(args, flag, None)
+        if path is None:
+            continue
+        key = Path(path).resolve()
+        if key in seen:
+            raise UsageError(f"--{flag} {path}: is also {seen[key]}; give each output a file of its own")
+        seen[key] = f"--{flag}"
+
+
 def _finite(value: float | None, flag: str, unit: str, *, positive: bool = False) -> None:
     import math
 
@@ -199,6 +215,8 @@ def _layout(args):
     lay = dtl_jax.load_layout(args.layout)
     changes = {}
     if getattr(args, "offset", None) is not None:
+        if lay.conveyor.path == "arc":
+            raise UsageError(f"--offset: {args.layout} is an arc conveyor, which has no offset (its size is conveyor.radius: change it there, or sweep radii with dtl-jax sweep --offsets)")
         changes["offset"] = args.offset
     if getattr(args, "speed", None) is not None:
         changes["speed"] = args.speed
@@ -216,6 +234,8 @@ def _run(args) -> None:
     for flag in ("out", "json", "npz", "figure", "cell"):
         if args.command != "reproduce-paper":
             _writable(getattr(args, flag, None), f"--{flag}")
+    if args.command != "reproduce-paper":
+        _distinct_outputs(args)
     if args.command == "reproduce-paper":
         _writable(args.out, "--out", directory=True)
         res = dtl_jax.reproduce_paper(args.out, args.layout)

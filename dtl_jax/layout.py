@@ -236,6 +236,23 @@ def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
     return f"{what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {value:.6g} m"
 
 
+def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
+    """What is wrong where a belt moves the part along a position axis that ``robot.task`` does
+    not hold (None if nothing): such motion is not tracked at all (the analysis would take the
+    part as standing still along it), so a direction, an arc's plane, a swept direction or a
+    search's turned belt must lie in the held position coordinates. ``vectors``: (k, 3) unit
+    vectors spanning the motion [1]."""
+    free = [i for i in range(3) if i not in robot.task_rows]
+    v = np.atleast_2d(np.asarray(vectors, float))
+    off = [_robot.TASK_COORDS[i] for i in free if np.any(np.abs(v[:, i]) > UNIT_TOL)]
+    if not off:
+        return None
+    held = [_robot.TASK_COORDS[i] for i in range(3) if i in robot.task_rows]
+    task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {task} does not hold: the arm could not follow it "
+            f"there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'})")
+
+
 def _near(key: str, value: float, what: str, robot: _robot.Robot, source) -> None:
     """Refuse a conveyor distance [m] beyond ``FAR_REACHES`` reaches of the robot."""
     msg = far_reach_error(robot, what, value)
@@ -265,6 +282,9 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         if abs(float(np.dot(axis, start))) > UNIT_TOL:
             raise LayoutError(source, "conveyor.start", f"must be perpendicular to conveyor.axis (|a . s| <= {UNIT_TOL}), got a . s = {np.dot(axis, start):.9g}")
         radius = _number(c, "radius", source, positive=True, where="conveyor")
+        msg = unheld_motion_error(robot, "the arc", [start, np.cross(axis, start)])
+        if msg is not None:
+            raise LayoutError(source, "conveyor.axis", msg)
         _near("centre", float(np.linalg.norm(np.subtract(centre, robot.base))), "the distance of the centre from the robot's base", robot, source)
         _near("radius", radius, "the radius", robot, source)
         turns = c.get("tool_turns", True)
@@ -276,6 +296,9 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
     nrm = _unit(c, "normal", source, "unit vector perpendicular to direction")
     if abs(float(np.dot(b, nrm))) > UNIT_TOL:
         raise LayoutError(source, "conveyor.normal", f"must be perpendicular to conveyor.direction (|b . n| <= {UNIT_TOL}), got b . n = {np.dot(b, nrm):.9g}")
+    msg = unheld_motion_error(robot, "the belt", b)
+    if msg is not None:
+        raise LayoutError(source, "conveyor.direction", msg)
     offset = _number(c, "offset", source, where="conveyor")
     _near("origin", float(np.linalg.norm(np.subtract(origin, robot.base))), "the distance of the origin from the robot's base", robot, source)
     _near("offset", abs(offset), "|offset|", robot, source)

@@ -50,7 +50,7 @@ from dtl_jax import robot as _robot
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program
-from dtl_jax.layout import Layout
+from dtl_jax.layout import Layout, unheld_motion_error
 
 __all__ = ["PARAMS", "Evaluation", "PlacementResult", "default_bounds", "dtl_length", "eps_evaluations_per_line", "line_measures", "placement_objective", "max_line_speed", "optimise_placement", "placement_layout", "placement_line"]
 
@@ -510,6 +510,13 @@ def _check_vary(layout, vary, bounds):
             raise ValueError(f"vary: unknown parameter {k!r}; allowed for a {layout.conveyor.path}: {', '.join(names)}")
     if len(set(vary)) != len(vary):
         raise ValueError(f"vary: {vary} names a parameter twice")
+    if layout.conveyor.path == "line":
+        # A turned belt must stay in the held position coordinates (as a layout's must).
+        _, _, n0, h, _ = _frame_np(layout)
+        for k, v in (("direction", n0), ("pitch", h)):
+            msg = unheld_motion_error(layout.robot, f"{k} (it turns the belt towards {np.round(v, 6).tolist()})", v) if k in vary else None
+            if msg is not None:
+                raise ValueError(f"vary: {msg}; leave {k} out")
     full = default_bounds(layout)
     for k, v in (bounds or {}).items():
         if k not in names:

@@ -226,6 +226,11 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     if len(task) != m.njnt:
         raise RobotLoadError(f"task has {len(task)} coordinates but the robot has {m.njnt} joints {[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]}")
     names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt))
+    for j in range(m.njnt):
+        lo, hi = m.jnt_range[j]
+        if lo > hi:  # MuJoCo takes such a range (limited="auto") as no range at all
+            unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
+            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower <= upper, or no range for an unlimited joint")
     limited = m.jnt_limited.astype(bool)
     lower = np.where(limited, m.jnt_range[:, 0], -np.inf)
     upper = np.where(limited, m.jnt_range[:, 1], np.inf)

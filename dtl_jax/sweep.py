@@ -25,7 +25,7 @@ from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program, caller_config
-from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error
+from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, unheld_motion_error
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
@@ -234,6 +234,10 @@ def sweep(
         origins = _vectors("origins", c.origin if origins is None else origins, unit=False)
         directions = _vectors("directions", c.direction if directions is None else directions, unit=True)
         directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        for k, b in enumerate(directions):
+            msg = unheld_motion_error(rob, f"directions[{k}]", b)
+            if msg is not None:
+                raise ValueError(msg)
         normals = _normals(layout, directions)
     _near_base(rob, origins, "origins", f"the distance of the {'centre' if arc else 'origin'} from the robot's base")
     _near_base(rob, offsets[:, None], "offsets", "the radius" if arc else "|offset|", relative=False)

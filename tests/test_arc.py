@@ -111,6 +111,8 @@ BAD = [
     ('path = "arc"', 'path = "spline"', "conveyor.path", '"line" or "arc"'),
     ("centre = [0.3, 1.2, 0.0]", "centre = [0.3, 1e17, 0.0]", "conveyor.centre", "at most 200000 m"),
     ("radius = 0.5", "radius = 1e17", "conveyor.radius", "at most 200000 m"),
+    # An arc out of the planar arm's held plane (x, y): its z motion would go untracked.
+    ("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 1.0, 0.0]", "conveyor.axis", "the arc moves the part along z, which robot.task = ['x', 'y'] does not hold"),
 ]
 
 
@@ -148,6 +150,10 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
     assert (tmp_path / "f.png").stat().st_size > 20_000
     assert dtl_jax.load_layout(tmp_path / "best.toml").conveyor.path == "arc"
     capsys.readouterr()
+    # --offset is a line's: on an arc it is refused, naming the flag (not a key the file lacks).
+    assert cli.main(["dtl", str(lay.source), "--offset", "0.2"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dtl-jax: error: --offset: ") and "arc conveyor, which has no offset" in err and "Traceback" not in err, err
     # draw shows the arc: the drawn tool is on the arc at the DTL's ends and middle.
     assert cli.main(["draw", str(lay.source), "--out", str(tmp_path / "c.png")]) == 0
     from dtl_jax.plots import cell_geometry

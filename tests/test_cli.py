@@ -52,6 +52,13 @@ CASES = [
     (["layouts", "copy", "paper_2link"], "layouts copy: give NAME and DIR"),
     (["layouts", "copy", "paper_2link", "{tmp}/file"], "is a file; give a directory"),
     (["layouts", "paper_2link"], "layouts paper_2link: unknown; to copy one, say 'dtl-jax layouts copy NAME DIR'"),
+    # Untracked belt motion (the planar arm holds x, y): a sweep direction and a search's pitch.
+    (["sweep", LAY, "--directions", "0.6,0,0.8", "--out", "{tmp}/out/s.npz"], "directions[0] moves the part along z, which robot.task = ['x', 'y'] does not hold"),
+    (["optimise", LAY, "--vary", "offset,pitch", "--out", "{tmp}/out/b.toml"], "vary: pitch (it turns the belt towards [0.0, 0.0, 1.0]) moves the part along z"),
+    # Two outputs in one file, or an output over the input layout: one result would be lost.
+    (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.png"], "--json {tmp}/out/p.png: is also --out; give each output a file of its own"),
+    (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/b.toml"], "--figure {tmp}/out/b.toml: is also --out"),
+    (["contour", LAY, "--out", LAY], f"--out {LAY}: is also the input layout"),
 ]
 
 
@@ -72,7 +79,7 @@ def test_bad_input_exits_2_with_one_clear_line(tmp_path, capsys, monkeypatch, ar
     assert cli.main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("dtl-jax: error: ") and len(err.strip().splitlines()) == 1, err
-    assert expected in err, err
+    assert expected.format(tmp=tmp_path) in err, err
     assert "Traceback" not in err
     assert not any((tmp_path / "out").iterdir())
 

@@ -31,6 +31,9 @@ speed = 0.4
 def write(tmp_path):
     shutil.copy(LAYOUTS / "robots" / "planar_2r.xml", tmp_path / "planar_2r.xml")
     (tmp_path / "broken.xml").write_text("<mujoco><worldbody><body><joint type='hinge'/></body></worldbody>")
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    assert 'range="0 2.5132741228718345"' in xml
+    (tmp_path / "inverted.xml").write_text(xml.replace('range="0 2.5132741228718345"', 'range="2.5 0"'))
 
     def _write(text, name="layout.toml"):
         p = tmp_path / name
@@ -98,6 +101,12 @@ BAD = [
     (lambda t: t + '\n[ik]\nseed = [nan, 1.7]\n', "ik.seed", "finite numbers"),
     (lambda t: t.replace("speed = 0.4", "speed = 0.4\norientation = [1.0, 1.0, 0.0, 0.0]"), "conveyor.orientation", "unit quaternion"),
     (lambda t: t.replace("[limits]", "[limits"), "file", "not valid TOML"),
+    # A belt along an axis the task does not hold: that motion would go untracked (a GTL
+    # beyond reach, vbar = inf, rc 0, before).
+    (lambda t: t.replace("direction = [1.0, 0.0, 0.0]", "direction = [0.0, 0.0, 1.0]"), "conveyor.direction", "the belt moves the part along z, which robot.task = ['x', 'y'] does not hold"),
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["y", "rz"]'), "conveyor.direction", "along x, which robot.task = ['y', 'rz'] does not hold"),
+    # An inverted range, which MuJoCo reads as no range (a GTL of the unlimited arm, rc 0, before).
+    (lambda t: t.replace('mjcf = "planar_2r.xml"', 'mjcf = "inverted.xml"'), "robot.mjcf", "joint 'q2': its range [2.5, 0] rad is inverted (lower > upper)"),
 ]
 
 
