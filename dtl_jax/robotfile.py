@@ -47,6 +47,33 @@ class FileLimits:
     torque: dict
 
 
+_XACRO_NS = "{http://www.ros.org/wiki/xacro}"
+
+
+def declared_xacro_args(path: Path, seen: set | None = None) -> set[str] | None:
+    """The ``<xacro:arg>`` names of a xacro file and the files it includes by a plain relative
+    or absolute path; None where an include cannot be followed (``$(find ...)`` and other
+    substitutions): then which arguments exist is unknown here."""
+    seen = set() if seen is None else seen
+    if path in seen:
+        return set()
+    seen.add(path)
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError):
+        return None
+    names = {e.get("name") for e in root.iter(f"{_XACRO_NS}arg") if e.get("name")}
+    for inc in root.iter(f"{_XACRO_NS}include"):
+        file = inc.get("filename", "")
+        if "$" in file or not file:
+            return None
+        sub = declared_xacro_args((path.parent / file).resolve(), seen)
+        if sub is None:
+            return None
+        names |= sub
+    return names
+
+
 def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
     try:
         import xacro
@@ -56,6 +83,20 @@ def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
         return xacro.process_file(str(path), mappings=dict(args)).toxml()
     except Exception as exc:  # xacro raises its own XacroException and others
         raise RobotFileError(f"xacro could not expand it: {exc}") from None
+
+
+def _urdf_number(element, attr: str, joint: str | None) -> float | None:
+    """A ``<limit>`` attribute as a finite number (None if absent), else RobotFileError naming it."""
+    v = element.get(attr)
+    if v is None:
+        return None
+    try:
+        x = float(v)
+    except ValueError:
+        x = float("nan")
+    if not np.isfinite(x):
+        raise RobotFileError(f"joint {joint!r}: <limit {attr}={v!r}> is not a finite number")
+    return x
 
 
 def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[str]]:
@@ -73,12 +114,19 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
             for e in link.findall(tag):
                 dropped += len(e.findall(".//mesh"))
                 link.remove(e)
+    # Joints between links that exist (MuJoCo's message for a missing one names another link).
+    links = {link.get("name") for link in root.iter("link")}
+    for j in root.iter("joint"):
+        for tag in ("parent", "child"):
+            e = j.find(tag)
+            if e is None or e.get("link") not in links:
+                name = None if e is None else e.get("link")
+                raise RobotFileError(f"joint {j.get('name')!r}: its <{tag} link={name!r}> is not a <link> of the file; links: {sorted(links)}")
     # Every moving link needs mass: its own <inertial> or one on a link welded to it.
     children = {}
     for j in root.iter("joint"):
         p, c = j.find("parent"), j.find("child")
-        if p is not None and c is not None:
-            children.setdefault(p.get("link"), []).append((j.get("type"), c.get("link")))
+        children.setdefault(p.get("link"), []).append((j.get("type"), c.get("link")))
     inertial = {link.get("name"): link.find("inertial") is not None for link in root.iter("link")}
 
     def welded_mass(name):
@@ -95,9 +143,11 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
         if j.get("type") == "fixed" or lim is None:
             continue
         for attr, out in (("velocity", velocity), ("effort", torque)):
-            v = lim.get(attr)
-            if v is not None and float(v) > 0:
-                out[j.get("name")] = (float(v), f"URDF <limit {attr}>")
+            v = _urdf_number(lim, attr, j.get("name"))
+            if v is not None and v > 0:
+                out[j.get("name")] = (v, f"URDF <limit {attr}>")
+        for attr in ("lower", "upper"):  # read by MuJoCo, which names neither joint nor attribute
+            _urdf_number(lim, attr, j.get("name"))
     for m in root.findall("mujoco"):
         root.remove(m)
     ext = ET.SubElement(root, "mujoco")

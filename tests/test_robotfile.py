@@ -275,6 +275,12 @@ BAD = [
     ('urdf = "arm.urdf"\ntcp = { body = "tool0", offset = [0.0, 0.0, 0.0] }', "robot.tcp.offset", "unknown key"),
     ('urdf = "arm.urdf"\nxacro_args = { l1 = "1" }\ntcp = { body = "tool0" }', "robot.xacro_args", "only for a .xacro"),
     ('urdf = "nolink.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "link 'link2' moves (joint 'q2') but neither it nor a link welded to it has an <inertial>"),
+    # Each of these named nothing, or the wrong thing, before (or was ignored: the xacro typo).
+    ('urdf = "badlimit.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q2': <limit velocity='abc'> is not a finite number"),
+    ('urdf = "badlower.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q1': <limit lower='-x'> is not a finite number"),
+    ('urdf = "nochild.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q2': its <child link='link9'> is not a <link> of the file; links: ['base_link', 'link1', 'link2', 'tool0']"),
+    ('urdf = "inverted.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q2': its range [2.5, 0] rad is inverted"),
+    ('urdf = "arm.urdf.xacro"\nxacro_args = { lx = "1.2" }\ntcp = { body = "tool0" }', "robot.xacro_args", "['lx']: not declared by arm.urdf.xacro (<xacro:arg name=...>); it declares ['l1']"),
 ]
 
 
@@ -285,6 +291,10 @@ def test_bad_robot_files_name_the_key(files, tmp_path, capsys, robot, key, words
     text = URDF.replace('<link name="link2">\n    <inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="1e-10" ixy="0" ixz="0" iyy="1e-10" iyz="0" izz="1e-10"/></inertial>',
                         '<link name="link2">')
     (tmp_path / "nolink.urdf").write_text(text)
+    for name, a, b in [("badlimit", 'velocity="1.0"', 'velocity="abc"'), ("badlower", 'lower="-0.5235987755982988"', 'lower="-x"'),
+                       ("nochild", '<child link="link2"/>', '<child link="link9"/>'), ("inverted", 'lower="0" upper="2.5132741228718345"', 'lower="2.5" upper="0"')]:
+        assert a in URDF
+        (tmp_path / f"{name}.urdf").write_text(URDF.replace(a, b))
     path = files(robot)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", GeometryWarning)
@@ -312,3 +322,16 @@ def test_the_cli_says_dropped_geometry_in_one_line_and_bad_files_exit_2(files, t
     assert cli.main(["dtl", str(bad)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "robot.tcp: arm.urdf: unknown tcp.body 'flange'" in err and "Traceback" not in err
+
+
+def test_declared_xacro_args_follow_plain_includes_and_give_up_on_substitutions(tmp_path):
+    """The arguments a layout may set: the file's and its plain includes'; unknown (None, so no
+    check) behind a ``$(find ...)`` include, which only a ROS install resolves."""
+    from dtl_jax.robotfile import declared_xacro_args
+
+    ns = 'xmlns:xacro="http://www.ros.org/wiki/xacro"'
+    (tmp_path / "part.xacro").write_text(f'<robot {ns}><xacro:arg name="prefix" default=""/></robot>')
+    (tmp_path / "main.urdf.xacro").write_text(f'<robot {ns}><xacro:arg name="l1" default="1"/><xacro:include filename="part.xacro"/></robot>')
+    (tmp_path / "ros.urdf.xacro").write_text(f'<robot {ns}><xacro:arg name="l1" default="1"/><xacro:include filename="$(find pkg)/part.xacro"/></robot>')
+    assert declared_xacro_args(tmp_path / "main.urdf.xacro") == {"l1", "prefix"}
+    assert declared_xacro_args(tmp_path / "ros.urdf.xacro") is None
