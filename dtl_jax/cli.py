@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
 
     rp = add("reproduce-paper", "Reproduce Section IV of the paper: fig2-4 and paper.json.")
     rp.add_argument("--out", required=True, type=Path, help="output directory")
-    rp.add_argument("--layout", type=Path, default=None, help="layout (default: the bundled paper_2link)")
+    rp.add_argument("--layout", type=Path, default=None, help="layout: a planar two-link arm on a straight conveyor, as the paper's (default: the bundled paper_2link)")
 
     pp = add("profile", "Plot vbar (and v_min) along a conveyor line, with GTL and DTL.")
     pp.add_argument("layout", type=Path)

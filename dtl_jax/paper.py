@@ -14,7 +14,7 @@ from dtl_jax.speed import speed_profile
 from dtl_jax.sweep import contour_map, tracking_region
 from dtl_jax.tracking import dynamic_tracking_line, geometric_tracking_line, search_range
 
-__all__ = ["PAPER_VALUES", "default_layout_path", "offset_range", "max_vbar", "reproduce_paper"]
+__all__ = ["PAPER_VALUES", "check_paper_layout", "default_layout_path", "offset_range", "max_vbar", "reproduce_paper"]
 
 #: What the paper reports (Section IV), read from its text.
 PAPER_VALUES = {
@@ -28,6 +28,24 @@ PAPER_VALUES = {
 def default_layout_path() -> Path:
     """The bundled paper layout, ``paper_2link`` (package data; ``layouts/`` of the source tree)."""
     return bundled_layout("paper_2link")
+
+
+def check_paper_layout(layout: Layout) -> None:
+    """ValueError unless ``layout`` is an arm that the paper's Section IV applies to: a planar
+    two-link arm (2 joints, task = ["x", "y"], the second joint's range bounded above: eq. (37))
+    on a straight conveyor, as ``paper_2link`` and ``paper_2link_rods``."""
+    c, rob = layout.conveyor, layout.robot
+    wrong = []
+    if c.path != "line":
+        wrong.append(f"an {c.path} conveyor")
+    if layout.n != 2 or tuple(layout.task) != ("x", "y"):
+        wrong.append(f"{layout.n} joints with task = {list(layout.task)}")
+    elif not np.isfinite(rob.q_upper[1]):
+        wrong.append("an unlimited second joint")
+    if wrong:
+        raise ValueError(f"reproduce-paper: {layout.source or layout.name}: the paper's example needs a planar two-link arm (2 joints, task = ['x', 'y'], "
+                         f"a second joint with an upper limit) on a straight conveyor, as paper_2link; this layout has {' and '.join(wrong)}. "
+                         "For other arms: dtl-jax profile, contour and sweep")
 
 
 def offset_range(layout: Layout) -> tuple[float, float]:
@@ -76,6 +94,7 @@ def reproduce_paper(out_dir: str | os.PathLike, layout: Layout | str | os.PathLi
         layout = default_layout_path()
     if not isinstance(layout, Layout):
         layout = load_layout(layout)
+    check_paper_layout(layout)
     lay = layout.with_conveyor(offset=1.3)
     gtl = geometric_tracking_line(lay)
     dtl = {v: dynamic_tracking_line(lay, v) for v in (0.4, 0.7)}

@@ -43,6 +43,8 @@ CASES = [
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/file/b.png"], "--figure"),
     (["reproduce-paper", "--layout", "{tmp}/missing.toml", "--out", "{tmp}/out/r"], "missing.toml"),
     (["reproduce-paper", "--out", "{tmp}/file/r"], "cannot create the directory"),
+    # The paper's Section IV holds for its planar two-link arm only (it left a lone fig2.png, before).
+    (["reproduce-paper", "--layout", str(LAYOUTS / "scara_conveyor.toml"), "--out", "{tmp}/out/r"], "this layout has 4 joints with task = ['x', 'y', 'z', 'rz']"),
     (["dtl", "layouts/no_such_layout.toml"], "no_such_layout.toml: file: cannot be read"),
     (["draw", LAY, "--out", "{tmp}/out"], "is a directory"),
     (["draw", LAY, "--speed", "-1", "--out", "{tmp}/out/c.png"], "--speed -1.0: must be a positive finite number [m/s]"),

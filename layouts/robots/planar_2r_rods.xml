@@ -1,6 +1,7 @@
-<!-- The paper's example arm (Park et al., Table I): two revolute joints about z, l1 = l2 = 1 m,
-     1 kg point masses at the link midpoints (diaginertia 1e-10: MuJoCo rejects zero inertia on a
-     moving body; its effect on M is below 1e-9 relative). Horizontal: gravity along -z, so g(q) = 0. -->
+<!-- The paper's example arm (Park et al., Table I) with uniform rods for links: two revolute
+     joints about z, l1 = l2 = 1 m, 1 kg links, each with I = m l^2 / 12 = 1/12 kg m^2 about its
+     midpoint across the link (along it 1e-10: MuJoCo rejects zero inertia on a moving body).
+     Horizontal: gravity along -z, so g(q) = 0. -->
 <mujoco model="planar_2r_rods">
   <compiler angle="radian" autolimits="true"/>
   <option gravity="0 0 -9.81"/>
