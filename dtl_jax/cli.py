@@ -90,8 +90,8 @@ def _parser() -> argparse.ArgumentParser:
 
     dp = add("dtl", "Print the GTL and DTL(v) intervals as JSON.")
     dp.add_argument("layout", type=Path)
-    dp.add_argument("--offset", type=float)
-    dp.add_argument("--speed", type=float)
+    dp.add_argument("--offset", type=float, help="conveyor offset d [m] (default: the layout's)")
+    dp.add_argument("--speed", type=float, help="line speed v [m/s] (default: the layout's)")
 
     sw = add("sweep", "eps, vbar, v_min and the binding constraint over offsets x lam (and directions, origins), saved as NPZ.")
     sw.add_argument("layout", type=Path)
@@ -274,8 +274,9 @@ def _run(args) -> None:
             })
         if args.cell:
             dtl_jax.save_figure(dtl_jax.plot_cell(lay), args.cell)
-        print(f"GTL {gtl}\nDTL({v:g}) {dtl}", flush=True)
-        _note_empty(lay, gtl, prof)
+        wrote = " ".join(str(x) for x in (args.out, args.json, args.cell) if x)
+        print(f"GTL {gtl}\nDTL({v:g}) {dtl}\nwrote {wrote}", flush=True)
+        _note_empty(lay, gtl, prof, dtl)
     elif args.command == "contour":
         lo, hi = dtl_jax.search_range(lay)
         c = lay.conveyor
@@ -298,15 +299,18 @@ def _run(args) -> None:
         import json
 
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
-        print(json.dumps({"layout": lay.name, "offset": lay.conveyor.offset, "speed": lay.conveyor.speed, "gtl": gtl, "dtl": dtl}), flush=True)
-        _note_empty(lay, gtl)  # after the answer: a diagnostic never costs it
+        c = lay.conveyor
+        where = {"radius": c.radius} if c.path == "arc" else {"offset": c.offset}
+        print(json.dumps({"layout": lay.name, "path": c.path} | where | {"speed": c.speed, "gtl": gtl, "dtl": dtl}), flush=True)
+        _note_empty(lay, gtl, None, dtl)  # after the answer: a diagnostic never costs it
 
 
-def _note_empty(lay, gtl, prof=None) -> None:
-    """Where the GTL is empty, say why on stderr: how many points of a grid over the line (the
-    profile's, else the search grid) are not reached, out of a joint range or singular (an
-    answer of [] alone leaves a user guessing)."""
-    if gtl:
+def _note_empty(lay, gtl, prof=None, dtl=None) -> None:
+    """Where the GTL or the DTL is empty, say why on stderr (an answer of [] alone leaves a user
+    guessing): for the GTL, how many points of a grid over the line (the profile's, else the
+    search grid) are not reached, out of a joint range or singular; for the DTL, the range of
+    vbar and v_min over the GTL's points, against the line speed."""
+    if gtl and (dtl or dtl is None):
         return
     import numpy as np
 
@@ -314,9 +318,17 @@ def _note_empty(lay, gtl, prof=None) -> None:
 
     if prof is None:
         prof = dtl_jax.speed_profile(lay, np.linspace(*dtl_jax.search_range(lay), dtl_jax.tracking.GRID))
-    counts = np.bincount(prof.outside, minlength=len(dtl_jax.OUTSIDE_NAMES))
-    why = ", ".join(f"{counts[k]} {name}" for k, name in enumerate(dtl_jax.OUTSIDE_NAMES) if k)
-    print(f"dtl-jax: note: no point of the line is in the GTL (of {prof.lam.size} grid points: {why})", file=sys.stderr)
+    if not gtl:
+        counts = np.bincount(prof.outside, minlength=len(dtl_jax.OUTSIDE_NAMES))
+        why = ", ".join(f"{counts[k]} {name}" for k, name in enumerate(dtl_jax.OUTSIDE_NAMES) if k)
+        print(f"dtl-jax: note: no point of the line is in the GTL (of {prof.lam.size} grid points: {why})", file=sys.stderr)
+        return
+    v, inside = lay.conveyor.speed, prof.in_gtl
+    if not inside.any():  # the GTL narrower than the grid's spacing
+        return
+    i = int(np.argmax(np.where(inside, prof.vbar, -np.inf)))
+    band = f"; v_min >= {float(np.min(prof.vmin[inside])):.4g} m/s there" if np.any(prof.vmin[inside] > 0) else ""
+    print(f"dtl-jax: note: DTL({v:g}) is empty: on the GTL vbar is at most {float(prof.vbar[i]):.4g} m/s (at lam = {float(prof.lam[i]):.4g} m){band}", file=sys.stderr)
 
 
 def _cache(args) -> None:
@@ -371,6 +383,8 @@ def _sweep(args) -> None:
     partial = args.out.with_name(args.out.name + ".partial.npz")
     if not args.resume and partial.exists():
         raise UsageError(f"{partial} holds an interrupted sweep: continue it with --resume, or delete it")
+    if args.resume and not partial.exists():
+        print(f"dtl-jax: note: --resume: no interrupted sweep in {partial}; starting from the beginning", file=sys.stderr)
     try:
         s = dtl_jax.sweep(lay, checkpoint=partial, resume=args.resume, **kw)
     except KeyboardInterrupt:

@@ -521,6 +521,8 @@ def _check_vary(layout, vary, bounds):
     for k, v in (bounds or {}).items():
         if k not in names:
             raise ValueError(f"bounds: unknown parameter {k!r}; allowed: {', '.join(names)}")
+        if k not in vary:  # a bound that would silently do nothing
+            raise ValueError(f"bounds: {k!r} is not varied (vary = {', '.join(vary)}): add it to vary, or drop its bound")
         try:
             lo, hi = (float(x) for x in v)
         except (TypeError, ValueError):

@@ -201,7 +201,7 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     try:
         m = spec.compile()
     except Exception as exc:  # MuJoCo raises ValueError with its compiler message
-        raise RobotLoadError(f"MuJoCo could not load it: {exc}") from None
+        raise RobotLoadError(f"MuJoCo could not load it: {robotfile._one_line(exc)}") from None
     site_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
     if site_id < 0:
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
@@ -217,7 +217,7 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             _add_payload(spec, m, site_id, payload)
             m = spec.compile()
         except Exception as exc:
-            raise RobotLoadError(f"MuJoCo could not add the payload: {exc}") from None
+            raise RobotLoadError(f"MuJoCo could not add the payload: {robotfile._one_line(exc)}") from None
     if fmt == "mjcf":
         file_limits = robotfile.mjcf_limits(m)
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]

@@ -31,6 +31,11 @@ TCP_SITE = "dtl_jax_tcp"
 FORMATS = ("mjcf", "urdf")
 
 
+def _one_line(exc) -> str:
+    """MuJoCo's compiler message (which spans lines) as one line."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+
+
 class RobotFileError(ValueError):
     """A robot file cannot be used (the message says why, naming the body, joint or file)."""
 
@@ -155,7 +160,7 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
     try:
         spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
     except Exception as exc:
-        raise RobotFileError(f"MuJoCo could not load it: {exc}") from None
+        raise RobotFileError(f"MuJoCo could not load it: {_one_line(exc)}") from None
     notes = [f"{path.name}: {dropped} mesh reference(s) skipped (geometry is not needed for dynamics)"] if dropped else []
     return spec, FileLimits(velocity, torque), notes
 
@@ -170,7 +175,7 @@ def _mjcf_spec(path: Path) -> tuple[mujoco.MjSpec, list[str]]:
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:
-        raise RobotFileError(f"MuJoCo could not load it: {exc}") from None
+        raise RobotFileError(f"MuJoCo could not load it: {_one_line(exc)}") from None
     base = path.parent
     missing = {m.name or Path(m.file).stem: m for m in spec.meshes if m.file and not _mesh_path(spec, base, m.file).is_file()}
     if missing:

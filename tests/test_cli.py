@@ -57,6 +57,7 @@ CASES = [
     # Untracked belt motion (the planar arm holds x, y): a sweep direction and a search's pitch.
     (["sweep", LAY, "--directions", "0.6,0,0.8", "--out", "{tmp}/out/s.npz"], "directions[0] moves the part along z, which robot.task = ['x', 'y'] does not hold"),
     (["optimise", LAY, "--vary", "offset,pitch", "--out", "{tmp}/out/b.toml"], "vary: pitch (it turns the belt towards [0.0, 0.0, 1.0]) moves the part along z"),
+    (["optimise", LAY, "--vary", "offset", "--bounds", "height=0:1", "--out", "{tmp}/out/b.toml"], "bounds: 'height' is not varied (vary = offset): add it to vary, or drop its bound"),
     # Two outputs in one file, or an output over the input layout: one result would be lost.
     (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.png"], "--json {tmp}/out/p.png: is also --out; give each output a file of its own"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/b.toml"], "--figure {tmp}/out/b.toml: is also --out"),
@@ -193,3 +194,25 @@ def test_an_empty_gtl_says_why(capsys):
     out, err = capsys.readouterr()
     assert json.loads(out)["gtl"] == [] and json.loads(out)["dtl"] == []
     assert err == f"dtl-jax: note: no point of the line is in the GTL (of {GRID} grid points: {GRID} not reached, 0 joint range, 0 singular)\n"
+
+
+def test_an_empty_dtl_says_how_fast_the_line_can_go(capsys):
+    """dtl at 1.2 m/s on the paper's line (d = 1.3 m), faster than vbar anywhere on it: the
+    answer [] and, on stderr, the highest vbar on the GTL and where, against the closed form
+    (``twolink_reference``) maximised on a dense grid."""
+    import re
+
+    import numpy as np
+    from twolink_reference import TwoLink
+
+    arm = TwoLink()
+    lam = np.linspace(-1.5, 1.5, 30001)
+    vbar = np.array([1.0 / arm.eps(np.array([x, 1.3]), np.array([1.0, 0.0]))[0] for x in lam])
+    assert cli.main(["dtl", str(LAYOUTS / "paper_2link.toml"), "--speed", "1.2"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["dtl"] == [] and json.loads(out)["gtl"] != []
+    m = re.fullmatch(r"dtl-jax: note: DTL\(1.2\) is empty: on the GTL vbar is at most (\S+) m/s \(at lam = (\S+) m\)\n", err)
+    assert m, err
+    # The search grid (2048 points over 4 m: 2 mm apart) samples vbar near its flat maximum:
+    # within 1e-3 m/s of it, at a lam within a few spacings of the closed form's.
+    assert abs(float(m.group(1)) - vbar.max()) < 1e-3 and abs(float(m.group(2)) - lam[np.argmax(vbar)]) < 0.02, (m.groups(), vbar.max(), lam[np.argmax(vbar)])

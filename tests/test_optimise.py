@@ -15,6 +15,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 import dtl_jax
 from dtl_jax import optimise
 from twolink_reference import TwoLink
+from conftest import LAYOUTS
 
 VARY = ("offset", "direction")
 #: (offset d [m], direction psi [rad], speed v [m/s]) for the derivative checks. Row 0: the GTL
@@ -192,10 +193,15 @@ def test_placement_layout_geometry(paper_layout):
     # Height moves the origin along the plane's upward normal (against gravity: +z here).
     up = optimise.placement_layout(paper_layout, {"height": 0.25})
     np.testing.assert_allclose(up.conveyor.origin, [0.0, 0.0, 0.25], atol=1e-15)
-    # Pitch tilts b toward that normal; the normal keeps the yaw's turn.
-    tilt = optimise.placement_layout(paper_layout, {"direction": 0.3, "pitch": 0.2}).conveyor
-    np.testing.assert_allclose(tilt.direction, [np.cos(0.2) * np.cos(0.3), np.cos(0.2) * np.sin(0.3), np.sin(0.2)], atol=1e-15)
-    np.testing.assert_allclose(tilt.normal, [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-15)
+    # Pitch tilts b toward that normal; the normal keeps the yaw's turn. On the SCARA, which
+    # holds z (b0 = y, n0 = x, so b0 x n0 = -z, turned against gravity: h = +z); the planar
+    # arm holds x, y only, so its belt may not tilt.
+    scara = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml")
+    tilt = optimise.placement_layout(scara, {"direction": 0.3, "pitch": 0.2}).conveyor
+    np.testing.assert_allclose(tilt.direction, [np.cos(0.2) * np.sin(0.3), np.cos(0.2) * np.cos(0.3), np.sin(0.2)], atol=1e-15)
+    np.testing.assert_allclose(tilt.normal, [np.cos(0.3), -np.sin(0.3), 0.0], atol=1e-15)
+    with pytest.raises(dtl_jax.LayoutError, match="along z, which robot.task"):
+        optimise.placement_layout(paper_layout, {"direction": 0.3, "pitch": 0.2})
 
 
 def test_cli_optimise_writes_layout_figure_and_json(paper_layout, tmp_path, capsys):
