@@ -387,7 +387,8 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
         msg = str(exc)
         key = ("robot.site" if msg.startswith("unknown site") else "robot.tcp" if msg.startswith("unknown tcp")
                else ("robot.tcp" if tcp else "robot.site") if msg.startswith("end effector")
-               else "robot.task" if msg.startswith("task") else f"robot.{fmt}")
+               else "robot.task" if msg.startswith("task") else "robot.payload" if msg.startswith("MuJoCo could not add the payload")
+               else f"robot.{fmt}")
         raise LayoutError(source, key, f"{mjcf.name}: {exc}") from None
     n = rob.n
     lim = data["limits"]

@@ -235,6 +235,9 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     lower = np.where(limited, m.jnt_range[:, 0], -np.inf)
     upper = np.where(limited, m.jnt_range[:, 1], np.inf)
     reach, base = _reach(m, site_id)
+    rank_error = _task_rank_error(m, int(site_id), task, lower, upper, reach)
+    if rank_error is not None:
+        raise RobotLoadError(rank_error)
     fv, ft, sv, st = robotfile.limits_by_joint(file_limits, names)
     for note in notes:  # only now: a file that fails to load says only why
         warnings.warn(note, robotfile.GeometryWarning, stacklevel=2)
@@ -260,6 +263,41 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         chain=_chain.from_mj_model(m),
         site_frame=_chain.site_frame(m, site_id),
     )
+
+
+#: Configurations sampled by ``_task_rank_error``, and the singular-value ratio below which the
+#: task Jacobian counts as singular at one (far below any regular pose's: a wrist or elbow
+#: singularity is a measure-zero set that random samples miss).
+RANK_SAMPLES = 16
+RANK_RCOND = 1e-8
+
+
+def _task_rank_error(m: mujoco.MjModel, site_id: int, task, lower: np.ndarray, upper: np.ndarray, reach: float) -> str | None:
+    """What is wrong where the joints cannot move the held coordinates independently anywhere
+    (the task Jacobian singular at every one of ``RANK_SAMPLES`` random configurations in the
+    ranges, by MuJoCo C's ``mj_jacSite``): such a task (say x and z for an arm moving in x, y)
+    has no GTL at all, every point "singular". None if the task is fine."""
+    rng = np.random.default_rng(0)
+    rows = [TASK_COORDS.index(t) for t in task]
+    d = mujoco.MjData(m)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
+    span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
+    lo = np.where(np.isfinite(lower), lower, -span)
+    hi = np.where(np.isfinite(upper), upper, span)
+    best = 0.0
+    for _ in range(RANK_SAMPLES):
+        d.qpos[:] = rng.uniform(lo, hi)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
+        sv = np.linalg.svd(np.vstack([jacp, jacr])[rows], compute_uv=False)
+        best = max(best, float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0)
+        if best > RANK_RCOND:
+            return None
+    return (f"task {list(task)}: the joints cannot move these coordinates independently anywhere (the task Jacobian is singular at all "
+            f"{RANK_SAMPLES} sampled configurations), so no point could be tracked; hold the coordinates the arm moves (a planar arm in "
+            "the x-y plane: x and y, with rz where it has a third joint)")
 
 
 @functools.lru_cache(maxsize=32)

@@ -105,6 +105,10 @@ BAD = [
     # beyond reach, vbar = inf, rc 0, before).
     (lambda t: t.replace("direction = [1.0, 0.0, 0.0]", "direction = [0.0, 0.0, 1.0]"), "conveyor.direction", "the belt moves the part along z, which robot.task = ['x', 'y'] does not hold"),
     (lambda t: t.replace('task = ["x", "y"]', 'task = ["y", "rz"]'), "conveyor.direction", "along x, which robot.task = ['y', 'rz'] does not hold"),
+    # A payload MuJoCo refuses (A + B < C) is the payload's error, not the robot file's.
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1.0, inertia = [1.0, 1.0, 3.0] }'), "robot.payload", "could not add the payload"),
+    # A task the joints cannot move (the planar arm has no z): every point was "singular", rc 0.
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "z"]'), "robot.task", "task ['x', 'z']: the joints cannot move these coordinates independently anywhere"),
     # An inverted range, which MuJoCo reads as no range (a GTL of the unlimited arm, rc 0, before).
     (lambda t: t.replace('mjcf = "planar_2r.xml"', 'mjcf = "inverted.xml"'), "robot.mjcf", "joint 'q2': its range [2.5, 0] rad is inverted (lower > upper)"),
 ]
