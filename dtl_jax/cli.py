@@ -236,6 +236,13 @@ def _run(args) -> None:
             _writable(getattr(args, flag, None), f"--{flag}")
     if args.command != "reproduce-paper":
         _distinct_outputs(args)
+    from dtl_jax.plots import FIGURE_FORMATS
+
+    figures = {"profile": ("out", "cell"), "contour": ("out",), "draw": ("out",), "optimise": ("figure", "cell")}.get(args.command, ())
+    for flag in figures:
+        path = getattr(args, flag, None)
+        if path is not None and path.suffix.lower() not in FIGURE_FORMATS:
+            raise UsageError(f"--{flag} {path}: a figure is written as {', '.join(FIGURE_FORMATS)} (by the suffix), not {path.suffix or 'no suffix'}")
     if args.command == "reproduce-paper":
         _writable(args.out, "--out", directory=True)
         res = dtl_jax.reproduce_paper(args.out, args.layout)

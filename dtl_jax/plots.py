@@ -34,10 +34,17 @@ def Figure(**kwargs):
     return _Figure(**kwargs)
 
 
+#: Figure file formats, by file name suffix.
+FIGURE_FORMATS = (".png", ".pdf", ".svg")
+
+
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
-    """Write a figure as PNG atomically (temporary file, then rename)."""
+    """Write a figure atomically (temporary file, then rename), in the format its suffix names
+    (``FIGURE_FORMATS``: PNG, PDF or SVG; ValueError for another suffix)."""
     path = Path(path)
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi, bbox_inches="tight"))
+    if path.suffix.lower() not in FIGURE_FORMATS:
+        raise ValueError(f"{path}: a figure file is written as {', '.join(FIGURE_FORMATS)} (by its suffix), not {path.suffix or 'no suffix'}")
+    atomic_write(path, lambda f: fig.savefig(f, format=path.suffix.lower()[1:], dpi=dpi, bbox_inches="tight"))
     return path
 
 

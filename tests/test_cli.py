@@ -58,6 +58,8 @@ CASES = [
     (["sweep", LAY, "--directions", "0.6,0,0.8", "--out", "{tmp}/out/s.npz"], "directions[0] moves the part along z, which robot.task = ['x', 'y'] does not hold"),
     (["optimise", LAY, "--vary", "offset,pitch", "--out", "{tmp}/out/b.toml"], "vary: pitch (it turns the belt towards [0.0, 0.0, 1.0]) moves the part along z"),
     (["optimise", LAY, "--vary", "offset", "--bounds", "height=0:1", "--out", "{tmp}/out/b.toml"], "bounds: 'height' is not varied (vary = offset): add it to vary, or drop its bound"),
+    (["profile", LAY, "--out", "{tmp}/out/p.txt"], "--out {tmp}/out/p.txt: a figure is written as .png, .pdf, .svg (by the suffix), not .txt"),
+    (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/f"], "--figure {tmp}/out/f: a figure is written as .png, .pdf, .svg (by the suffix), not no suffix"),
     # Two outputs in one file, or an output over the input layout: one result would be lost.
     (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.png"], "--json {tmp}/out/p.png: is also --out; give each output a file of its own"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/b.toml"], "--figure {tmp}/out/b.toml: is also --out"),
