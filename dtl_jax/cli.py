@@ -25,7 +25,7 @@ EXAMPLES = {
                "Every command also takes a bundled layout by name: dtl-jax dtl paper_2link --speed 0.7",
     "cache": "examples:\n  dtl-jax cache            # where the program cache is, and its size\n  dtl-jax cache --clear    # delete its entries",
     "optimise": "examples:\n  dtl-jax optimise layouts/paper_2link.toml --speed 0.4 --vary offset --out best.toml --figure best.png\n"
-                "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height,direction --bounds height=-0.3:0.3 --out fast.toml",
+                "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height --bounds height=-0.3:0.3 --out fast.toml",
 }
 
 
