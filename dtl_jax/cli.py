@@ -112,6 +112,8 @@ def _parser() -> argparse.ArgumentParser:
     op.add_argument("--vary", default=None, help="parameters, comma-separated, from offset [m], height [m], direction [rad], pitch [rad] (default: offset,direction); "
                                                  "for an arc conveyor from centre_u, centre_v, radius [m], angle [rad] (default: centre_u,centre_v,radius)")
     op.add_argument("--bounds", default="", help="NAME=LO:HI,... overriding the default bounds, e.g. offset=0:2,direction=-0.5:0.5")
+    op.add_argument("--objective", choices=("total", "longest"), default="total",
+                    help="with --speed: lengthen the DTL's total length (default) or its longest interval (an arm tracks a part over one interval)")
     op.add_argument("--starts", type=int, default=8, help="starting placements, searched at once (default 8)")
     op.add_argument("--steps", type=int, default=200, help="optimizer steps (default 200)")
     op.add_argument("--out", required=True, type=Path, help="TOML file for the best layout")
@@ -415,11 +417,13 @@ def _optimise(args) -> None:
     lay = dtl_jax.load_layout(args.layout)
     vary = None if args.vary is None else tuple(x.strip() for x in args.vary.split(",") if x.strip())
     kw = dict(vary=vary, bounds=_bounds(args.bounds), starts=args.starts, steps=args.steps)
+    if args.window is not None and args.objective != "total":
+        raise UsageError("--objective: for --speed searches; --window already asks for one interval of that length")
     try:
         if args.window is not None:
             res = dtl_jax.max_line_speed(lay, args.window, **kw)
         else:
-            res = dtl_jax.optimise_placement(lay, args.speed, **kw)
+            res = dtl_jax.optimise_placement(lay, args.speed, objective=args.objective, **kw)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     dtl_jax.save_layout(res.layout, args.out)
@@ -441,7 +445,8 @@ def _optimise(args) -> None:
     if not res.dtl:
         print(f"no placement within the bounds has a DTL ({params} came closest); wrote {args.out}")
         return
-    print(f"best: {params}; DTL({res.speed:.6g}) {[(round(a, 6), round(b, 6)) for a, b in res.dtl]} = {res.dtl_length:.6g} m; wrote {args.out}")
+    longest = f" (longest {max(b - a for a, b in res.dtl):.6g} m)" if len(res.dtl) > 1 else ""
+    print(f"best: {params}; DTL({res.speed:.6g}) {[(round(a, 6), round(b, 6)) for a, b in res.dtl]} = {res.dtl_length:.6g} m{longest}; wrote {args.out}")
 
 
 #: Flags whose value may start with '-' (a negative range start or vector component), which

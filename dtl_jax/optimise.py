@@ -417,13 +417,14 @@ def default_bounds(layout: Layout) -> dict[str, tuple[float, float]]:
     return {"offset": (cn - R, cn + R), "height": (ch - R, ch + R), "direction": (-np.pi / 2, np.pi / 2), "pitch": (-np.pi / 4, np.pi / 4)}
 
 
-def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed, window, window_k, x):
+def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed, window, window_k, longest, x):
     """Objective, its derivative in x and the line measures for a batch x (S, P) in [0, 1].
 
     The placement is ``lo + (hi - lo) x``: the search works in the box scaled to the unit cube
     (so one step size suits metres and radians). With window = 0 the objective is the length of
-    DTL(speed[s]); with window > 0 (window_k grid cells) it is the highest speed with a window.
-    One compiled program per robot, vary, batch size and grid serves both.
+    DTL(speed[s]) (its longest interval's where ``longest``); with window > 0 (window_k grid
+    cells) it is the highest speed with a window. One compiled program per robot, vary, batch
+    size and grid serves all three.
     """
     arc = isinstance(frame, ArcFrame)
     idx = jnp.array([(ARC_PARAMS if arc else PARAMS).index(k) for k in vary])
@@ -449,7 +450,8 @@ def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed,
         # of the feasible ones' (Adam's step memory carries over when a start crosses over).
         short = m.longest - window  # in (-window, 0): a GTL interval, too short
         J_speed = jnp.where(m.window_speed > 0, m.window_speed, jnp.where(m.longest > 0, short, m.surrogate - window))
-        J_length = jnp.where(m.total > 0, m.total, m.surrogate)
+        length = jnp.where(longest, m.longest, m.total)
+        J_length = jnp.where(length > 0, length, m.surrogate)
         J = jnp.where(for_speed, J_speed, J_length)
         return J, (J, m, theta)
 
@@ -475,7 +477,8 @@ class PlacementResult:
         dtl: DTL(speed) intervals [m] of the best line (``dynamic_tracking_line``, default grid).
         dtl_length: their total length [m].
         history: per start and step: "params" (S, T+1, P), "objective" (S, T+1) and "value"
-            (S, T+1): the DTL length [m] (or the window speed [m/s]) the search saw.
+            (S, T+1): the DTL length [m] (its longest interval's for objective="longest"; the
+            window speed [m/s] for ``max_line_speed``) the search saw.
         vary: the parameter names, in the order of the last axis of history["params"].
         bounds: {name: (lo, hi)} used.
         best: (start, step) where the best was seen.
@@ -554,8 +557,9 @@ def _starts(layout, vary, bounds, starts):
     return np.clip(theta, lo, hi), lo, hi
 
 
-def _batch_args(layout, lo, hi, speeds, window):
-    """The arguments of ``_objective_batch`` before x, for per-row speeds (S,) and a window (or None)."""
+def _batch_args(layout, lo, hi, speeds, window, objective="total"):
+    """The arguments of ``_objective_batch`` before x, for per-row speeds (S,), a window (or
+    None) and the length objective (``OBJECTIVES``)."""
     dtype = jnp.result_type(float)
     rob = layout.robot
     r = _tracking.search_half_width(rob)
@@ -568,7 +572,7 @@ def _batch_args(layout, lo, hi, speeds, window):
         raise ValueError(f"window: {window} m is longer than the reach ball's diameter {2 * rob.reach:.4g} m")
     return (_speed.limits_of(layout, dtype), _speed.line_of(layout, dtype).rot, jnp.asarray(_speed.seed_of(layout, rob), dtype), half,
             frame_of(layout, dtype), jnp.asarray(lo, dtype), jnp.asarray(hi, dtype), jnp.asarray(speeds, dtype),
-            jnp.asarray(window or 0.0, dtype), jnp.asarray(window_k))
+            jnp.asarray(window or 0.0, dtype), jnp.asarray(window_k), jnp.asarray(objective == "longest"))
 
 
 class Evaluation(NamedTuple):
@@ -582,8 +586,9 @@ class Evaluation(NamedTuple):
     surrogate: np.ndarray  # (S,) [m] <= 0: in [-reach, 0] inside the GTL, -reach - distance outside
 
 
-def placement_objective(layout: Layout, vary=None, bounds=None):
-    """The search's objective as a function of placements, with its forward-mode gradient.
+def placement_objective(layout: Layout, vary=None, bounds=None, objective: str = "total"):
+    """The search's objective as a function of placements, with its forward-mode gradient
+    (``objective``: the DTL length measure, one of ``OBJECTIVES``).
 
     Returns:
         f(theta, speed=None, window=None) -> Evaluation, for theta (S, P) in the order of ``vary``
@@ -592,6 +597,7 @@ def placement_objective(layout: Layout, vary=None, bounds=None):
         ``SEARCH_GRID`` points), so its gradient is the one they follow.
     """
     vary, bounds = _check_vary(layout, vary, bounds)
+    _check_objective(objective)
     lo = np.array([bounds[k][0] for k in vary])
     hi = np.array([bounds[k][1] for k in vary])
 
@@ -600,7 +606,7 @@ def placement_objective(layout: Layout, vary=None, bounds=None):
         if theta.shape[1] != len(vary):
             raise ValueError(f"theta: expected (S, {len(vary)}) in the order {vary}, got {theta.shape}")
         v = layout.conveyor.speed if speed is None else speed
-        args = _batch_args(layout, lo, hi, np.broadcast_to(np.asarray(v, float), theta.shape[:1]), window)
+        args = _batch_args(layout, lo, hi, np.broadcast_to(np.asarray(v, float), theta.shape[:1]), window, objective)
         x = jnp.asarray((theta - lo) / (hi - lo), jnp.result_type(float))
         J, dJ, m, _ = _objective_batch(layout.robot, vary, *args, x)
         return Evaluation(np.asarray(J), np.asarray(dJ) / (hi - lo), np.asarray(m.total), np.asarray(m.longest), np.asarray(m.window_speed), np.asarray(m.surrogate))
@@ -621,6 +627,18 @@ def dtl_length(layout: Layout, speed: float | None = None) -> float:
     return float(sum(b - a for a, b in _tracking.dynamic_tracking_line(layout, speed)))
 
 
+#: What a placement search for a line speed lengthens: "total", the DTL's whole length (every
+#: interval), or "longest", its longest interval (the stretch one workpiece can be tracked over:
+#: the arm cannot follow a part across a gap between intervals).
+OBJECTIVES = ("total", "longest")
+
+
+def _check_objective(objective) -> str:
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective: expected one of {OBJECTIVES}, got {objective!r}")
+    return objective
+
+
 def _check_search(layout, vary, bounds, steps):
     """The search's argument checks: (vary, bounds) as :func:`_check_vary` gives them, steps as
     an int >= 0."""
@@ -630,7 +648,7 @@ def _check_search(layout, vary, bounds, steps):
     return vary, bounds, int(steps)
 
 
-def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progress):
+def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progress, objective="total"):
     import time
 
     import optax
@@ -638,7 +656,7 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
     vary, bounds, steps = _check_search(layout, vary, bounds, steps)
     theta0, lo, hi = _starts(layout, vary, bounds, starts)
     rob = layout.robot
-    args = _batch_args(layout, lo, hi, np.full(theta0.shape[0], speed), window)
+    args = _batch_args(layout, lo, hi, np.full(theta0.shape[0], speed), window, objective)
     u = jnp.asarray((theta0 - lo) / (hi - lo), jnp.result_type(float))
     opt = optimizer if optimizer is not None else optax.adam(optax.cosine_decay_schedule(DEFAULT_STEP, max(steps, 1), alpha=0.01))
     state = opt.init(u)
@@ -650,7 +668,7 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
         J, dJ, m, theta = _objective_batch(rob, vary, *args, u)
         hist_theta.append(np.asarray(theta))
         hist_J.append(np.asarray(J))
-        hist_val.append(np.asarray(m.window_speed if window is not None else m.total))
+        hist_val.append(np.asarray(m.window_speed if window is not None else m.longest if objective == "longest" else m.total))
         if it < steps:
             # optax minimises: the negated objective's gradient (0 where not finite).
             g = jnp.where(jnp.isfinite(dJ), -dJ, 0.0)
@@ -682,7 +700,7 @@ def _progress(total, progress):
 
 
 def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bounds=None, starts=8, steps: int = 200,
-                       optimizer=None, progress: bool | None = None) -> PlacementResult:
+                       optimizer=None, progress: bool | None = None, objective: str = "total") -> PlacementResult:
     """Place the conveyor where DTL(speed) is longest, by gradient ascent from several starts.
 
     The DTL length's gradient comes from its roots by the implicit function theorem
@@ -703,6 +721,9 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
         steps: optimizer steps.
         optimizer: an ``optax.GradientTransformation`` (it minimises the negated objective).
         progress: show a tqdm bar (default: when stderr is a terminal).
+        objective: what is lengthened (``OBJECTIVES``): "total", the DTL's whole length, or
+            "longest", its longest interval (where the DTL may come in pieces: an arm tracks a
+            part over one interval only).
 
     Returns:
         PlacementResult; ``.dtl`` is recomputed on the best layout with the default grid.
@@ -711,10 +732,11 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
         raise ValueError(f"speed: must be a positive finite number [m/s], got {speed!r}")
     _check_search(layout, vary, bounds, steps)  # bad arguments before any compiling
+    _check_objective(objective)
     # The final DTL query's programs compile (or load) in a second thread during the search (a
     # speed-up only: its failure costs no result; the final query reports any real error).
     with _cache.in_background(_tracking.prepare_queries, layout, quiet=True):
-        res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress)
+        res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress, objective)
     best = placement_layout(layout, res["params"]).with_speed(float(v))
     dtl = _tracking.dynamic_tracking_line(best)
     return PlacementResult(layout=best, speed=float(v), dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)

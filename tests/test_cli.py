@@ -60,6 +60,7 @@ CASES = [
     (["optimise", LAY, "--vary", "offset", "--bounds", "height=0:1", "--out", "{tmp}/out/b.toml"], "bounds: 'height' is not varied (vary = offset): add it to vary, or drop its bound"),
     (["profile", LAY, "--out", "{tmp}/out/p.txt"], "--out {tmp}/out/p.txt: a figure is written as .png, .pdf, .svg (by the suffix), not .txt"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/f"], "--figure {tmp}/out/f: a figure is written as .png, .pdf, .svg (by the suffix), not no suffix"),
+    (["optimise", LAY, "--window", "1", "--objective", "longest", "--out", "{tmp}/out/b.toml"], "--objective: for --speed searches"),
     # Two outputs in one file, or an output over the input layout: one result would be lost.
     (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.png"], "--json {tmp}/out/p.png: is also --out; give each output a file of its own"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/b.toml"], "--figure {tmp}/out/b.toml: is also --out"),

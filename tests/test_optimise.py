@@ -227,3 +227,27 @@ def test_cli_optimise_writes_layout_figure_and_json(paper_layout, tmp_path, caps
     assert cli.main(["optimise", lay, "--bounds", "offset=2", "--out", str(bad)]) == 2
     assert cli.main(["optimise", lay, "--speed", "-1", "--out", str(bad)]) == 2
     assert not bad.exists()
+
+
+def test_the_longest_interval_objective_against_the_closed_form(paper_layout, objective):
+    """objective="longest" (the same compiled program: a traced flag): at offset 0.7, v = 0.7
+    DTL(v) is two intervals (CASES[3]); the objective is the longer one's length, against the
+    closed form's DTL (``twolink_reference.dtl_reference``), and its gradient matches central
+    differences; "total" stays the sum."""
+    from twolink_reference import dtl_reference
+
+    longest = optimise.placement_objective(paper_layout, VARY, bounds={"offset": (-2.5, 2.5)}, objective="longest")
+    theta, v = np.array([CASES[3][:2]]), CASES[3][2]
+    ref = dtl_reference(TwoLink(), CASES[3][0], v)
+    assert len(ref) == 2
+    ev, tot = longest(theta, v), objective(theta, v)
+    # Roots bisected to ~1e-12 m on both sides (the search's 32 steps from a 8 mm grid; the
+    # reference's 80 steps from 1 mm).
+    np.testing.assert_allclose(ev.objective[0], max(b - a for a, b in ref), atol=1e-9)
+    np.testing.assert_allclose(tot.objective[0], sum(b - a for a, b in ref), atol=1e-9)
+    assert ev.objective[0] == ev.longest[0] < ev.length[0]
+    e = np.array([[H, 0.0]])
+    fd = (longest(theta + e, v).objective - longest(theta - e, v).objective) / (2 * H)
+    assert abs(ev.gradient[0, 0] - fd[0]) < 1e-6 and abs(ev.gradient[0, 0]) > 0.1
+    with pytest.raises(ValueError, match="objective: expected one of"):
+        optimise.placement_objective(paper_layout, VARY, objective="mean")
