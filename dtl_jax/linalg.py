@@ -103,24 +103,26 @@ def solve_spd(A: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
-#: Largest n solved entry by entry (:func:`solve_det`); larger ones by array steps.
+#: Largest n solved entry by entry (:func:`solve_det`) whatever the right-hand side; larger ones
+#: too for a vector b, and by array steps for a matrix b (an inverse).
 ENTRIES_MAX_N = 3
 
 
 def solve_det(A: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
     """:func:`solve` and det(A) from the same elimination (0 where a pivot is exactly 0).
 
-    For n <= ``ENTRIES_MAX_N`` entry by entry (see :func:`matmul`), the pivot row chosen by
-    selects, not a gather. For larger n each pivot step is a few operations on the whole
-    (n, n + k) array [A | b] (the pivot row found by argmax and swapped in by selects on row
-    masks), unrolled over the static n: entry by entry, every entry of the result became its own
-    fusion that recomputed the elimination up to it (XLA duplicates cheap producers into each
-    consumer, and an elimination's entries all feed each other): a 6x6 inverse was 13,000
-    instructions and 3.3 s of compile time, and 5x the run time inside a walk's loop
-    (BENCHMARKS.md, "Elimination as array steps"). For n <= 3 that duplication is small and
-    entries are faster.
+    For a vector b, or n <= ``ENTRIES_MAX_N``, entry by entry (see :func:`matmul`), the pivot
+    row chosen by selects, not a gather. For a matrix b (say the identity: an inverse) and
+    larger n, each pivot step is a few operations on the whole (n, n + k) array [A | b] (the
+    pivot row found by argmax and swapped in by selects on row masks), unrolled over the static
+    n. Entry by entry, every entry of the result becomes its own fusion that recomputes the
+    elimination up to it (XLA duplicates cheap producers into each consumer, and an
+    elimination's entries all feed each other): a 6x6 inverse was 13,000 instructions and 3.3 s
+    of compile time, and 5x the run time in a walk's loop; with one column (or n <= 3) the
+    duplication is small, and over a wide batch the entries run faster than the array steps
+    (BENCHMARKS.md, "Elimination as array steps").
     """
-    if A.shape[0] <= ENTRIES_MAX_N:
+    if b.ndim == 1 or A.shape[0] <= ENTRIES_MAX_N:
         return _solve_det_entries(A, b)
     return _solve_det_rows(A, b)
 
