@@ -73,9 +73,9 @@ def test_an_exactly_singular_matrix_has_det_zero_and_rcond_zero(n, seed):
 
 def test_vmapped_solve_is_the_same_point_by_point():
     """The walk calls these under vmap: the batched program gives each point's own numbers."""
-    for n in (3, 4):  # one of each elimination
+    for n, k in ((4, None), (4, 3)):  # a vector b (entries) and a matrix b (array steps)
         A = np.stack([_matrix(s, n) for s in range(16)])
-        b = np.random.default_rng(0).normal(size=(16, n))
+        b = np.random.default_rng(0).normal(size=(16, n) if k is None else (16, n, k))
         batched = np.asarray(jax.jit(jax.vmap(linalg.solve))(jnp.asarray(A), jnp.asarray(b)))
         for i in range(16):
             np.testing.assert_allclose(batched[i], np.linalg.solve(A[i], b[i]), rtol=RTOL, atol=1e-12)
