@@ -201,7 +201,8 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     try:
         m = spec.compile()
     except Exception as exc:  # MuJoCo raises ValueError with its compiler message
-        raise RobotLoadError(f"MuJoCo could not load it: {robotfile._one_line(exc)}") from None
+        msg = f"MuJoCo could not load it: {robotfile._one_line(exc)}"
+        raise RobotLoadError(robotfile.urdf_message(msg) if fmt == "urdf" else msg) from None
     site_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
     if site_id < 0:
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]

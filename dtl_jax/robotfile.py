@@ -36,6 +36,19 @@ def _one_line(exc) -> str:
     return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 
 
+#: Said after MuJoCo's message about a URDF where it gives a line number: MuJoCo reads the file
+#: as dtl_jax rewrote it (xacro expanded, <visual> and <collision> dropped, a <mujoco> element
+#: added), so its lines need not be the user's.
+URDF_LINES = " (MuJoCo's line numbers count the URDF as dtl_jax passes it on: xacro expanded, without <visual> and <collision>)"
+
+
+def urdf_message(msg: str) -> str:
+    """MuJoCo's message about a URDF, with ``URDF_LINES`` where it names a line."""
+    import re
+
+    return msg + URDF_LINES if re.search(r"\bline \d+", msg) else msg
+
+
 class RobotFileError(ValueError):
     """A robot file cannot be used (the message says why, naming the body, joint or file)."""
 
@@ -160,7 +173,7 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
     try:
         spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
     except Exception as exc:
-        raise RobotFileError(f"MuJoCo could not load it: {_one_line(exc)}") from None
+        raise RobotFileError(urdf_message(f"MuJoCo could not load it: {_one_line(exc)}")) from None
     notes = [f"{path.name}: {dropped} mesh reference(s) skipped (geometry is not needed for dynamics)"] if dropped else []
     return spec, FileLimits(velocity, torque), notes
 

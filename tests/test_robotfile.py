@@ -280,6 +280,8 @@ BAD = [
     ('urdf = "badlower.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q1': <limit lower='-x'> is not a finite number"),
     ('urdf = "nochild.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q2': its <child link='link9'> is not a <link> of the file; links: ['base_link', 'link1', 'link2', 'tool0']"),
     ('urdf = "inverted.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "joint 'q2': its range [2.5, 0] rad is inverted"),
+    # MuJoCo's line number is of the rewritten file (the <visual> lines dropped): it says so.
+    ('urdf = "badmass.urdf"\ntcp = { body = "tool0" }', "robot.urdf", "bad format in attribute 'value'; Element 'mass', line 4 (MuJoCo's line numbers count the URDF as dtl_jax passes it on"),
     ('urdf = "arm.urdf.xacro"\nxacro_args = { lx = "1.2" }\ntcp = { body = "tool0" }', "robot.xacro_args", "['lx']: not declared by arm.urdf.xacro (<xacro:arg name=...>); it declares ['l1']"),
 ]
 
@@ -292,7 +294,8 @@ def test_bad_robot_files_name_the_key(files, tmp_path, capsys, robot, key, words
                         '<link name="link2">')
     (tmp_path / "nolink.urdf").write_text(text)
     for name, a, b in [("badlimit", 'velocity="1.0"', 'velocity="abc"'), ("badlower", 'lower="-0.5235987755982988"', 'lower="-x"'),
-                       ("nochild", '<child link="link2"/>', '<child link="link9"/>'), ("inverted", 'lower="0" upper="2.5132741228718345"', 'lower="2.5" upper="0"')]:
+                       ("nochild", '<child link="link2"/>', '<child link="link9"/>'), ("inverted", 'lower="0" upper="2.5132741228718345"', 'lower="2.5" upper="0"'),
+                       ("badmass", '<inertial><origin xyz="0.5 0 0"/><mass value="1"/>', '<inertial><origin xyz="0.5 0 0"/><mass value="abc"/>')]:
         assert a in URDF
         (tmp_path / f"{name}.urdf").write_text(URDF.replace(a, b))
     path = files(robot)
