@@ -272,6 +272,11 @@ def plot_placement(result, title: str = "") -> Figure:
     return fig
 
 
+def _poses_label(geo) -> str:
+    ivs, what = (geo["dtl"], "DTL") if geo["dtl"] else (geo["gtl"], "GTL")
+    return f"arm at the longest {what} interval's ends and middle" if len(ivs) > 1 else f"arm at the {what}'s ends and middle"
+
+
 def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
     """What :func:`plot_cell` draws, as numbers: the belt, its GTL and DTL(v) stretches, the arm's
     chain of body positions (MuJoCo's ``mj_kinematics``) at the DTL's ends and middle (the GTL's
@@ -319,7 +324,8 @@ def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
     ivs = dtl or gtl
     lam = []
     if ivs:
-        a, z = ivs[0][0], ivs[-1][1]
+        # The longest interval's ends and middle: across a gap the middle could be out of the GTL.
+        a, z = max(ivs, key=lambda iv: iv[1] - iv[0])
         inset = 1e-6 * max(1.0, z - a)  # just inside: an interval's end may be the workspace edge
         lam = [a + inset, 0.5 * (a + z), z - inset]
     chains = []
@@ -380,12 +386,13 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
         for k, ch in enumerate(geo["chains"]):
             xy = coords(ch, axes)
             ax.plot(xy[:, 0], xy[:, 1], "-o", color="k" if k == 1 else "0.45", lw=2.2 if k == 1 else 1.4, ms=3,
-                    label=("arm at the DTL's ends and middle" if geo["dtl"] else "arm at the GTL's ends and middle") if k == 0 else None)
+                    label=_poses_label(geo) if k == 0 else None)
         base = coords(geo["base"], axes)[0]
         ax.plot([base[0]], [base[1]], "ks", ms=7, label="first joint")
+        reach_line = None
         if axes == (0, 1):
             t = np.linspace(0, 2 * np.pi, 200)
-            ax.plot(base[0] + geo["reach"] * np.cos(t), base[1] + geo["reach"] * np.sin(t), color="0.3", lw=0.7, ls=":", label="reach bound")
+            (reach_line,) = ax.plot(base[0] + geo["reach"] * np.cos(t), base[1] + geo["reach"] * np.sin(t), color="0.3", lw=0.7, ls=":", label="reach bound")
         # The view: the arm, the first joint and the GTL (the reach bound and the searched belt
         # are upper bounds, often far larger), padded.
         stretch = np.vstack(geo["gtl_points"]) if geo["gtl_points"] else geo["belt"]
@@ -394,6 +401,10 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
         pad = 0.15 * max(float(np.max(hi - lo)), 0.2)
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        if reach_line is not None:  # in the legend only where the view shows some of it
+            x, y = reach_line.get_data()
+            if not np.any((x >= lo[0] - pad) & (x <= hi[0] + pad) & (y >= lo[1] - pad) & (y <= hi[1] + pad)):
+                reach_line.set_label("_reach bound (outside the view)")
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel(f"{names[0]} {tuple(round(float(x), 3) + 0.0 for x in F[axes[0]])} [m]")
         ax.set_ylabel(f"{names[1]} {tuple(round(float(x), 3) + 0.0 for x in F[axes[1]])} [m]")

@@ -48,3 +48,20 @@ def test_draw_writes_the_figure(tmp_path):
     out = tmp_path / "cell.png"
     assert cli.main(["draw", str(LAYOUTS / "paper_2link.toml"), "--speed", "0.7", "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_with_a_dtl_in_pieces_the_poses_are_in_its_longest_interval():
+    """Offset 0.3 m: the paper arm's DTL(0.4) is two intervals with a gap over the base (where
+    q2 would leave its range). The drawn poses are the longer interval's ends and middle, each
+    in the GTL by the closed form (``twolink_reference``), not a middle pose in the gap."""
+    from twolink_reference import TwoLink
+
+    lay = dtl_jax.load_layout(LAYOUTS / "paper_2link.toml").with_conveyor(offset=0.3)
+    geo = cell_geometry(lay)
+    assert len(geo["dtl"]) == 2
+    a, z = max(geo["dtl"], key=lambda iv: iv[1] - iv[0])
+    assert a <= geo["lam"][0] < geo["lam"][1] < geo["lam"][2] <= z
+    arm = TwoLink()
+    for lam, chain in zip(geo["lam"], geo["chains"]):
+        np.testing.assert_allclose(chain[-1][:2], [lam, 0.3], atol=1e-9)  # the tool on the belt
+        assert arm.in_gtl(arm.ik(np.array([lam, 0.3])))
