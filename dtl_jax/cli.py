@@ -417,6 +417,10 @@ def _optimise(args) -> None:
     lay = dtl_jax.load_layout(args.layout)
     vary = None if args.vary is None else tuple(x.strip() for x in args.vary.split(",") if x.strip())
     kw = dict(vary=vary, bounds=_bounds(args.bounds), starts=args.starts, steps=args.steps)
+    varied = dtl_jax.optimise._check_vary(lay, vary, None)[0] if kw["bounds"] else ()
+    for k in kw["bounds"] or {}:
+        if k not in varied and k in dtl_jax.optimise._params_of(lay):  # a bound that would silently do nothing
+            raise UsageError(f"--bounds {k}: not varied (--vary {','.join(varied)}): add it to --vary, or drop its bound")
     if args.window is not None and args.objective != "total":
         raise UsageError("--objective: for --speed searches; --window already asks for one interval of that length")
     try:
@@ -436,7 +440,7 @@ def _optimise(args) -> None:
     if args.json:
         write_json(args.json, metadata(lay) | {
             "units": {"speed": "m/s", "dtl": "m", "dtl_length": "m", "window": "m"} | {k: dtl_jax.optimise.UNITS[k] for k in res.vary},
-            "speed": res.speed, "window": args.window, "params": res.params, "bounds": {k: list(v) for k, v in res.bounds.items()},
+            "speed": res.speed, "window": args.window, "objective": None if args.window is not None else args.objective, "params": res.params, "bounds": {k: list(v) for k, v in res.bounds.items()},
             "dtl": [list(i) for i in res.dtl], "dtl_length": res.dtl_length, "best": {"start": res.best[0], "step": res.best[1]},
             "line_evaluations": res.line_evaluations, "seconds": res.seconds, "out": str(args.out),
             "history": {"vary": list(res.vary), "params": np.asarray(res.history["params"]).tolist(), "value": np.asarray(res.history["value"]).tolist()},

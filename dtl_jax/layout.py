@@ -238,19 +238,19 @@ def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
 
 def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
     """What is wrong where a belt moves the part along a position axis that ``robot.task`` does
-    not hold (None if nothing): such motion is not tracked at all (the analysis would take the
-    part as standing still along it), so a direction, an arc's plane, a swept direction or a
-    search's turned belt must lie in the held position coordinates. ``vectors``: (k, 3) unit
-    vectors spanning the motion [1]."""
-    free = [i for i in range(3) if i not in robot.task_rows]
+    not hold in a way the arm does not follow (None if nothing): the analysis tracks the held
+    coordinates only, so such motion would be taken as standing still. Motion along unheld axes
+    is fine where the arm follows it anyway (a planar arm whose plane is tilted, holding x and
+    y: :func:`robot.follows_motion`). ``vectors``: (k, 3) unit vectors spanning the motion [1]."""
     v = np.atleast_2d(np.asarray(vectors, float))
-    off = [_robot.TASK_COORDS[i] for i in free if np.any(np.abs(v[:, i]) > UNIT_TOL)]
-    if not off:
+    free = [i for i in range(3) if i not in robot.task_rows]
+    if all(_robot.follows_motion(robot, x) for x in v):
         return None
+    off = [_robot.TASK_COORDS[i] for i in free if np.any(np.abs(v[:, i]) > UNIT_TOL)]
     held = [_robot.TASK_COORDS[i] for i in range(3) if i in robot.task_rows]
     task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
-    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {task} does not hold: the arm could not follow it "
-            f"there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'})")
+    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {task} does not hold and the arm does not follow: it "
+            f"could not track it there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'}), or in the arm's own plane")
 
 
 def _near(key: str, value: float, what: str, robot: _robot.Robot, source) -> None:

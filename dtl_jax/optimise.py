@@ -514,18 +514,17 @@ def _check_vary(layout, vary, bounds):
     if len(set(vary)) != len(vary):
         raise ValueError(f"vary: {vary} names a parameter twice")
     if layout.conveyor.path == "line":
-        # A turned belt must stay in the held position coordinates (as a layout's must).
+        # A turned or raised belt must stay where the arm tracks it (as a layout's must): the
+        # yaw turns it towards n0, the pitch towards h, the height moves it along h.
         _, _, n0, h, _ = _frame_np(layout)
-        for k, v in (("direction", n0), ("pitch", h)):
-            msg = unheld_motion_error(layout.robot, f"{k} (it turns the belt towards {np.round(v, 6).tolist()})", v) if k in vary else None
+        for k, v, how in (("direction", n0, "turns the belt towards"), ("pitch", h, "turns the belt towards"), ("height", h, "moves the belt along")):
+            msg = unheld_motion_error(layout.robot, f"{k} (it {how} {np.round(v, 6).tolist()})", v) if k in vary else None
             if msg is not None:
                 raise ValueError(f"vary: {msg}; leave {k} out")
     full = default_bounds(layout)
     for k, v in (bounds or {}).items():
         if k not in names:
             raise ValueError(f"bounds: unknown parameter {k!r}; allowed: {', '.join(names)}")
-        if k not in vary:  # a bound that would silently do nothing
-            raise ValueError(f"bounds: {k!r} is not varied (vary = {', '.join(vary)}): add it to vary, or drop its bound")
         try:
             lo, hi = (float(x) for x in v)
         except (TypeError, ValueError):

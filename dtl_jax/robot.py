@@ -227,9 +227,10 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     if len(task) != m.njnt:
         raise RobotLoadError(f"task has {len(task)} coordinates but the robot has {m.njnt} joints {[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]}")
     names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt))
+    unlimited = {js.name for js in spec.joints if js.limited == mujoco.mjtLimited.mjLIMITED_FALSE}
     for j in range(m.njnt):
         lo, hi = m.jnt_range[j]
-        if lo > hi:  # MuJoCo takes such a range (limited="auto") as no range at all
+        if lo > hi and names[j] not in unlimited:  # MuJoCo takes such a range (limited="auto") as no range at all
             unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
             raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower <= upper, or no range for an unlimited joint")
     limited = m.jnt_limited.astype(bool)
@@ -273,26 +274,53 @@ RANK_SAMPLES = 16
 RANK_RCOND = 1e-8
 
 
-def _task_rank_error(m: mujoco.MjModel, site_id: int, task, lower: np.ndarray, upper: np.ndarray, reach: float) -> str | None:
-    """What is wrong where the joints cannot move the held coordinates independently anywhere
-    (the task Jacobian singular at every one of ``RANK_SAMPLES`` random configurations in the
-    ranges, by MuJoCo C's ``mj_jacSite``): such a task (say x and z for an arm moving in x, y)
-    has no GTL at all, every point "singular". None if the task is fine."""
+def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """(6, n) site Jacobians ``[jacp; jacr]`` (MuJoCo C's ``mj_jacSite``) at ``RANK_SAMPLES``
+    random configurations in the ranges (seed 0), one at a time."""
     rng = np.random.default_rng(0)
-    rows = [TASK_COORDS.index(t) for t in task]
     d = mujoco.MjData(m)
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
     span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
     lo = np.where(np.isfinite(lower), lower, -span)
     hi = np.where(np.isfinite(upper), upper, span)
-    best = 0.0
     for _ in range(RANK_SAMPLES):
         d.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
-        sv = np.linalg.svd(np.vstack([jacp, jacr])[rows], compute_uv=False)
+        yield np.vstack([jacp, jacr])
+
+
+def follows_motion(robot: "Robot", v) -> bool:
+    """Whether the tool, moved along ``v`` (3,) [1] in the held position coordinates (at fixed
+    held orientation), also moves along v in the unheld ones, at some of ``RANK_SAMPLES``
+    random configurations (to 1e-6): true where v has no unheld components, and for motion in
+    the plane of a planar arm whatever that plane; false where the arm cannot follow v's unheld
+    part (a planar arm in x, y and a belt along z; task y, rz and a belt along x)."""
+    v = np.asarray(v, float)
+    free = [i for i in range(3) if i not in robot.task_rows]
+    if not free or np.all(np.abs(v[free]) <= 1e-6):
+        return True
+    rows = list(robot.task_rows)
+    rhs = np.array([v[r] if r < 3 else 0.0 for r in rows])
+    lower, upper = np.asarray(robot.q_lower, float), np.asarray(robot.q_upper, float)
+    for J6 in _sampled_jacobians(robot.mj_model, robot.site_id, lower, upper, robot.reach):
+        f = np.linalg.lstsq(J6[rows], rhs, rcond=None)[0]  # the joint rates that track v's held part
+        if np.linalg.norm(J6[:3] @ f - v) <= 1e-6:
+            return True
+    return False
+
+
+def _task_rank_error(m: mujoco.MjModel, site_id: int, task, lower: np.ndarray, upper: np.ndarray, reach: float) -> str | None:
+    """What is wrong where the joints cannot move the held coordinates independently anywhere
+    (the task Jacobian singular at every one of ``RANK_SAMPLES`` random configurations in the
+    ranges, by MuJoCo C's ``mj_jacSite``): such a task (say x and z for an arm moving in x, y)
+    has no GTL at all, every point "singular". None if the task is fine."""
+    rows = [TASK_COORDS.index(t) for t in task]
+    best = 0.0
+    for J6 in _sampled_jacobians(m, site_id, lower, upper, reach):
+        sv = np.linalg.svd(J6[rows], compute_uv=False)
         best = max(best, float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0)
         if best > RANK_RCOND:
             return None

@@ -65,23 +65,32 @@ class FileLimits:
     torque: dict
 
 
-_XACRO_NS = "{http://www.ros.org/wiki/xacro}"
+def _is_xacro(tag: str, name: str) -> bool:
+    """An element ``xacro:NAME``, in either namespace URI xacro accepts (``http://www.ros.org/wiki/xacro``
+    or the older ``http://ros.org/wiki/xacro``)."""
+    ns, _, local = tag.rpartition("}")
+    return local == name and "xacro" in ns
 
 
 def declared_xacro_args(path: Path, seen: set | None = None) -> set[str] | None:
-    """The ``<xacro:arg>`` names of a xacro file and the files it includes by a plain relative
-    or absolute path; None where an include cannot be followed (``$(find ...)`` and other
-    substitutions): then which arguments exist is unknown here."""
+    """The argument names a xacro file and the files it includes by a plain relative or absolute
+    path know: declared by ``<xacro:arg>`` or used as ``$(arg NAME)`` (xacro takes a given value
+    for either); None where an include cannot be followed (``$(find ...)`` and other
+    substitutions) or a file cannot be read: then which arguments exist is unknown here."""
+    import re
+
     seen = set() if seen is None else seen
     if path in seen:
         return set()
     seen.add(path)
     try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError):
+        text = path.read_text()
+        root = ET.fromstring(text)
+    except (OSError, UnicodeDecodeError, ET.ParseError):
         return None
-    names = {e.get("name") for e in root.iter(f"{_XACRO_NS}arg") if e.get("name")}
-    for inc in root.iter(f"{_XACRO_NS}include"):
+    names = {e.get("name") for e in root.iter() if _is_xacro(e.tag, "arg") and e.get("name")}
+    names |= set(re.findall(r"\$\(arg\s+([^\s)]+)\s*\)", text))
+    for inc in (e for e in root.iter() if _is_xacro(e.tag, "include")):
         file = inc.get("filename", "")
         if "$" in file or not file:
             return None
@@ -133,8 +142,8 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
                 dropped += len(e.findall(".//mesh"))
                 link.remove(e)
     # Joints between links that exist (MuJoCo's message for a missing one names another link).
-    links = {link.get("name") for link in root.iter("link")}
-    for j in root.iter("joint"):
+    links = {link.get("name") for link in root.findall("link")}
+    for j in root.findall("joint"):
         for tag in ("parent", "child"):
             e = j.find(tag)
             if e is None or e.get("link") not in links:
@@ -142,21 +151,21 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
                 raise RobotFileError(f"joint {j.get('name')!r}: its <{tag} link={name!r}> is not a <link> of the file; links: {sorted(links)}")
     # Every moving link needs mass: its own <inertial> or one on a link welded to it.
     children = {}
-    for j in root.iter("joint"):
+    for j in root.findall("joint"):
         p, c = j.find("parent"), j.find("child")
         children.setdefault(p.get("link"), []).append((j.get("type"), c.get("link")))
-    inertial = {link.get("name"): link.find("inertial") is not None for link in root.iter("link")}
+    inertial = {link.get("name"): link.find("inertial") is not None for link in root.findall("link")}
 
     def welded_mass(name):
         return inertial.get(name, False) or any(welded_mass(c) for t, c in children.get(name, []) if t == "fixed")
 
-    for j in root.iter("joint"):
+    for j in root.findall("joint"):
         if j.get("type") != "fixed":
             child = j.find("child").get("link")
             if not welded_mass(child):
                 raise RobotFileError(f"link {child!r} moves (joint {j.get('name')!r}) but neither it nor a link welded to it has an <inertial>; dtl_jax reads no geometry, so give its mass and inertia")
     velocity, torque = {}, {}
-    for j in root.iter("joint"):
+    for j in root.findall("joint"):
         lim = j.find("limit")
         if j.get("type") == "fixed" or lim is None:
             continue
@@ -164,8 +173,10 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
             v = _urdf_number(lim, attr, j.get("name"))
             if v is not None and v > 0:
                 out[j.get("name")] = (v, f"URDF <limit {attr}>")
-        for attr in ("lower", "upper"):  # read by MuJoCo, which names neither joint nor attribute
-            _urdf_number(lim, attr, j.get("name"))
+        lo, hi = (_urdf_number(lim, attr, j.get("name")) for attr in ("lower", "upper"))  # MuJoCo names neither joint nor attribute
+        if j.get("type") in ("revolute", "prismatic") and lo is not None and hi is not None and lo > hi:
+            unit = "rad" if j.get("type") == "revolute" else "m"
+            raise RobotFileError(f"joint {j.get('name')!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (<limit lower> > upper), which MuJoCo would read as no range at all; allowed: lower <= upper")
     for m in root.findall("mujoco"):
         root.remove(m)
     ext = ET.SubElement(root, "mujoco")

@@ -57,7 +57,7 @@ CASES = [
     # Untracked belt motion (the planar arm holds x, y): a sweep direction and a search's pitch.
     (["sweep", LAY, "--directions", "0.6,0,0.8", "--out", "{tmp}/out/s.npz"], "directions[0] moves the part along z, which robot.task = ['x', 'y'] does not hold"),
     (["optimise", LAY, "--vary", "offset,pitch", "--out", "{tmp}/out/b.toml"], "vary: pitch (it turns the belt towards [0.0, 0.0, 1.0]) moves the part along z"),
-    (["optimise", LAY, "--vary", "offset", "--bounds", "height=0:1", "--out", "{tmp}/out/b.toml"], "bounds: 'height' is not varied (vary = offset): add it to vary, or drop its bound"),
+    (["optimise", LAY, "--vary", "offset", "--bounds", "height=0:1", "--out", "{tmp}/out/b.toml"], "--bounds height: not varied (--vary offset): add it to --vary, or drop its bound"),
     (["profile", LAY, "--out", "{tmp}/out/p.txt"], "--out {tmp}/out/p.txt: a figure is written as .png, .pdf, .svg (by the suffix), not .txt"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/f"], "--figure {tmp}/out/f: a figure is written as .png, .pdf, .svg (by the suffix), not no suffix"),
     (["optimise", LAY, "--window", "1", "--objective", "longest", "--out", "{tmp}/out/b.toml"], "--objective: for --speed searches"),

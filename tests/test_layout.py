@@ -198,3 +198,40 @@ def test_save_layout_round_trip(name, tmp_path):
     assert "../" in out.read_text()  # the MJCF path is relative to the saved file
     if name.startswith("paper"):
         assert dtl_jax.dynamic_tracking_line(back) == dtl_jax.dynamic_tracking_line(changed)
+
+
+def test_a_planar_arm_in_a_tilted_plane_tracks_a_belt_in_that_plane(write, tmp_path):
+    """The paper arm turned 30 degrees about x (gravity off, so that the tilt changes nothing
+    else), holding x and y: its z follows from them, so a belt along the plane's (0, cos 30,
+    sin 30) direction is tracked, with the flat arm's GTL and DTL on the same line of its plane.
+    A belt out of that plane (along z) is still refused, and so is the search's pitch."""
+    import numpy as np
+
+    c, s = float(np.cos(np.pi / 6)), float(np.sin(np.pi / 6))
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    flat_xml = xml.replace('<option gravity="0 0 -9.81"/>', '<option gravity="0 0 0"/>')
+    tilted_xml = flat_xml.replace('<body name="link1">', f'<body name="tilt" euler="{float(np.pi / 6)!r} 0 0"><body name="link1">').replace("  </worldbody>", "  </body></worldbody>")
+    (tmp_path / "flat.xml").write_text(flat_xml)
+    (tmp_path / "tilted.xml").write_text(tilted_xml)
+    along_y = GOOD.replace("direction = [1.0, 0.0, 0.0]", "direction = [0.0, 1.0, 0.0]").replace("normal = [0.0, 1.0, 0.0]", "normal = [1.0, 0.0, 0.0]")
+    flat = dtl_jax.load_layout(write(along_y.replace('mjcf = "planar_2r.xml"', 'mjcf = "flat.xml"'), "flat.toml"))
+    in_plane = along_y.replace('mjcf = "planar_2r.xml"', 'mjcf = "tilted.xml"').replace("direction = [0.0, 1.0, 0.0]", f"direction = [0.0, {c!r}, {s!r}]")
+    tilted = dtl_jax.load_layout(write(in_plane, "tilted.toml"))
+    gtl_f, dtl_f = dtl_jax.tracking.tracking_lines(flat)
+    gtl_t, dtl_t = dtl_jax.tracking.tracking_lines(tilted)
+    assert gtl_f and dtl_f
+    np.testing.assert_allclose(gtl_t, gtl_f, atol=1e-9)  # the same arm on the same line of its plane
+    np.testing.assert_allclose(dtl_t, dtl_f, atol=1e-9)
+    with pytest.raises(dtl_jax.LayoutError, match="does not hold and the arm does not follow"):
+        dtl_jax.load_layout(write(in_plane.replace(f"direction = [0.0, {c!r}, {s!r}]", "direction = [0.0, 0.0, 1.0]"), "out.toml"))
+    dtl_jax.optimise.placement_objective(tilted, ("offset", "direction"))  # the yaw turns the belt within the plane
+    with pytest.raises(ValueError, match="vary: pitch"):
+        dtl_jax.optimise.placement_objective(tilted, ("offset", "pitch"))
+
+
+def test_an_unlimited_joint_may_keep_an_unused_inverted_range(write, tmp_path):
+    """limited="false": MuJoCo ignores the range, and so does the check for inverted ones."""
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    (tmp_path / "unl.xml").write_text(xml.replace('range="0 2.5132741228718345"', 'limited="false" range="2.5 0"'))
+    lay = dtl_jax.load_layout(write(GOOD.replace('mjcf = "planar_2r.xml"', 'mjcf = "unl.xml"'), "unl.toml"))
+    assert lay.robot.q_upper[1] == float("inf")

@@ -251,3 +251,13 @@ def test_the_longest_interval_objective_against_the_closed_form(paper_layout, ob
     assert abs(ev.gradient[0, 0] - fd[0]) < 1e-6 and abs(ev.gradient[0, 0]) > 0.1
     with pytest.raises(ValueError, match="objective: expected one of"):
         optimise.placement_objective(paper_layout, VARY, objective="mean")
+
+
+def test_bounds_for_parameters_not_varied_are_accepted_by_the_api(paper_layout):
+    """A full ``default_bounds`` dict with one bound changed (the natural way to adjust one) is
+    accepted: only the varied parameters' bounds are used (the CLI refuses a --bounds entry for
+    a parameter not in --vary: there it can only be a slip)."""
+    b = optimise.default_bounds(paper_layout)
+    b["offset"] = (0.5, 2.0)
+    f = optimise.placement_objective(paper_layout, ("offset",), bounds=b)
+    assert np.isfinite(f(np.array([[1.3]]), 0.4).objective[0])

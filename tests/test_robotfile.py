@@ -338,3 +338,25 @@ def test_declared_xacro_args_follow_plain_includes_and_give_up_on_substitutions(
     (tmp_path / "ros.urdf.xacro").write_text(f'<robot {ns}><xacro:arg name="l1" default="1"/><xacro:include filename="$(find pkg)/part.xacro"/></robot>')
     assert declared_xacro_args(tmp_path / "main.urdf.xacro") == {"l1", "prefix"}
     assert declared_xacro_args(tmp_path / "ros.urdf.xacro") is None
+
+
+def test_xacro_args_in_the_older_namespace_or_only_used_and_urdf_transmissions_load(files, tmp_path):
+    """What xacro and MuJoCo accept loads: the older ``http://ros.org/wiki/xacro`` namespace, an
+    argument used as ``$(arg l1)`` without a declaration (xacro takes the given value), and
+    ``<transmission>`` blocks, whose ``<joint>`` elements are not the robot's joints."""
+    ref = _paper()
+    old_ns = XACRO.replace("http://www.ros.org/wiki/xacro", "http://ros.org/wiki/xacro")
+    undeclared = XACRO.replace('  <xacro:arg name="l1" default="2.0"/>\n', "")
+    assert old_ns != XACRO and undeclared != XACRO
+    for name, text in (("old.urdf.xacro", old_ns), ("undeclared.urdf.xacro", undeclared)):
+        (tmp_path / name).write_text(text)
+        lay = dtl_jax.load_layout(files(f'urdf = "{name}"\nxacro_args = {{ l1 = "1.0" }}\n{_tcp_exact()}', name=name + ".toml"))
+        np.testing.assert_allclose(R.site_pose(lay.robot, jnp.asarray([0.3, 1.1]))[0], R.site_pose(ref.robot, jnp.asarray([0.3, 1.1]))[0], atol=TOL)
+    transmission = ('  <transmission name="t1"><type>transmission_interface/SimpleTransmission</type>'
+                    '<joint name="q1"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>'
+                    '<actuator name="m1"><mechanicalReduction>1</mechanicalReduction></actuator></transmission>\n</robot>')
+    (tmp_path / "tr.urdf").write_text(URDF.replace("</robot>", transmission))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GeometryWarning)
+        lay = dtl_jax.load_layout(files(f'urdf = "tr.urdf"\n{_tcp_exact()}', name="tr.toml"))
+    assert lay.robot.joint_names == ("q1", "q2")
