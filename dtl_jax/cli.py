@@ -336,8 +336,15 @@ def _note_empty(lay, gtl, prof=None, dtl=None) -> None:
     if not inside.any():  # the GTL narrower than the grid's spacing
         return
     i = int(np.argmax(np.where(inside, prof.vbar, -np.inf)))
-    band = f"; v_min >= {float(np.min(prof.vmin[inside])):.4g} m/s there" if np.any(prof.vmin[inside] > 0) else ""
-    print(f"dtl-jax: note: DTL({v:g}) is empty: on the GTL vbar is at most {float(prof.vbar[i]):.4g} m/s (at lam = {float(prof.lam[i]):.4g} m){band}", file=sys.stderr)
+    j = int(np.argmin(np.where(inside, prof.vmin, np.inf)))
+    top, low = float(prof.vbar[i]), float(prof.vmin[j])
+    if top < v:
+        why = f"on the GTL vbar is at most {top:.4g} m/s (at lam = {float(prof.lam[i]):.4g} m)"
+    elif v < low:
+        why = f"on the GTL v_min is at least {low:.4g} m/s (at lam = {float(prof.lam[j]):.4g} m): slower, the torques cannot hold the part against gravity"
+    else:
+        why = f"no point of the GTL has v_min <= {v:g} <= vbar (vbar up to {top:.4g} m/s, v_min from {low:.4g} m/s, at different points)"
+    print(f"dtl-jax: note: DTL({v:g}) is empty: {why}", file=sys.stderr)
 
 
 def _cache(args) -> None:
