@@ -111,3 +111,33 @@ def test_dtl_uses_the_band(layouts):
         assert np.array_equal(covered, inside), v
     # Not trivial: at 0.3 m/s some points fast enough for vbar are too slow for v_min.
     assert np.sum((band[:, 1] >= 0.3) & (band[:, 0] > 0.3)) > 10
+
+
+def test_an_empty_dtl_below_v_min_says_the_line_is_too_slow(tmp_path, capsys):
+    """Torques of 6 and 3 N m cannot hold the vertical arm still anywhere on the line at -0.6 m:
+    every GTL point needs some speed (v_min > 1.7 m/s by the closed form). dtl at 0.5 m/s: []
+    and a note naming the smallest v_min, against the closed form's on a dense grid."""
+    import json
+    import re
+
+    from dtl_jax import cli
+
+    (tmp_path / "arm.xml").write_text(MJCF)
+    p = tmp_path / "weak.toml"
+    p.write_text(LAYOUT.format(offset=-0.6).replace("torque = [12.0, 6.0]", "torque = [6.0, 3.0]"))
+    weak = TwoLink(q_lo=REF.q_lo, q_hi=REF.q_hi, vel=REF.vel, acc=REF.acc, tau=(6.0, 3.0), gravity=9.81)
+    lam = np.linspace(-2.0, 2.0, 8001)
+    vmin = []
+    for x in lam:
+        q = weak.ik(np.array([x, -0.6]))
+        band = speed_band(weak, np.array([x, -0.6]), np.array([1.0, 0.0])) if q is not None and weak.in_gtl(q) else None
+        if band is not None:
+            vmin.append(band[0])
+    assert min(vmin) > 1.7
+    assert cli.main(["dtl", str(p), "--speed", "0.5"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["dtl"] == [] and json.loads(out)["gtl"] != []
+    m = re.fullmatch(r"dtl-jax: note: DTL\(0.5\) is empty: on the GTL v_min is at least (\S+) m/s \(at lam = \S+ m\): slower, the torques cannot hold the part against gravity\n", err)
+    assert m, err
+    # The search grid (2 mm) against the dense one (0.5 mm): v_min's minimum sampled to ~1e-2.
+    assert abs(float(m.group(1)) - min(vmin)) < 2e-2, (m.group(1), min(vmin))
