@@ -106,6 +106,10 @@ def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
         import xacro
     except ImportError:  # pragma: no cover - a declared dependency
         raise RobotFileError("expanding xacro needs the 'xacro' package (pip install xacro)") from None
+    declared = declared_xacro_args(path) if args else None
+    unknown = sorted(k for k, _ in args if declared is not None and k not in declared)
+    if unknown:  # xacro itself ignores them: a typo would give the default arm (layouts check first, naming their key)
+        raise RobotFileError(f"xacro_args {unknown}: not known to {path.name} (<xacro:arg name=...> or $(arg ...)); it knows {sorted(declared)}")
     try:
         return xacro.process_file(str(path), mappings=dict(args)).toxml()
     except Exception as exc:  # xacro raises its own XacroException and others

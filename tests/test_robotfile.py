@@ -360,3 +360,10 @@ def test_xacro_args_in_the_older_namespace_or_only_used_and_urdf_transmissions_l
         warnings.simplefilter("ignore", GeometryWarning)
         lay = dtl_jax.load_layout(files(f'urdf = "tr.urdf"\n{_tcp_exact()}', name="tr.toml"))
     assert lay.robot.joint_names == ("q1", "q2")
+
+
+def test_get_robot_refuses_unknown_xacro_args_too(files, tmp_path):
+    """From the Python API (no layout): the same check, as a RobotLoadError naming the args."""
+    files(f'urdf = "arm.urdf.xacro"\n{_tcp_exact()}')  # writes arm.urdf.xacro
+    with pytest.raises(R.RobotLoadError, match=r"xacro_args \['lx'\]: not known to arm.urdf.xacro"):
+        R.get_robot(tmp_path / "arm.urdf.xacro", None, ("x", "y"), None, fmt="urdf", tcp=("tool0", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), xacro_args=(("lx", "1.2"),))
