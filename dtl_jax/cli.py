@@ -233,10 +233,9 @@ def _run(args) -> None:
 
     if getattr(args, "layout", None) is not None:
         args.layout = _layout_path(args.layout)
-    for flag in ("out", "json", "npz", "figure", "cell"):
-        if args.command != "reproduce-paper":
-            _writable(getattr(args, flag, None), f"--{flag}")
     if args.command != "reproduce-paper":
+        for flag in ("out", "json", "npz", "figure", "cell"):
+            _writable(getattr(args, flag, None), f"--{flag}")
         _distinct_outputs(args)
     from dtl_jax.plots import FIGURE_FORMATS
 
@@ -425,7 +424,7 @@ def _optimise(args) -> None:
     vary = None if args.vary is None else tuple(x.strip() for x in args.vary.split(",") if x.strip())
     kw = dict(vary=vary, bounds=_bounds(args.bounds), starts=args.starts, steps=args.steps)
     varied = dtl_jax.optimise._check_vary(lay, vary, None)[0] if kw["bounds"] else ()
-    for k in kw["bounds"] or {}:
+    for k in kw["bounds"]:
         if k not in varied and k in dtl_jax.optimise._params_of(lay):  # a bound that would silently do nothing
             raise UsageError(f"--bounds {k}: not varied (--vary {','.join(varied)}): add it to --vary, or drop its bound")
     if args.window is not None and args.objective != "total":

@@ -374,10 +374,9 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
         if not isinstance(xa, dict) or not all(isinstance(v, (str, int, float, bool)) for v in xa.values()):
             raise LayoutError(source, "robot.xacro_args", f"expected a table of xacro argument values, e.g. {{ prefix = \"\" }}, got {xa!r}")
         xacro_args = tuple(sorted((str(k), str(v).lower() if isinstance(v, bool) else str(v)) for k, v in xa.items()))
-        declared = _robotfile.declared_xacro_args(mjcf)
-        unknown = sorted(k for k, _ in xacro_args if declared is not None and k not in declared)
-        if unknown:  # xacro itself ignores them: a typo would give the default arm
-            raise LayoutError(source, "robot.xacro_args", f"{unknown}: not declared by {mjcf.name} (<xacro:arg name=...>); it declares {sorted(declared)}")
+        bad = _robotfile.unknown_xacro_args(mjcf, xacro_args)
+        if bad is not None:
+            raise LayoutError(source, "robot.xacro_args", f"{bad[0]}: not declared by {mjcf.name} (<xacro:arg name=...>); it declares {sorted(bad[1])}")
     elif mjcf.suffix == ".xacro" and fmt == "mjcf":
         raise LayoutError(source, "robot.mjcf", f"{mjcf.name} is xacro: give it as robot.urdf")
     payload = _payload(r["payload"], source) if "payload" in r else None

@@ -101,15 +101,23 @@ def declared_xacro_args(path: Path, seen: set | None = None) -> set[str] | None:
     return names
 
 
+def unknown_xacro_args(path: Path, args: tuple[tuple[str, str], ...]) -> tuple[list[str], set[str]] | None:
+    """The names in ``args`` that the xacro file does not know (:func:`declared_xacro_args`),
+    sorted, with the names it knows; None where they are all known or which are cannot be told.
+    xacro itself ignores unknown ones: a typo would give the default arm."""
+    known = declared_xacro_args(path) if args else None
+    unknown = sorted(k for k, _ in args if known is not None and k not in known)
+    return (unknown, known) if unknown else None
+
+
 def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
     try:
         import xacro
     except ImportError:  # pragma: no cover - a declared dependency
         raise RobotFileError("expanding xacro needs the 'xacro' package (pip install xacro)") from None
-    declared = declared_xacro_args(path) if args else None
-    unknown = sorted(k for k, _ in args if declared is not None and k not in declared)
-    if unknown:  # xacro itself ignores them: a typo would give the default arm (layouts check first, naming their key)
-        raise RobotFileError(f"xacro_args {unknown}: not known to {path.name} (<xacro:arg name=...> or $(arg ...)); it knows {sorted(declared)}")
+    bad = unknown_xacro_args(path, args)
+    if bad is not None:  # (layouts check first, naming their key)
+        raise RobotFileError(f"xacro_args {bad[0]}: not known to {path.name} (<xacro:arg name=...> or $(arg ...)); it knows {sorted(bad[1])}")
     try:
         return xacro.process_file(str(path), mappings=dict(args)).toxml()
     except Exception as exc:  # xacro raises its own XacroException and others
