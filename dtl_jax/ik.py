@@ -33,12 +33,12 @@ HOMOTOPY_ITERS = 4
 START_CANDIDATES = 8
 
 #: Grid points at the middles of equal cells of a line's stretch within reach, solved from the
-#: seed where the first walk left them out of the GTL past a break (:func:`walk_pieces`): a piece
+#: seed where the first walk is past a break (:func:`walk_pieces`): a piece
 #: of the GTL there is found when it holds one, i.e. when it is longer than 1/16 of the stretch
 #: (1/8 reach through the first joint's axis: the paper arm's piece [1.73, 2] on the line through
 #: its base is 0.27 m).
 PIECE_CANDIDATES = 16
-#: Homotopies per batch when solving lost candidates (``walk_pieces``).
+#: Homotopies per batch when solving candidates past a break (``walk_pieces``).
 PIECE_BLOCK = 64
 
 #: Largest Newton step (2-norm, in rad or m): keeps a step on the current branch.
@@ -772,6 +772,21 @@ def _walk_line(robot: Robot, line: Line, lam: jax.Array, s: int, loop: str, i0: 
     return jax.tree_util.tree_map(lambda z, x: z.at[flat(idx)].set(flat(x), mode="drop"), template, states)
 
 
+def _breaks(states: PointState) -> tuple[jax.Array, jax.Array]:
+    """Where walks of L lines ((L, N) leaves) may have left their branch: points not converged or
+    singular, and det J's sign changes between points k-1 and k (at k). Both (L, N) bool."""
+    broken = ~(states.converged & states.regular)
+    flips = jnp.concatenate([jnp.zeros_like(broken[:, :1]), states.sign[:, 1:] * states.sign[:, :-1] < 0], axis=1)
+    return broken, flips
+
+
+def _stretches(states: PointState) -> jax.Array:
+    """(L, N) int32 ids of the stretches between :func:`_breaks` (a broken point starts a new one):
+    points with the same id are one unbroken run of a walk."""
+    broken, flips = _breaks(states)
+    return jnp.cumsum(broken | flips, axis=1, dtype=jnp.int32)
+
+
 def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, starts: tuple[jax.Array, jax.Array], walk: Callable) -> PointState:
     """Walks of L lines from their starts, then from every further piece of the GTL they missed.
 
@@ -781,11 +796,16 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     are lost. So each of ``PIECE_CANDIDATES`` grid points spread over the stretch within reach
     that is not in the GTL after the first walk, past a break in it (a point not converged or
     singular, or a change of det J's sign, between the start and it), is solved from the seed by
-    homotopy (as the start was). While some line has such a point in the GTL, all lines are
-    walked again, each from its first such point, and a walk's states replace those not in the
-    GTL where the new ones are (their ``piece``: the round). Every piece of the GTL that holds a
-    candidate past a break is so walked from a solution on the seed's side, as the start's is.
-    One ``walk`` serves every round (one copy of it in the program: compile time).
+    homotopy (as the start was). So are those the first walk reached past a break: continuation
+    through a singular point or across a gap may go on onto another branch, and which one depends
+    on the grid (a profile's start and a GTL query's may lie on opposite sides of a singular point);
+    where the first of a stretch between breaks that converges from the seed is on another branch
+    (``SAME_CARRY``, hinges on the circle), the stretch is walked again from it. While some line
+    has such a point, all lines are walked again, each from its first such point; a walk's states
+    replace those not in the GTL where the new ones are, on the new walk's own stretch between
+    breaks, and the whole stretch it walks again (their ``piece``: the round). Every piece of the
+    GTL that holds a candidate past a break is so on the branch the seed's homotopy reaches, as the
+    start's is. One ``walk`` serves every round (one copy of it in the program: compile time).
 
     Args:
         robot: the arm (static).
@@ -809,57 +829,84 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     frac = (jnp.arange(K, dtype=lam.dtype) + 0.5) / K
     cand = jnp.clip(jnp.round(a[:, None] + frac[None] * (b - a)[:, None].astype(lam.dtype)), 0, N - 1).astype(i_first.dtype)  # (L, K)
     seed_pos = _robot.site_pose(robot, seed)[0]
+    at = lambda X, i: jnp.take_along_axis(X, i, axis=1)  # noqa: E731
 
     def lost_after_first(states):
-        """The first walk's lost candidates, solved from the seed: (L, K, n) q and usable."""
+        """The first walk's candidates to walk from, solved from the seed: (L, K, n) q, usable,
+        and which of them replace the first walk's stretch (its segment ids: (L, N))."""
         # A candidate reached on the walk's branch unbroken (every point from the start to it
-        # converged and regular, det J's sign unchanged) is out of the GTL on that branch:
-        # continuation defines the branch there, and nothing is lost.
-        broken = ~(states.converged & states.regular)
-        flips = jnp.concatenate([jnp.zeros((L, 1), bool), states.sign[:, 1:] * states.sign[:, :-1] < 0], axis=1)  # between k-1 and k
+        # converged and regular, det J's sign unchanged) is on that branch: continuation
+        # defines the branch there. Past a break it does not: the walk crossed a singular point
+        # or a gap, and which branch it went on with depends on the grid (its start's side, its
+        # step across). So the candidates the walk reached past a break are solved from the seed
+        # too; where the first of a stretch between breaks that so converges lands on another
+        # branch, the stretch is walked again from it (the branch does not depend on the grid).
+        broken, flips = _breaks(states)
+        seg = _stretches(states)
         P, E = jnp.cumsum(broken, axis=1), jnp.cumsum(flips, axis=1)
         i0 = jnp.broadcast_to(i_first[:, None], cand.shape)
         lo, hi = jnp.minimum(cand, i0), jnp.maximum(cand, i0)
-        at = lambda X, i: jnp.take_along_axis(X, i, axis=1)  # noqa: E731
         unbroken = (at(P, hi) - at(P, lo) + at(broken, lo) == 0) & (at(E, hi) - at(E, lo) == 0)
-        lost = (b >= a)[:, None] & ~states.valid[rows[:, None], cand] & ~unbroken
+        valid = states.valid[rows[:, None], cand]
+        inside = (b >= a)[:, None] & ~unbroken
+        lost = inside & ~valid
+        cseg = at(seg, cand)
+        k = jnp.arange(K)
+        earlier = (k[None, :, None] < k[None, None, :]) & (cseg[:, :, None] == cseg[:, None, :])  # (L, k', k)
+        crossed = inside & valid
+        todo = lost | crossed
         # Solved in blocks of B: where few lines have any (a sweep's chunk grazing the
         # workspace), a block, not a homotopy at every candidate of the chunk.
         B = min(L * K, PIECE_BLOCK)
-        count = jnp.sum(lost)
-        (pairs,) = jnp.nonzero(lost.reshape(-1), size=L * K, fill_value=0)  # the lost (line, candidate) pairs first
+        count = jnp.sum(todo)
+        (pairs,) = jnp.nonzero(todo.reshape(-1), size=L * K, fill_value=0)  # those (line, candidate) pairs first
 
         def block(c):
-            j, q_cand, good = c
+            j, q_cand, good, q_home = c
             sel = jax.lax.dynamic_slice(pairs, (j * B,), (B,))
             real = j * B + jnp.arange(B) < count
             l, k = sel // K, sel % K
             q, st = jax.vmap(lambda l, k: home_state(robot, jax.tree_util.tree_map(lambda x: x[l], lines), lam[cand[l, k]], seed, seed_pos))(l, k)
             l = jnp.where(real, l, L)  # index L: dropped by the scatter
-            return j + 1, q_cand.at[l, k].set(q, mode="drop"), good.at[l, k].set(st.valid, mode="drop")
+            return j + 1, q_cand.at[l, k].set(q, mode="drop"), good.at[l, k].set(st.valid, mode="drop"), q_home.at[l, k].set(st.q, mode="drop")
 
-        init = (jnp.asarray(0, count.dtype), jnp.zeros((L, K, robot.n), seed.dtype), jnp.zeros((L, K), bool))
-        _, q_cand, good = jax.lax.while_loop(lambda c: c[0] * B < count, block, init)
-        return q_cand, lost & good
+        zq = jnp.zeros((L, K, robot.n), seed.dtype)
+        init = (jnp.asarray(0, count.dtype), zq, jnp.zeros((L, K), bool), zq)
+        _, q_cand, good, q_home = jax.lax.while_loop(lambda c: c[0] * B < count, block, init)
+        # Another branch: the configurations differ by more than SAME_CARRY (hinges on the circle).
+        d = q_home - states.q[rows[:, None], cand]
+        d = jnp.where(jnp.asarray(robot.hinge), jnp.mod(d + jnp.pi, 2 * jnp.pi) - jnp.pi, d)
+        other = jnp.max(jnp.abs(d), axis=-1) > SAME_CARRY
+        home = crossed & good
+        first = home & ~jnp.any(earlier & home[:, :, None], axis=1)  # of its stretch, solved from the seed
+        replace = first & other
+        return q_cand, (lost & good) | replace, replace, seg
 
     def round_(c):
         """Round r: walk from (i, q) where ``found``, merge; then the next round's starts."""
-        states, i, q, found, usable, q_cand, r = c
+        states, i, q, found, repl, usable, q_cand, replace, seg, r = c
         new = walk((i, q))
-        # The first walk's states everywhere (out of the GTL too: why a point is out), later
-        # walks' where they reach a point the GTL lacked.
-        take = found[:, None] & ((~states.valid & new.valid) | (r == 0))
+        # The first walk's states everywhere (out of the GTL too: why a point is out); a later
+        # walk's where, on its own stretch between breaks (past one it too may be on another
+        # branch), it reaches a point the GTL lacked, and over the first walk's stretch it replaces.
+        seg_new = _stretches(new)
+        own = seg_new == at(seg_new, i[:, None])
+        stretch = repl[:, None] & (seg == at(seg, i[:, None]))
+        take = found[:, None] & ((~states.valid & new.valid & own) | stretch | (r == 0))
         new = new._replace(piece=jnp.full_like(new.piece, r))
         states = jax.tree_util.tree_map(lambda x, y: jnp.where(take.reshape(take.shape + (1,) * (x.ndim - 2)), x, y), new, states)
-        q_cand, usable = jax.lax.cond(r == 0, lambda: lost_after_first(states), lambda: (q_cand, usable))
-        usable = usable & ~states.valid[rows[:, None], cand]  # a candidate a walk reached is no longer lost
+        q_cand, usable, replace, seg = jax.lax.cond(r == 0, lambda: lost_after_first(states), lambda: (q_cand, usable, replace, seg))
+        # A candidate a walk reached is no longer lost; one whose stretch was walked again, done.
+        usable = usable & jnp.where(replace, at(states.piece, cand) == 0, ~states.valid[rows[:, None], cand])
         k = jnp.argmax(usable, axis=1)  # each line's first usable candidate
-        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], usable.at[rows, k].set(False), q_cand, r + 1
+        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], replace[rows, k], usable.at[rows, k].set(False), q_cand, replace, seg, r + 1
 
     shapes = jax.eval_shape(walk, (i_first, q_first))
     none = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)  # nothing in the GTL yet
-    init = (none, i_first, q_first.astype(seed.dtype), jnp.ones(L, bool), jnp.zeros((L, K), bool), jnp.zeros((L, K, robot.n), seed.dtype), jnp.asarray(0, jnp.int32))
-    states = jax.lax.while_loop(lambda c: (c[6] == 0) | jnp.any(c[3]), round_, init)[0]
+    zK = jnp.zeros((L, K), bool)
+    init = (none, i_first, q_first.astype(seed.dtype), jnp.ones(L, bool), jnp.zeros(L, bool), zK, jnp.zeros((L, K, robot.n), seed.dtype), zK,
+            jnp.zeros((L, N), jnp.int32), jnp.asarray(0, jnp.int32))
+    states = jax.lax.while_loop(lambda c: (c[9] == 0) | jnp.any(c[3]), round_, init)[0]
     return states
 
 

@@ -134,12 +134,16 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     at_edge = ((idx == 0) | (idx == N)) & ~is_split  # P holds at the grid's end: the interval ends there
 
     def bisect(a_true, b_false, q_true):
+        s_true = _ik.point_state(robot, line, a_true, q_true).sign
+
         def step(_, c):
             a, b, q = c
             mid = 0.5 * (a + b)
             st = _ik.solve_point(robot, line, mid, q)
             sp = _speed.point_speed(robot, limits, line, mid, st, seed)
-            ok = _predicate(st, sp, speed)
+            # On the true end's branch: det J's sign changed means a singular point crossed
+            # (at a change of branch the other side's branch may go on past it, regular).
+            ok = _predicate(st, sp, speed) & (st.sign == s_true)
             return jnp.where(ok, mid, a), jnp.where(ok, b, mid), jnp.where(ok & st.converged, st.q, q)
 
         a, b, _ = jax.lax.fori_loop(0, bisect_steps, step, (a_true, b_false, q_true))

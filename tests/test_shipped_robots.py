@@ -191,3 +191,32 @@ def test_a_line_near_the_base_axis_keeps_both_pieces_of_the_gtl():
         assert any(a < y < b for a, b in gtl), (y, gtl)
     assert len(gtl) == 2
     np.testing.assert_allclose(gtl[0], (-gtl[1][1], -gtl[1][0]), atol=1e-9)
+
+
+@pytest.mark.xdist_group("ur5e")  # beside the UR5e cases above: one compile of its queries
+def test_a_line_through_the_shoulder_singularity_reports_one_branch_on_every_grid():
+    """The shipped UR5e layout's line at d4 from the base axis: at lam = 0, where the seed's tool
+    point projects, the wrist centre crosses joint 1's axis (det J changes sign). Continuation
+    across it goes on onto another branch (q1 fixed, the arm over the top), so which branch each
+    side was reported on depended on which side of lam = 0 the walk started, i.e. on the grid: the
+    GTL query gave (-0.9145, 0), (0.0012, 0.7151) and a profile the mirror image. Both sides must be
+    on the seed's branch whatever the grid: the GTL is then mirror-symmetric (the belt's tool pose
+    is symmetric under y -> -y), split at the singular point, and profiles on two grids whose
+    points nearest lam = 0 lie on opposite sides of it agree with it and with each other."""
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml").with_conveyor(offset=UR_D[3])
+    gtl = dtl_jax.geometric_tracking_line(lay)
+    assert len(gtl) == 2, gtl
+    assert abs(gtl[0][0] + gtl[1][1]) < 1e-9 and gtl[1][1] > 0.5, gtl  # mirror images, long
+    # Split at the singular point (the rcond > 1e-6 threshold: within a few 1e-6 m of it).
+    assert -1e-5 < gtl[0][1] <= gtl[1][0] < 1e-5, gtl
+    checks = np.array([-0.5, -0.1, 0.1, 0.5])
+    base = np.arange(-0.9, 0.9, 0.0025)
+    profs = [dtl_jax.speed_profile(lay, np.sort(np.concatenate([base + shift, checks]))) for shift in (1e-3, -1e-3)]
+    for prof in profs:
+        inside = np.zeros(prof.lam.size, bool)
+        for a, b in gtl:
+            inside |= (prof.lam > a + 1e-6) & (prof.lam < b - 1e-6)
+        near_end = np.min(np.abs(prof.lam[:, None] - np.ravel(gtl)[None]), axis=1) < 1e-6
+        assert np.array_equal(prof.in_gtl[~near_end], inside[~near_end])
+    at = [np.searchsorted(p.lam, checks) for p in profs]
+    np.testing.assert_allclose(profs[0].q[at[0]], profs[1].q[at[1]], atol=1e-9)  # one branch
