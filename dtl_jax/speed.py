@@ -111,6 +111,7 @@ def _safe_div(a, b):
 
 
 def _safe_sqrt(x):
+    """sqrt(x) for x >= 0 (inf at inf); a finite derivative everywhere (0 at x = 0, double where)."""
     ok = (x > 0) & jnp.isfinite(x)
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), jnp.where(x > 0, jnp.inf, 0.0))
 
@@ -163,7 +164,7 @@ def point_speed_and_pose(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.
     jac6, fl, fll, h, g = _robot.path_terms(robot, q, _ik.line_rhs(robot, line, lam), _ik.line_rhs_lam(robot, line, lam))
     V, A, tau = limits
     e_v = jnp.abs(fl) / V
-    e_a = jnp.sqrt(jnp.abs(fll) / A)
+    e_a = _safe_sqrt(jnp.abs(fll) / A)  # a joint with f_lamlam = 0 (a SCARA's slide): sqrt's derivative is inf there
     # Torque, exactly: u = v^2 must satisfy -tau <= u h + g <= tau for each joint.
     abs_h = jnp.abs(h)
     nonzero = abs_h > 0

@@ -261,3 +261,27 @@ def test_bounds_for_parameters_not_varied_are_accepted_by_the_api(paper_layout):
     b["offset"] = (0.5, 2.0)
     f = optimise.placement_objective(paper_layout, ("offset",), bounds=b)
     assert np.isfinite(f(np.array([[1.3]]), 0.4).objective[0])
+
+
+@pytest.mark.xdist_group("scara")  # one worker compiles the SCARA's programs
+def test_scara_gradient_against_differences_of_the_dtl():
+    """The SCARA (a slide joint: on a horizontal line its f_lamlam is 0 everywhere, where
+    sqrt(|f_lamlam| / A) has an infinite derivative): the placement gradient is finite and equals
+    central differences of ``dynamic_tracking_line`` lengths. It was 0 (a NaN masked away) at the
+    first two placements, so the search never left its start there; at the third only the
+    joint-range end counted (+0.60 against -0.51)."""
+    lay = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml")
+    vary, v = ("offset", "direction"), 0.5
+    f = optimise.placement_objective(lay, vary)
+    theta = np.array([[0.5, 0.0], [0.531, -0.335], [0.45, 1.2]])
+    ev = f(theta, v)
+
+    def length(p):
+        return sum(b - a for a, b in dtl_jax.dynamic_tracking_line(optimise.placement_layout(lay, dict(zip(vary, p))), v))
+
+    for k, p in enumerate(theta):
+        # The search's roots (32 bisection steps from its grid) against the query's (52 steps).
+        assert abs(ev.length[k] - length(p)) < 1e-9
+        fd = [(length(p + e) - length(p - e)) / (2 * H) for e in np.eye(2) * H]
+        np.testing.assert_allclose(ev.gradient[k], fd, rtol=1e-6, atol=1e-6)
+    assert np.all(np.abs(ev.gradient[:, 0]) > 0.4)  # not trivially zero
