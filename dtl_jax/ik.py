@@ -27,6 +27,8 @@ SINGULAR_RCOND = {np.dtype("float64"): 1e-6, np.dtype("float32"): 1e-4}
 STEP_ITERS = 8
 HOMOTOPY_STEPS = 16
 HOMOTOPY_ITERS = 4
+#: A homotopy step whose residual stays above this [m per m of 1 + reach] did not reach its target.
+HOMOTOPY_MISS = 1e-3
 
 #: Grid points, evenly spread, also solved from the seed in case the line's point nearest the
 #: seed is out of reach: the walk then starts at the nearest of them that converged.
@@ -463,8 +465,11 @@ def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, it
 
 def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, PointState]:
     """Solve p(lam) from the seed by homotopy: targets moved in ``HOMOTOPY_STEPS`` steps from
-    FK(seed) (``seed_pos``, if known) to p(lam), ``HOMOTOPY_ITERS`` Newton iterations each, then
-    ``STEP_ITERS`` at p(lam) (one Newton loop in the program: its iteration count is traced).
+    FK(seed) (``seed_pos``, if known) to p(lam) (round the first joint's axis:
+    :func:`_homotopy_path`), ``HOMOTOPY_ITERS`` Newton iterations each, then ``STEP_ITERS`` at
+    p(lam) (one Newton loop in the program: its iteration count is traced). A homotopy that missed
+    a step's target by more than ``HOMOTOPY_MISS`` (1 + reach) left the workspace on the way and
+    may have jumped onto any branch: its point counts as not converged.
 
     Returns:
         q: (n,) configuration (not wrapped into the ranges: a walk's carry); its PointState.
@@ -472,16 +477,53 @@ def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_p
     start = _robot.site_pose(robot, seed)[0] if seed_pos is None else seed_pos
     goal = line.point(lam)
 
+    rot = line.rotation(lam)
+    path = _homotopy_path(robot, start, goal)
+
     def step(c, x):
         s, iters = x
-        q, pose = _newton(robot, start + s * (goal - start), line.rotation(lam), c[0], iters, max(HOMOTOPY_ITERS, STEP_ITERS))
-        return (q, pose), None
+        target = path(s)
+        q, pose = _newton(robot, target, rot, c[0], iters, max(HOMOTOPY_ITERS, STEP_ITERS))
+        miss = jnp.maximum(c[2], jnp.linalg.norm(residual(robot, pose[0], pose[1], target, rot)))
+        return (q, pose, miss), None
 
     fracs = jnp.concatenate([jnp.linspace(0.0, 1.0, HOMOTOPY_STEPS + 1, dtype=seed.dtype)[1:], jnp.ones(1, seed.dtype)])
     iters = jnp.asarray([HOMOTOPY_ITERS] * HOMOTOPY_STEPS + [STEP_ITERS])
     pose0 = (jnp.zeros(3, seed.dtype), jnp.eye(3, dtype=seed.dtype), jnp.zeros((6, robot.n), seed.dtype))
-    (q, pose), _ = jax.lax.scan(step, (seed, pose0), (fracs, iters))
-    return q, _classify(robot, line, lam, q, *pose)
+    (q, pose, miss), _ = jax.lax.scan(step, (seed, pose0, jnp.zeros((), seed.dtype)), (fracs, iters))
+    st = _classify(robot, line, lam, q, *pose)
+    # A homotopy that lost its target on the way (a step it did not reach: the path left the
+    # workspace) has jumped, onto whatever branch: not a solution on the seed's.
+    return q, st._replace(converged=st.converged & (miss < HOMOTOPY_MISS * (1 + robot.reach)))
+
+
+def _homotopy_path(robot: Robot, start: jax.Array, goal: jax.Array) -> Callable:
+    """s in [0, 1] -> the homotopy's target (3,) [m] from ``start`` to ``goal``: round the first
+    joint's axis where it is a hinge (angle, distance from the axis and height along it each
+    linear in s), else straight. A straight path between points on opposite sides of the base
+    passes by the axis, out of the workspace, where Newton loses its branch; round the axis the
+    arm turns about it on the seed's branch."""
+    axis = jnp.asarray(robot.base_axis, start.dtype)
+    if not np.any(robot.base_axis):
+        return lambda s: start + s * (goal - start)
+    c = jnp.asarray(robot.base, start.dtype)
+    r0, r1 = start - c, goal - c
+    h0, h1 = jnp.dot(r0, axis), jnp.dot(r1, axis)
+    v0, v1 = r0 - h0 * axis, r1 - h1 * axis
+    rho0, rho1 = jnp.linalg.norm(v0), jnp.linalg.norm(v1)
+    # On the axis (either end) the angle is undefined: straight (double where: no NaN).
+    tiny = 1e-9 * (1 + robot.reach)
+    ok = (rho0 > tiny) & (rho1 > tiny)
+    u0 = jnp.where(ok, v0, axis) / jnp.where(ok, rho0, 1.0)
+    w0 = jnp.cross(axis, u0)
+    phi = jnp.arctan2(jnp.dot(jnp.cross(v0, v1), axis), jnp.dot(v0, v1))
+
+    def at(s):
+        rho = rho0 + s * (rho1 - rho0)
+        round_ = c + (h0 + s * (h1 - h0)) * axis + rho * (jnp.cos(s * phi) * u0 + jnp.sin(s * phi) * w0)
+        return jnp.where(ok, round_, start + s * (goal - start))
+
+    return at
 
 
 def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:

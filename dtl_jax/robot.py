@@ -105,6 +105,21 @@ class Robot:
             return jax.tree_util.tree_map(lambda x: x.astype(self.float_dtype) if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating) else x, model)
 
     @functools.cached_property
+    def base_axis(self) -> np.ndarray:
+        """(3,) world axis of the first joint when it is a hinge (fixed: no joint moves it), else
+        zeros. The homotopies from the seed go round it (``ik.home_state``)."""
+        m = self.mj_model
+        body = self.site_body
+        while m.body_parentid[body] > 0:
+            body = int(m.body_parentid[body])
+        jnt = int(m.body_jntadr[body])
+        if jnt < 0 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_HINGE:
+            return np.zeros(3)
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        return d.xaxis[jnt].copy()
+
+    @functools.cached_property
     def _fingerprint(self) -> str:
         import hashlib
 

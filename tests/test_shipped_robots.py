@@ -220,3 +220,22 @@ def test_a_line_through_the_shoulder_singularity_reports_one_branch_on_every_gri
         assert np.array_equal(prof.in_gtl[~near_end], inside[~near_end])
     at = [np.searchsorted(p.lam, checks) for p in profs]
     np.testing.assert_allclose(profs[0].q[at[0]], profs[1].q[at[1]], atol=1e-9)  # one branch
+
+
+@pytest.mark.xdist_group("ur5e")  # beside the UR5e cases above: one compile of its queries
+def test_lines_behind_the_base_are_the_mirror_images_of_lines_in_front():
+    """The shipped UR5e layout's line (along y, the flange down) at offset -d is the line at +d
+    turned by pi about joint 1's axis, which the seed's branch follows by turning q1 (its range is
+    +-2 pi; q6 restores the tool's yaw): the GTL at -d must be that at +d. The homotopies from the
+    seed went straight across the base axis, out of the workspace: at -0.68 they found nothing
+    where +0.68 has (-0.258, 0.258), and at -0.84 one of them jumped onto another branch (the
+    shoulder thrown back, q2 = 2.88) and reported (-0.385, 0.385) where the seed's branch reaches
+    nothing (+0.84: empty), on some grids only."""
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml")
+    for d in (0.45, 0.68, 0.84):
+        front = dtl_jax.geometric_tracking_line(lay.with_conveyor(offset=d))
+        back = dtl_jax.geometric_tracking_line(lay.with_conveyor(offset=-d))
+        mirrored = sorted((-b, -a) for a, b in front)  # lam -> -lam under the turn
+        assert len(back) == len(mirrored), (d, front, back)
+        np.testing.assert_allclose(np.ravel(back), np.ravel(mirrored), atol=1e-9)
+    assert front == [] and len(dtl_jax.geometric_tracking_line(lay.with_conveyor(offset=0.68))) == 1
