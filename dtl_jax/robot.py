@@ -50,7 +50,8 @@ class Robot:
         hinge: (n,) bool, True for hinge joints (angles wrap by 2 pi).
         q_lower: (n,) lower joint range [rad or m]; -inf where the joint is unlimited.
         q_upper: (n,) upper joint range; +inf where unlimited.
-        reach: upper bound [m] on the distance between the first joint anchor and the site.
+        reach: upper bound [m] on the distance between the first joint anchor and the site (the
+            chain's length: consecutive joint anchors, then the site, plus slide travel).
         base: (3,) world position [m] of the first joint's anchor at qpos0.
         backend: ``"chain"`` or ``"mjx"`` (:data:`BACKENDS`).
         fmt: the robot file's format, ``"mjcf"`` or ``"urdf"`` (xacro expanded).
@@ -109,12 +110,10 @@ class Robot:
         """(3,) world axis of the first joint when it is a hinge (fixed: no joint moves it), else
         zeros. The homotopies from the seed go round it (``ik.home_state``)."""
         m = self.mj_model
-        body = self.site_body
-        while m.body_parentid[body] > 0:
-            body = int(m.body_parentid[body])
-        jnt = int(m.body_jntadr[body])
-        if jnt < 0 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_HINGE:
+        joints = _chain_joints(m, self.site_id)
+        if not joints or m.jnt_type[joints[0]] != mujoco.mjtJoint.mjJNT_HINGE:
             return np.zeros(3)
+        jnt = joints[0]
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
         return d.xaxis[jnt].copy()
@@ -145,24 +144,29 @@ def load_mj_model(mjcf: str | os.PathLike) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(mjcf))
 
 
-def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
-    """Sum of the body offsets along the chain from the first joint to the site (a reach bound)."""
+def _chain_joints(m: mujoco.MjModel, site_id: int) -> list[int]:
+    """The joints from the world to the site's body, root first."""
     body = int(m.site_bodyid[site_id])
-    total = float(np.linalg.norm(m.site_pos[site_id]))
     chain = []
     while body > 0:
         chain.append(body)
         body = int(m.body_parentid[body])
-    first = chain[-1]
-    for b in chain[:-1]:  # offsets of every body below the first moving one
-        total += float(np.linalg.norm(m.body_pos[b]))
+    return [j for b in reversed(chain) for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])]
+
+
+def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
+    """A reach bound [m] and the first joint's anchor (3,) [m]: the distance from the anchor to
+    the site is at most the sum of the distances between consecutive joint anchors along the
+    chain, then to the site, at qpos0, plus the slides' travel. A hinge turns the rest of the
+    chain about its own anchor, so the distance from it to the next anchor (fixed in the frame
+    it turns) never changes; a slide changes it by at most its travel (inf where unlimited)."""
+    joints = _chain_joints(m, site_id)
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    jnt = int(m.body_jntadr[first])
-    base = d.xanchor[jnt].copy() if jnt >= 0 else d.xpos[first].copy()
-    # Joints may sit off the body origin; slide joints add their travel.
-    for j in range(m.njnt):
-        total += float(np.linalg.norm(m.jnt_pos[j]))
+    points = [d.xanchor[j] for j in joints] + [d.site_xpos[site_id]]
+    base = points[0].copy()
+    total = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
+    for j in joints:
         if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
             lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf)
             total += float(max(abs(lo), abs(hi)))

@@ -138,3 +138,29 @@ def test_payload_is_a_rigid_body_at_the_site(tmp_path):
     (tmp_path / "bad.toml").write_text(bad)
     with pytest.raises(dtl_jax.LayoutError, match="robot.payload.mass"):
         dtl_jax.load_layout(tmp_path / "bad.toml")
+
+
+def test_reach_bounds_every_configuration_of_the_shipped_robots():
+    """``Robot.reach`` (consecutive joint anchors, then the site) bounds the site's distance from
+    the first joint's anchor at every configuration (MuJoCo C's kinematics at 2000 random ones
+    within the ranges, seed 0), and it is the chain's length: the UR5e's is its DH lengths
+    d1 + a2 + a3 + d4 + d5 + d6 (the old bound summed body and joint offsets: 2.46 m)."""
+    import dtl_jax
+    from conftest import LAYOUTS
+
+    rng = np.random.default_rng(0)
+    for name in ("paper_2link", "scara_conveyor", "ur5e_conveyor", "ur5e_planar3r_conveyor", "ur5e_urdf_conveyor"):
+        rob = dtl_jax.load_layout(LAYOUTS / f"{name}.toml").robot
+        m = rob.mj_model
+        d = mujoco.MjData(m)
+        lo = np.where(np.isfinite(rob.q_lower), rob.q_lower, -np.pi)
+        hi = np.where(np.isfinite(rob.q_upper), rob.q_upper, np.pi)
+        far = 0.0
+        for q in rng.uniform(lo, hi, (2000, m.nq)):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            far = max(far, np.linalg.norm(d.site_xpos[rob.site_id] - rob.base))
+        assert far <= rob.reach, (name, far, rob.reach)
+        assert far > 0.7 * rob.reach, (name, far, rob.reach)  # a bound, not a loose one
+    ur = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml").robot
+    assert abs(ur.reach - (0.1625 + 0.425 + 0.3922 + 0.1333 + 0.0997 + 0.0996)) < 1e-12

@@ -207,8 +207,10 @@ def test_a_line_through_the_shoulder_singularity_reports_one_branch_on_every_gri
     gtl = dtl_jax.geometric_tracking_line(lay)
     assert len(gtl) == 2, gtl
     assert abs(gtl[0][0] + gtl[1][1]) < 1e-9 and gtl[1][1] > 0.5, gtl  # mirror images, long
-    # Split at the singular point (the rcond > 1e-6 threshold: within a few 1e-6 m of it).
-    assert -1e-5 < gtl[0][1] <= gtl[1][0] < 1e-5, gtl
+    # Split at the singular point: the rcond > 1e-6 band is +-3e-6 m about it, but q1 turns at
+    # ~1/lam rad/m there and the ends' bisection (Newton from each side's configuration) stops
+    # converging on its branch up to ~2e-5 m short of the band: conservative, within 5e-5 m.
+    assert -5e-5 < gtl[0][1] <= gtl[1][0] < 5e-5, gtl
     checks = np.array([-0.5, -0.1, 0.1, 0.5])
     base = np.arange(-0.9, 0.9, 0.0025)
     profs = [dtl_jax.speed_profile(lay, np.sort(np.concatenate([base + shift, checks]))) for shift in (1e-3, -1e-3)]
