@@ -288,13 +288,13 @@ def _run(args) -> None:
     elif args.command == "contour":
         lo, hi = dtl_jax.search_range(lay)
         c = lay.conveyor
-        if args.offsets:
+        if args.offsets is not None:
             offsets = _axis(args.offsets, "offsets")
         elif c.path == "arc":  # the radius is an arc's offset axis
             offsets = np.linspace(0.25 * c.radius, 2.0 * c.radius, 81)
         else:
             offsets = np.linspace(c.offset - lay.robot.reach, c.offset + lay.robot.reach, 81)
-        lam = _axis(args.lam, "lam") if args.lam else np.linspace(lo, hi, 201)
+        lam = _axis(args.lam, "lam") if args.lam is not None else np.linspace(lo, hi, 201)
         cm = dtl_jax.contour_map(lay, offsets, lam)
         dtl_jax.save_figure(dtl_jax.plot_contour(cm, title=rf"{lay.name}: $\bar v$ [m/s]"), args.out)
         if args.npz:
@@ -390,9 +390,9 @@ def _sweep(args) -> None:
     import dtl_jax
 
     lay = dtl_jax.load_layout(args.layout)
-    kw = dict(offsets=_axis(args.offsets, "offsets") if args.offsets else None, lam=_axis(args.lam, "lam") if args.lam else None,
-              directions=_vectors(args.directions, "directions") if args.directions else None,
-              origins=_vectors(args.origins, "origins") if args.origins else None, chunk_points=args.chunk_points)
+    kw = dict(offsets=_axis(args.offsets, "offsets") if args.offsets is not None else None, lam=_axis(args.lam, "lam") if args.lam is not None else None,
+              directions=_vectors(args.directions, "directions") if args.directions is not None else None,
+              origins=_vectors(args.origins, "origins") if args.origins is not None else None, chunk_points=args.chunk_points)
     if args.chunk_points is not None and args.chunk_points < 1:
         raise UsageError("--chunk-points must be >= 1")
     partial = args.out.with_name(args.out.name + ".partial.npz")

@@ -33,6 +33,11 @@ CASES = [
     (["sweep", LAY, "--origins", "0,0,nan", "--out", "{tmp}/out/s.npz"], "--origins"),
     (["sweep", LAY, "--lam=2:1:5", "--out", "{tmp}/out/s.npz"], "A < B"),
     (["sweep", LAY, "--chunk-points", "0", "--out", "{tmp}/out/s.npz"], "--chunk-points must be >= 1"),
+    # An empty value (a script's unset variable) is refused, not taken as the default.
+    (["sweep", LAY, "--directions", "", "--out", "{tmp}/out/s.npz"], "--directions '': expected 'x,y,z;x,y,z;...'"),
+    (["sweep", LAY, "--origins", "", "--out", "{tmp}/out/s.npz"], "--origins '': expected"),
+    (["sweep", LAY, "--offsets", "", "--out", "{tmp}/out/s.npz"], "--offsets '': expected A:B:N"),
+    (["contour", LAY, "--lam", "", "--out", "{tmp}/out/c.png"], "--lam '': expected A:B:N"),
     (["sweep", LAY, "--out", "{tmp}/file/s.npz"], "cannot create the directory"),
     (["optimise", LAY, "--vary", "offset,yaw", "--out", "{tmp}/out/b.toml"], "yaw"),
     (["optimise", LAY, "--bounds", "offset=2", "--out", "{tmp}/out/b.toml"], "--bounds 'offset=2': expected NAME=LO:HI"),
