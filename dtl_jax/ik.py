@@ -291,19 +291,21 @@ def _newton(robot: Robot, target: jax.Array, target_rot: jax.Array, q: jax.Array
     return c[0], c[3]
 
 
+def joint_gap(robot: Robot, a: jax.Array, b: jax.Array) -> jax.Array:
+    """(n,) |a - b| per joint [rad or m], for a hinge on the circle (in [0, pi])."""
+    return jnp.where(jnp.asarray(robot.hinge), jnp.abs(jnp.mod(a - b + jnp.pi, 2 * jnp.pi) - jnp.pi), jnp.abs(a - b))
+
+
 def range_end_distances(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(n,), (n,): each joint's distance [rad or m] to the low and the high end of its range (inf
     where that end is unlimited); for a hinge measured on the circle, so that a q a hair past an
     end (which ``wrap_to_range`` cannot bring inside) is a hair from it."""
     lo = jnp.asarray(robot.q_lower, q.dtype)
     hi = jnp.asarray(robot.q_upper, q.dtype)
-    hinge = jnp.asarray(robot.hinge)
 
     def dist(end):
         fin = jnp.isfinite(end)
-        e = jnp.where(fin, end, 0.0)
-        circ = jnp.abs(jnp.mod(q - e + jnp.pi, 2 * jnp.pi) - jnp.pi)
-        return jnp.where(fin, jnp.where(hinge, circ, jnp.abs(q - e)), jnp.inf)
+        return jnp.where(fin, joint_gap(robot, q, jnp.where(fin, end, 0.0)), jnp.inf)
 
     return dist(lo), dist(hi)
 
@@ -822,10 +824,9 @@ def _breaks(states: PointState) -> tuple[jax.Array, jax.Array]:
     return broken, flips
 
 
-def _stretches(states: PointState) -> jax.Array:
+def _stretches(broken: jax.Array, flips: jax.Array) -> jax.Array:
     """(L, N) int32 ids of the stretches between :func:`_breaks` (a broken point starts a new one):
     points with the same id are one unbroken run of a walk."""
-    broken, flips = _breaks(states)
     return jnp.cumsum(broken | flips, axis=1, dtype=jnp.int32)
 
 
@@ -884,7 +885,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         # too; where the first of a stretch between breaks that so converges lands on another
         # branch, the stretch is walked again from it (the branch does not depend on the grid).
         broken, flips = _breaks(states)
-        seg = _stretches(states)
+        seg = _stretches(broken, flips)
         P, E = jnp.cumsum(broken, axis=1), jnp.cumsum(flips, axis=1)
         i0 = jnp.broadcast_to(i_first[:, None], cand.shape)
         lo, hi = jnp.minimum(cand, i0), jnp.maximum(cand, i0)
@@ -916,9 +917,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         init = (jnp.asarray(0, count.dtype), zq, jnp.zeros((L, K), bool), zq)
         _, q_cand, good, q_home = jax.lax.while_loop(lambda c: c[0] * B < count, block, init)
         # Another branch: the configurations differ by more than SAME_CARRY (hinges on the circle).
-        d = q_home - states.q[rows[:, None], cand]
-        d = jnp.where(jnp.asarray(robot.hinge), jnp.mod(d + jnp.pi, 2 * jnp.pi) - jnp.pi, d)
-        other = jnp.max(jnp.abs(d), axis=-1) > SAME_CARRY
+        other = jnp.max(joint_gap(robot, q_home, states.q[rows[:, None], cand]), axis=-1) > SAME_CARRY
         home = crossed & good
         first = home & ~jnp.any(earlier & home[:, :, None], axis=1)  # of its stretch, solved from the seed
         replace = first & other
@@ -931,7 +930,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         # The first walk's states everywhere (out of the GTL too: why a point is out); a later
         # walk's where, on its own stretch between breaks (past one it too may be on another
         # branch), it reaches a point the GTL lacked, and over the first walk's stretch it replaces.
-        seg_new = _stretches(new)
+        seg_new = _stretches(*_breaks(new))
         own = seg_new == at(seg_new, i[:, None])
         stretch = repl[:, None] & (seg == at(seg, i[:, None]))
         take = found[:, None] & ((~states.valid & new.valid & own) | stretch | (r == 0))
