@@ -60,8 +60,8 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], Any]) -> 
 
 
 def metadata(layout) -> dict:
-    """Metadata every JSON/NPZ output carries: layout name, file and SHA-256, version, dtype, the
-    joint limits' sources, date."""
+    """Metadata every JSON/NPZ output carries: layout name, file and SHA-256, the robot file and a
+    hash of its compiled model, version, dtype, the joint limits' sources, date."""
     import datetime
     import hashlib
 
@@ -74,6 +74,10 @@ def metadata(layout) -> dict:
         "layout": layout.name,
         "layout_file": str(layout.source) if layout.source else None,
         "layout_sha256": hashlib.sha256(src).hexdigest(),
+        # The layout file does not pin the robot: the file it names (and what that includes) can
+        # change. This hash of the compiled model, site, task, dtype and backend does.
+        "robot_file": str(layout.mjcf),
+        "robot_sha256": layout.robot.cache_fingerprint(),
         "dtl_jax_version": dtl_jax.__version__,
         "dtype": str(jnp.result_type(float)),
         # Where each joint limit came from: "layout", or the robot file's element.

@@ -7,7 +7,6 @@ shows the traceback instead.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
 from pathlib import Path
@@ -33,6 +32,12 @@ class UsageError(ValueError):
     """A bad command-line argument."""
 
 
+#: Most points on one --offsets/--lam axis: 10^8 points of results alone take about 1 GB.
+MAX_AXIS_POINTS = 10**8
+#: The file each output flag writes, by its suffix (figures: plots.FIGURE_FORMATS).
+DATA_SUFFIXES = {("sweep", "out"): ".npz", ("optimise", "out"): ".toml", ("contour", "npz"): ".npz"}
+
+
 def _axis(text: str, name: str):
     import numpy as np
 
@@ -43,6 +48,8 @@ def _axis(text: str, name: str):
         raise UsageError(f"--{name} {text!r}: expected A:B:N (start, stop, number of points), e.g. -2:2:201") from None
     if len(parts) != 3 or n < 2 or not (np.isfinite(a) and np.isfinite(b)) or b <= a:
         raise UsageError(f"--{name} {text!r}: expected A:B:N with A < B finite and N >= 2")
+    if n > MAX_AXIS_POINTS:
+        raise UsageError(f"--{name} {text!r}: N = {n} points; at most {MAX_AXIS_POINTS:.0e} on one axis")
     return np.linspace(a, b, n)
 
 
@@ -144,8 +151,14 @@ def _writable(path: Path | None, flag: str, *, directory: bool = False) -> None:
         target = target.parent
     if not target.is_dir():
         raise UsageError(f"{flag} {path}: cannot create the directory, {target} is a file")
-    if not os.access(target, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag} {path}: the directory {target} is not writable")
+    # Try it: permission bits (os.access) say nothing of read-only mounts, /proc or root's rights.
+    import tempfile
+
+    try:
+        with tempfile.TemporaryFile(dir=target):
+            pass
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: the directory {target} is not writable ({exc.strerror or exc})") from None
 
 
 def _distinct_outputs(args) -> None:
@@ -211,6 +224,7 @@ def _layouts(args) -> None:
 
 def _layout(args):
     import dtl_jax
+    from dtl_jax.layout import LayoutError
 
     _finite(getattr(args, "offset", None), "--offset", "m")
     _finite(getattr(args, "speed", None), "--speed", "m/s", positive=True)
@@ -222,7 +236,13 @@ def _layout(args):
         changes["offset"] = args.offset
     if getattr(args, "speed", None) is not None:
         changes["speed"] = args.speed
-    return lay.with_conveyor(**changes) if changes else lay
+    try:
+        return lay.with_conveyor(**changes) if changes else lay
+    except LayoutError as exc:  # the flag's value is wrong, not the file: name the flag
+        flag = {"conveyor.offset": "--offset", "conveyor.speed": "--speed"}.get(exc.key)
+        if flag is None:
+            raise
+        raise UsageError(f"{flag} {changes[flag[2:]]:g}: {exc.problem} (layout {args.layout})") from None
 
 
 def _run(args) -> None:
@@ -244,6 +264,13 @@ def _run(args) -> None:
         path = getattr(args, flag, None)
         if path is not None and path.suffix.lower() not in FIGURE_FORMATS:
             raise UsageError(f"--{flag} {path}: a figure is written as {', '.join(FIGURE_FORMATS)} (by the suffix), not {path.suffix or 'no suffix'}")
+    for (command, flag), suffix in DATA_SUFFIXES.items():
+        path = getattr(args, flag, None) if args.command == command else None
+        if path is not None and path.suffix.lower() != suffix:
+            raise UsageError(f"--{flag} {path}: {command} writes a {suffix} file; give a name ending in {suffix}")
+    json_path = getattr(args, "json", None)
+    if json_path is not None and json_path.suffix.lower() != ".json":
+        raise UsageError(f"--json {json_path}: give a name ending in .json")
     if args.command == "reproduce-paper":
         _writable(args.out, "--out", directory=True)
         res = dtl_jax.reproduce_paper(args.out, args.layout)
@@ -367,9 +394,12 @@ def _bounds(text: str) -> dict:
         name, _, rng = part.partition("=")
         lo, _, hi = rng.partition(":")
         try:
-            out[name.strip()] = (float(lo), float(hi))
+            bound = (float(lo), float(hi))
         except ValueError:
             raise UsageError(f"--bounds {part!r}: expected NAME=LO:HI, e.g. offset=0:2") from None
+        if name.strip() in out:
+            raise UsageError(f"--bounds {text!r}: {name.strip()} is bounded twice; give each parameter one NAME=LO:HI")
+        out[name.strip()] = bound
     return out
 
 

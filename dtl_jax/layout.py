@@ -597,7 +597,9 @@ def resolve_layout_path(path: str | os.PathLike) -> tuple[Path, bool]:
     p = Path(path)
     if p.exists():
         return p, False
-    bare = p.parent == Path(".") or p.parent.name == "layouts"
+    # Only what a user types for a bundled layout: an absolute path or one into another folder
+    # called layouts is a file of their own that is missing, not a bundled layout's name.
+    bare = not p.is_absolute() and p.parent in (Path("."), Path("layouts"))
     if bare and (p.suffix in ("", ".toml")) and p.stem in bundled_layouts():
         return bundled_layouts()[p.stem], True
     return p, False

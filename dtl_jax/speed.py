@@ -297,7 +297,10 @@ def speed_profile(layout: Layout, lam) -> SpeedProfile:
     """
     dtype = _dtype()
     robot = layout.robot
-    lam = np.asarray(lam, dtype=float).reshape(-1)
+    lam = np.asarray(lam, dtype=float)
+    if lam.ndim > 1:  # flattening a grid would walk its rows as one line
+        raise ValueError(f"lam must be 1-D (positions along one line), got shape {lam.shape}")
+    lam = lam.reshape(-1)
     if lam.size == 0:
         raise ValueError("lam is empty")
     if not np.all(np.isfinite(lam)):

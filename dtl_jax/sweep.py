@@ -14,6 +14,7 @@ import json
 import math
 import os
 import time
+import zipfile
 from typing import Sequence
 
 import jax
@@ -268,6 +269,8 @@ def sweep(
     platform = devices[0].platform
     stride = _ik.default_stride(N, platform) if stride is None else _ik.check_stride(stride)
     newton = _ik.check_newton(_ik.default_newton(platform) if newton is None else newton)
+    if chunk_points is not None and (isinstance(chunk_points, bool) or not isinstance(chunk_points, (int, np.integer)) or chunk_points < 1):
+        raise ValueError(f"chunk_points must be an integer >= 1, got {chunk_points!r}")
     per_dev = max(1, (default_chunk_points(platform) if chunk_points is None else int(chunk_points)) // N)
     lines_per_chunk = _lines_per_chunk(L, per_dev, ndev)
     n_chunks = math.ceil(L / lines_per_chunk)
@@ -441,9 +444,17 @@ CHECKPOINT_SECONDS = 60.0
 def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk) -> str:
     import hashlib
 
+    from dtl_jax import cache
+
     h = hashlib.sha256()
     src = layout.source
     h.update(src.read_bytes() if src is not None and src.is_file() else repr(layout).encode())
+    # The layout file alone does not decide the values: the robot file it names (and its
+    # includes) can change under it, and so can dtl_jax. The compiled model, the limits in use
+    # (robot-file limits included) and dtl_jax's source do.
+    h.update(layout.robot.cache_fingerprint().encode())
+    h.update(repr((layout.velocity, layout.acceleration, layout.torque, layout.seed, layout.payload, layout.conveyor)).encode())
+    h.update(cache._source_digest().encode())
     for a in (origins, directions, offsets, lam):
         h.update(np.ascontiguousarray(a, np.float64).tobytes())
     h.update(f"{np.dtype(dtype)} {lines_per_chunk}".encode())
@@ -451,20 +462,29 @@ def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_
 
 
 def _load_checkpoint(path, key, arrays, lines_per_chunk) -> int:
-    """Copy a checkpoint's finished lines into ``arrays``; returns the chunks finished."""
+    """Copy a checkpoint's finished lines into ``arrays``; returns the chunks finished.
+
+    Raises:
+        ValueError: naming the file, where it is not a readable checkpoint (truncated, not an NPZ,
+            missing arrays) or is of another sweep.
+    """
     try:
-        with np.load(path) as z:
-            if str(z["key"]) != key:
-                raise ValueError(f"{path}: checkpoint of another sweep (layout, axes, dtype or chunk size differ): remove it or drop resume")
-            done = int(z["done"])
-            n = min(arrays[0].shape[0], done * lines_per_chunk)
-            for dst, name in zip(arrays[:3], ("eps", "vmin", "binding")):
-                dst[:n] = z[name][:n]
-            # A checkpoint written before ``outside`` was recorded holds in_gtl: -1 (not
-            # recorded) outside the GTL, as load_sweep reads such a sweep.
-            arrays[3][:n] = z["outside"][:n] if "outside" in z.files else np.where(z["in_gtl"][:n], 0, -1)
-    except (OSError, KeyError, EOFError) as exc:
-        raise ValueError(f"{path}: not a readable sweep checkpoint ({exc})") from None
+        with np.load(path, allow_pickle=False) as z:
+            found = str(z["key"])
+            if found == key:
+                done = int(z["done"])
+                n = min(arrays[0].shape[0], done * lines_per_chunk)
+                for dst, name in zip(arrays[:3], ("eps", "vmin", "binding")):
+                    dst[:n] = z[name][:n]
+                # A checkpoint written before ``outside`` was recorded holds in_gtl: -1 (not
+                # recorded) outside the GTL, as load_sweep reads such a sweep.
+                arrays[3][:n] = z["outside"][:n] if "outside" in z.files else np.where(z["in_gtl"][:n], 0, -1)
+    # np.load raises ValueError for a file that is no NPZ (or holds pickled objects), zipfile's
+    # BadZipFile for a truncated one.
+    except (OSError, KeyError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path}: not a readable sweep checkpoint ({type(exc).__name__}: {exc}): remove it or drop resume") from None
+    if found != key:
+        raise ValueError(f"{path}: checkpoint of another sweep (layout, robot model, limits, axes, dtype, chunk size or dtl_jax's code differ): remove it or drop resume")
     return done
 
 
@@ -587,6 +607,7 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     Raises:
         ValueError: offsets not finite or not strictly ascending, or speed not finite and >= 0.
     """
+    grid = _tracking.check_grid(grid)
     offsets = _check_axis("offsets", offsets)
     if np.any(np.diff(offsets) <= 0):  # the area integrates over them: descending ones gave a negative area
         raise ValueError("offsets must be strictly ascending")

@@ -188,9 +188,18 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
 _refine_jit = Program(refine_intervals, static_argnums=(0,), cpu_options=_speed.QUERY_CPU_OPTIONS)
 
 
+def check_grid(grid) -> int:
+    """``grid`` as an int of at least 2 points (a bracketing grid needs two ends), else a
+    ValueError saying so (not JAX's or numpy's error from deep inside)."""
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 2:
+        raise ValueError(f"grid must be an integer number of points >= 2, got {grid!r}")
+    return int(grid)
+
+
 def _query_args(layout: Layout, grid: int):
     """The dtype, the query programs' arguments (limits, line, lam grid, seed) and the search
     range (lo, hi) [m] the grid spans."""
+    grid = check_grid(grid)
     dtype = jnp.result_type(float)
     rob = layout.robot
     lo, hi = search_range(layout)

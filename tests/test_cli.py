@@ -70,6 +70,18 @@ CASES = [
     (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.png"], "--json {tmp}/out/p.png: is also --out; give each output a file of its own"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/b.toml"], "--figure {tmp}/out/b.toml: is also --out"),
     (["contour", LAY, "--out", LAY], f"--out {LAY}: is also the input layout"),
+    # A parameter bounded twice (the last would win without a word), outputs whose suffix is not
+    # what the command writes, an axis too large to hold, a flag's value blamed on the file.
+    (["optimise", LAY, "--bounds", "offset=0.5:1,offset=1:2", "--out", "{tmp}/out/b.toml"], "offset is bounded twice"),
+    (["sweep", LAY, "--out", "{tmp}/out/s.txt"], "--out {tmp}/out/s.txt: sweep writes a .npz file; give a name ending in .npz"),
+    (["optimise", LAY, "--out", "{tmp}/out/b.png"], "optimise writes a .toml file"),
+    (["contour", LAY, "--out", "{tmp}/out/c.png", "--npz", "{tmp}/out/c.json"], "--npz {tmp}/out/c.json: contour writes a .npz file"),
+    (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.txt"], "--json {tmp}/out/p.txt: give a name ending in .json"),
+    (["contour", LAY, "--lam=-1:1:10000000000", "--out", "{tmp}/out/c.png"], "N = 10000000000 points; at most 1e+08 on one axis"),
+    (["dtl", LAY, "--offset", "1e300"], "--offset 1e+300: "),
+    # An absolute path into a missing folder that happens to be called layouts is a missing file.
+    (["dtl", "{tmp}/layouts/paper_2link.toml"], "{tmp}/layouts/paper_2link.toml: file: cannot be read"),
+    (["profile", LAY, "--out", "/proc/p.png"], "--out /proc/p.png: the directory /proc is not writable"),
 ]
 
 

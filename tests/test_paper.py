@@ -60,6 +60,8 @@ def test_cli_profile_and_contour(tmp_path, capsys):
     data = json.loads((tmp_path / "p.json").read_text())
     np.testing.assert_allclose(data["dtl"], dtl_reference(TwoLink(), 1.3, 0.7), atol=1e-9)
     assert data["layout"] == "paper-2link" and len(data["layout_sha256"]) == 64
+    paper = dtl_jax.load_layout(lay)  # the robot is pinned too: its file and compiled model's hash
+    assert data["robot_file"] == str(paper.mjcf) and data["robot_sha256"] == paper.robot.cache_fingerprint()
     assert (tmp_path / "p.png").stat().st_size > 10_000
     assert cli.main(["contour", lay, "--offsets", "0.7:1.9:9", "--lam=-2:2:2048", "--out", str(tmp_path / "c.png"), "--npz", str(tmp_path / "c.npz")]) == 0
     with np.load(tmp_path / "c.npz") as z:

@@ -1,6 +1,7 @@
 """Contour maps and tracking regions equal their one-line counterparts."""
 
 import dataclasses
+import os
 
 import jax
 import numpy as np
@@ -305,6 +306,58 @@ def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, mo
     np.testing.assert_array_equal(legacy.outside[0, 0][~kept], full.outside[0, 0][~kept])
     with pytest.raises(ValueError, match="checkpoint of another sweep"):
         dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **dict(kw, offsets=np.linspace(0.8, 1.6, 9)))
+
+
+def test_checkpoint_key_follows_the_robot_file_and_the_limits(tmp_path):
+    """A checkpoint is of the same sweep only where the values would be the same: the key changes
+    when the robot file the layout names is edited (here its link masses, the layout file
+    unchanged) and when a limit changes, not only when the layout file or the axes do."""
+    import importlib
+    import shutil
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")
+    (tmp_path / "robots").mkdir()
+    shutil.copy(LAYOUTS / "paper_2link.toml", tmp_path / "cell.toml")
+    xml = tmp_path / "robots" / "planar_2r.xml"
+    shutil.copy(LAYOUTS / "robots" / "planar_2r.xml", xml)
+    axes = (np.zeros((1, 3)), np.array([[1.0, 0, 0]]), np.linspace(0.8, 1.6, 8), np.linspace(-2, 2, 301))
+
+    def key(lay):
+        return sweep_mod._checkpoint_key(lay, np.float64, *axes, 3)
+
+    lay = dtl_jax.load_layout(tmp_path / "cell.toml")
+    k0 = key(lay)
+    assert key(dtl_jax.load_layout(tmp_path / "cell.toml")) == k0  # the same sweep: resumable
+    assert key(dataclasses.replace(lay, torque=tuple(2 * t for t in lay.torque))) != k0
+    text = xml.read_text()
+    assert 'mass="1"' in text
+    xml.write_text(text.replace('mass="1"', 'mass="3"'))
+    os.utime(xml, ns=(os.stat(xml).st_mtime_ns + 10**9,) * 2)  # a new mtime even on a coarse clock
+    edited = dtl_jax.load_layout(tmp_path / "cell.toml")
+    assert float(edited.robot.mj_model.body_mass.sum()) == pytest.approx(6.0)
+    assert key(edited) != k0
+
+
+@pytest.mark.parametrize("content", ["truncated", "random", "pickled"])
+def test_unreadable_checkpoint_is_refused_naming_the_file(tmp_path, content):
+    """A damaged checkpoint (a truncated NPZ, bytes that are no NPZ, an NPZ of pickled objects)
+    gives a ValueError that names the file and what to do, never a traceback of zipfile's or
+    numpy's own."""
+    import importlib
+    import io
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")
+    ck = tmp_path / "s.partial.npz"
+    buf = io.BytesIO()
+    np.savez(buf, key=np.array("k"), done=np.array(1), eps=np.zeros(3), vmin=np.zeros(3), binding=np.zeros(3, np.int8), outside=np.zeros(3, np.int8))
+    data = {"truncated": buf.getvalue()[: len(buf.getvalue()) // 2], "random": np.random.default_rng(0).bytes(500)}
+    if content == "pickled":
+        np.savez(ck, key=np.array([{"k": 1}], dtype=object), done=np.array(1))
+    else:
+        ck.write_bytes(data[content])
+    arrays = [np.zeros(3), np.zeros(3), np.zeros(3, np.int8), np.zeros(3, np.int8)]
+    with pytest.raises(ValueError, match=r"s\.partial\.npz: not a readable sweep checkpoint .*remove it or drop resume"):
+        sweep_mod._load_checkpoint(ck, "k", arrays, 1)
 
 
 @pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape

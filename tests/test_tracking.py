@@ -180,3 +180,23 @@ def test_prepare_queries_leaves_nothing_to_compile(tmp_path, paper_layout):
     got = tracking.dynamic_tracking_line(lay.with_conveyor(offset=1.1), 0.4)  # another conveyor: the same programs
     assert count() == prepared
     assert got == tracking.dynamic_tracking_line(paper_layout.with_conveyor(offset=1.1), 0.4)
+
+
+@pytest.mark.parametrize("grid", [0, 1, -5, 100.5, True, "512"])
+def test_a_bad_grid_is_refused_saying_what_is_allowed(paper_layout, grid):
+    """grid is a number of points: 0, 1, negative, fractional, bool or text gave a gather
+    TypeError, "argmin of an empty sequence" or numpy's "Number of samples" from deep inside."""
+    for call in (lambda: dtl_jax.geometric_tracking_line(paper_layout, grid=grid), lambda: dtl_jax.dynamic_tracking_line(paper_layout, 0.5, grid=grid),
+                 lambda: dtl_jax.tracking_region(paper_layout, [1.0, 1.2], 0.5, grid=grid)):
+        with pytest.raises(ValueError, match=r"grid must be an integer number of points >= 2, got"):
+            call()
+
+
+def test_a_2d_lam_or_bad_chunk_is_refused(paper_layout):
+    """speed_profile walks one line: a 2-D lam was flattened into one walk over its rows; sweep's
+    chunk_points of 0 or below was taken as 1 without a word (the CLI refuses it)."""
+    with pytest.raises(ValueError, match=r"lam must be 1-D .* got shape \(2, 3\)"):
+        dtl_jax.speed_profile(paper_layout, np.zeros((2, 3)))
+    for bad in (0, -5, 2.5):
+        with pytest.raises(ValueError, match="chunk_points must be an integer >= 1"):
+            dtl_jax.sweep(paper_layout, offsets=[1.3], lam=np.linspace(-1, 1, 11), chunk_points=bad, progress=False)
