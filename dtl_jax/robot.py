@@ -159,7 +159,8 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     the site is at most the sum of the distances between consecutive joint anchors along the
     chain, then to the site, at qpos0, plus the slides' travel. A hinge turns the rest of the
     chain about its own anchor, so the distance from it to the next anchor (fixed in the frame
-    it turns) never changes; a slide changes it by at most its travel (inf where unlimited)."""
+    it turns) never changes; a slide changes it by at most its travel (every slide has a range:
+    :func:`build_robot` refuses one without, whose reach would be unbounded)."""
     joints = _chain_joints(m, site_id)
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
@@ -205,8 +206,8 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
 
     Raises:
         RobotLoadError: the file does not load, the site or tcp body is unknown or fixed to the
-            world, a joint is not a hinge or slide, or the task does not have one coordinate per
-            joint.
+            world, a joint is not a hinge or slide, a slide has no range, or the task does not
+            have one coordinate per joint.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
@@ -253,6 +254,11 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
             raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower <= upper, or no range for an unlimited joint")
     limited = m.jnt_limited.astype(bool)
+    for j in range(m.njnt):
+        if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_SLIDE and not limited[j]:
+            where = "<limit lower upper> on the prismatic joint" if fmt == "urdf" else 'range="lower upper" on the joint'
+            raise RobotLoadError(f"slide joint {names[j]!r} has no range: its travel bounds the workspace (the reach, and the search for the lines "
+                                 f"over the belt, would be unbounded); give {where}, in m")
     lower = np.where(limited, m.jnt_range[:, 0], -np.inf)
     upper = np.where(limited, m.jnt_range[:, 1], np.inf)
     reach, base = _reach(m, site_id)

@@ -21,7 +21,7 @@ TREE = """
       <joint name="j1" type="hinge" axis="0.2 0.3 1" pos="0.05 0 0" ref="0.4" armature="0.05"/>
       <inertial pos="0.02 0.01 0.1" quat="0.8 0.3 0.1 0.2" mass="2.0" diaginertia="0.03 0.02 0.01"/>
       <body name="slider" pos="0 0.1 0.2">
-        <joint name="j2" type="slide" axis="1 0.5 0" ref="0.1" armature="0.2"/>
+        <joint name="j2" type="slide" axis="1 0.5 0" ref="0.1" armature="0.2" range="-2 2"/>
         <inertial pos="0.1 0 0" mass="1.5" diaginertia="0.01 0.01 0.01"/>
         <body name="wrist" pos="0.3 0 0" quat="0.7071068 0 0.7071068 0">
           <joint name="j3" type="hinge" axis="0 0 1"/>
