@@ -9,6 +9,7 @@ argument, so a new conveyor or joint value never recompiles, a new robot does.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import os
@@ -59,6 +60,8 @@ class Robot:
         file_limit_sources: (velocity, torque) per joint, where each came from ("" for none).
         chain: the tree as :mod:`dtl_jax.chain` uses it.
         site_frame: (chain body index, pos (3,) [m], rotation (3, 3)) of the site in its body.
+        files: every file the model was read from (the robot file, MJCF includes and meshes,
+            xacro includes), absolute; file_stamps: their ``robotfile.file_stamps`` when read.
     """
 
     mjcf: Path
@@ -81,6 +84,8 @@ class Robot:
     file_limit_sources: tuple = ((), ())
     chain: _chain.Chain | None = None
     site_frame: tuple | None = None
+    files: tuple = ()
+    file_stamps: tuple = ()
 
     @property
     def n(self) -> int:
@@ -211,8 +216,11 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
+    files: list = []
     try:
-        spec, file_limits, notes = robotfile.read_spec(path, fmt, xacro_args)
+        spec, file_limits, notes = robotfile.read_spec(path, fmt, xacro_args, files)
+        files = tuple(dict.fromkeys(files))
+        stamps = robotfile.file_stamps(files)  # as read (a file written while this compiles gives a new robot next time)
         if tcp is not None:
             robotfile.add_tcp(spec, *tcp)
             site = robotfile.TCP_SITE
@@ -289,6 +297,8 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         file_limit_sources=(sv, st),
         chain=_chain.from_mj_model(m),
         site_frame=_chain.site_frame(m, site_id),
+        files=files,
+        file_stamps=stamps,
     )
 
 
@@ -354,18 +364,29 @@ def _task_rank_error(m: mujoco.MjModel, site_id: int, task, lower: np.ndarray, u
             "the x-y plane: x and y, with rz where it has a third joint)")
 
 
-@functools.lru_cache(maxsize=32)
-def _cached_robot(path: str, mtime: float, site, task: tuple[str, ...], payload, x64: bool, backend: str, fmt: str, tcp, xacro_args) -> Robot:
-    del mtime, x64  # cache keys only: a changed file or dtype gives a new model
-    return build_robot(path, site, task, payload, backend, fmt=fmt, tcp=tcp, xacro_args=xacro_args)
+#: Robots kept by :func:`get_robot` (the least recently used goes first).
+ROBOT_CACHE_SIZE = 32
+_robots: "collections.OrderedDict[tuple, Robot]" = collections.OrderedDict()
 
 
 def get_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...], payload=None, backend: str = "chain", *,
               fmt: str = "mjcf", tcp: tuple | None = None, xacro_args: tuple = ()) -> Robot:
     """The cached :class:`Robot` for this file, site (or tcp), task, payload and backend, in the
-    current JAX float dtype (arguments as :func:`build_robot`'s)."""
+    current JAX float dtype (arguments as :func:`build_robot`'s). Built again where any file it
+    was read from (``Robot.files``: an ``<include>``d MJCF file or a mesh, a xacro include) has
+    changed since (its size, mtime or inode), so that an edit in the same session is seen."""
     p = Path(path).resolve()
-    return _cached_robot(str(p), p.stat().st_mtime, site, tuple(task), payload, bool(jax.config.jax_enable_x64), backend, fmt, tcp, tuple(xacro_args))
+    key = (str(p), site, tuple(task), payload, bool(jax.config.jax_enable_x64), backend, fmt, tcp, tuple(xacro_args))
+    robot = _robots.get(key)
+    if robot is not None and robotfile.file_stamps(robot.files) == robot.file_stamps:
+        _robots.move_to_end(key)
+        return robot
+    robot = build_robot(str(p), site, tuple(task), payload, backend, fmt=fmt, tcp=tcp, xacro_args=tuple(xacro_args))
+    _robots[key] = robot
+    _robots.move_to_end(key)
+    while len(_robots) > ROBOT_CACHE_SIZE:
+        _robots.popitem(last=False)
+    return robot
 
 
 # ----------------------------------------------------------------------------------------------

@@ -110,7 +110,31 @@ def unknown_xacro_args(path: Path, args: tuple[tuple[str, str], ...]) -> tuple[l
     return (unknown, known) if unknown else None
 
 
-def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
+def _mjcf_files(path: Path) -> list[Path]:
+    """The files MuJoCo may read for the MJCF ``path`` besides its meshes: the file and those it
+    names by ``<include file>`` or ``<model file>`` (nested too). MuJoCo looks for a nested
+    include beside the main file, else beside the including file: both places are listed (a file
+    that appears at the first would change the model). Files that cannot be parsed end the walk
+    there (MuJoCo's own error then says why)."""
+    main_dir = path.parent
+    out, todo = [], [path]
+    while todo:
+        f = todo.pop()
+        if f in out:
+            continue
+        out.append(f)
+        try:
+            root = ET.parse(f).getroot()
+        except (OSError, ET.ParseError):
+            continue
+        for e in root.iter():
+            name = e.get("file") if e.tag in ("include", "model") else None
+            if name:
+                todo += [(d / name).resolve() for d in dict.fromkeys((main_dir, f.parent))]
+    return out
+
+
+def _xacro(path: Path, args: tuple[tuple[str, str], ...], files: list | None = None) -> str:
     try:
         import xacro
     except ImportError:  # pragma: no cover - a declared dependency
@@ -118,10 +142,14 @@ def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
     bad = unknown_xacro_args(path, args)
     if bad is not None:  # (layouts check first, naming their key)
         raise RobotFileError(f"xacro_args {bad[0]}: not known to {path.name} (<xacro:arg name=...> or $(arg ...)); it knows {sorted(bad[1])}")
+    before = len(xacro.all_includes)  # xacro lists every file it includes (and YAML it loads) here
     try:
         return xacro.process_file(str(path), mappings=dict(args)).toxml()
     except Exception as exc:  # xacro raises its own XacroException and others
         raise RobotFileError(f"xacro could not expand it: {exc}") from None
+    finally:
+        if files is not None:
+            files += [Path(f).resolve() for f in xacro.all_includes[before:]]
 
 
 def _urdf_number(element, attr: str, joint: str | None) -> float | None:
@@ -138,9 +166,9 @@ def _urdf_number(element, attr: str, joint: str | None) -> float | None:
     return x
 
 
-def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[str]]:
+def _urdf_spec(path: Path, xacro_args, files: list) -> tuple[mujoco.MjSpec, FileLimits, list[str]]:
     is_xacro = path.suffix == ".xacro"
-    text = _xacro(path, xacro_args) if is_xacro else path.read_text()
+    text = _xacro(path, xacro_args, files) if is_xacro else path.read_text()
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -207,12 +235,14 @@ def _mesh_path(spec: mujoco.MjSpec, base: Path, file: str) -> Path:
     return p if p.is_absolute() else base / meshdir / p
 
 
-def _mjcf_spec(path: Path) -> tuple[mujoco.MjSpec, list[str]]:
+def _mjcf_spec(path: Path, files: list) -> tuple[mujoco.MjSpec, list[str]]:
+    files += _mjcf_files(path.resolve())
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:
         raise RobotFileError(f"MuJoCo could not load it: {_one_line(exc)}") from None
     base = path.parent
+    files += [_mesh_path(spec, base, m.file).resolve() for m in spec.meshes if m.file]  # missing ones too: one that appears changes the model
     missing = {m.name or Path(m.file).stem: m for m in spec.meshes if m.file and not _mesh_path(spec, base, m.file).is_file()}
     if missing:
         needs = set()
@@ -251,10 +281,14 @@ def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
     return FileLimits({}, torque)
 
 
-def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = ()) -> tuple[mujoco.MjSpec, FileLimits | None, list[str]]:
+def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = (), files: list | None = None) -> tuple[mujoco.MjSpec, FileLimits | None, list[str]]:
     """The robot file as a MuJoCo spec, (URDF) the limits it states (MJCF: None here; see
     :func:`mjcf_limits` on the compiled model), and what was dropped, as one line each (the
     caller warns once the robot has loaded: a file that fails says only why).
+
+    ``files``, where given, gets every file the model is read from appended (absolute paths):
+    the file, its MJCF includes and meshes (missing ones too) or xacro includes; a change to
+    any of them changes the model (``robot.get_robot`` re-reads it then).
 
     Raises:
         RobotFileError: the file cannot be read, expanded or used (message says why).
@@ -262,10 +296,26 @@ def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = ()
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
     path = Path(path)
+    files = [] if files is None else files
     if fmt == "urdf":
-        return _urdf_spec(path, tuple(xacro_args))
-    spec, notes = _mjcf_spec(path)
+        files.append(path.resolve())
+        return _urdf_spec(path, tuple(xacro_args), files)
+    spec, notes = _mjcf_spec(path, files)
     return spec, None, notes
+
+
+def file_stamps(files) -> tuple:
+    """(path, mtime [ns], size, inode) of each file, (path, None) where it is missing: what
+    changes when a file is written or replaced."""
+    out = []
+    for f in files:
+        try:
+            st = os.stat(f)
+        except OSError:
+            out.append((str(f), None))
+        else:
+            out.append((str(f), st.st_mtime_ns, st.st_size, st.st_ino))
+    return tuple(out)
 
 
 def add_tcp(spec: mujoco.MjSpec, body: str, pos, quat) -> None:
