@@ -175,6 +175,8 @@ class Layout:
             if key not in fields:
                 raise LayoutError(self.source, f"conveyor.{key}", f"unknown field; allowed: {sorted(fields)}")
         raw = dataclasses.asdict(self.conveyor) | {k: _plain(v) for k, v in changes.items()}
+        if "tool_turns" not in changes and not any(t in ("rx", "ry", "rz") for t in self.task):
+            raw.pop("tool_turns")  # the default: a task without rotation takes no tool_turns
         return dataclasses.replace(self, conveyor=_conveyor(raw, self.source, self.robot))
 
     def with_speed(self, speed: float) -> "Layout":
@@ -253,6 +255,71 @@ def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
             f"could not track it there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'}), or in the arm's own plane")
 
 
+#: How far [m] a line may lie off the arm along a direction no joint moves the tool
+#: (``unheld_position_error``), and by how much [1] (sin of the angle) a tool axis that no joint
+#: turns may differ from the arm's (``unheld_rotation_error``): typed values to 6 digits pass.
+ARM_TOL = 1e-6
+
+
+def _axis_name(u: np.ndarray) -> str:
+    """"z" for a coordinate axis (either sign), else "n . p (n = the vector)"."""
+    i = int(np.argmax(np.abs(u)))
+    return _robot.TASK_COORDS[i] if abs(abs(u[i]) - 1.0) <= 1e-9 else f"n . p (n = {_v(u)})"
+
+
+def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
+    """What is wrong where ``point`` (3,) [m], a point of the line (its foot, an arc's centre),
+    lies off the arm along a direction no joint moves the tool (None if nothing): a planar arm's
+    tool stays in its plane (``Robot.fixed_positions``), and the analysis tracks the held
+    coordinates only, so a line above that plane would be computed as if it were in it. The
+    layout's check of ``conveyor.origin``/``offset``/``normal`` and an arc's centre; the CLI's
+    for ``sweep --origins`` (``what`` names the value, e.g. ``"origins[2]"``)."""
+    point = np.asarray(point, float)
+    for u, c in zip(*robot.fixed_positions):
+        x, c = float(u @ point), round(float(c), 12) + 0.0  # (c: no -2e-17 in the message)
+        if abs(x - c) > ARM_TOL:
+            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+            return (f"{what} puts the line at {_axis_name(u)} = {x:.6g} m, but the tool is at {_axis_name(u)} = {c:.6g} m in every "
+                    f"configuration (robot.task = {task} does not hold it and no joint moves it): the line would be computed as if it were "
+                    f"there; allowed: a line at {_axis_name(u)} = {c:.6g} m (within {ARM_TOL:g} m)")
+    return None
+
+
+def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
+    """What is wrong where the tool orientation ``rot`` (3, 3) (world from site) turns a tool
+    axis that no joint turns (``Robot.fixed_tool_axes``: a SCARA's quill stays vertical) away
+    from where the arm has it (None if nothing): the analysis holds the task's rotation
+    coordinates only, so the rest of such an orientation would be ignored."""
+    rot = np.asarray(rot, float)
+    for u, w in zip(*robot.fixed_tool_axes):
+        got = rot @ w  # where the orientation puts the tool axis w
+        err = float(np.linalg.norm(got - u))
+        if err > ARM_TOL:
+            angle = float(np.degrees(2 * np.arcsin(min(1.0, err / 2))))
+            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+            return (f"{what} turns the tool axis {_v(w)} (site frame) to {_v(got)}, {angle:.6g} deg from {_v(u)}, where it is in every "
+                    f"configuration (robot.task = {task}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
+                    f"with that axis along {_v(u)} (within {ARM_TOL:g})")
+    return None
+
+
+def _v(x) -> list[float]:
+    """A vector for a message: 6 decimals, no -0.0."""
+    return (np.round(np.asarray(x, float), 6) + 0.0).tolist()
+
+
+def _task(robot: _robot.Robot) -> list[str]:
+    return [_robot.TASK_COORDS[r] for r in robot.task_rows]
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    import mujoco
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(quat, float) / np.linalg.norm(quat))
+    return R.reshape(3, 3)
+
+
 def _near(key: str, value: float, what: str, robot: _robot.Robot, source) -> None:
     """Refuse a conveyor distance [m] beyond ``FAR_REACHES`` reaches of the robot."""
     msg = far_reach_error(robot, what, value)
@@ -275,6 +342,12 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         quat = _vector(c, "orientation", source, 4, where="conveyor", what="unit quaternion w, x, y, z")
         if abs(np.linalg.norm(quat) - 1.0) > UNIT_TOL:
             raise LayoutError(source, "conveyor.orientation", f"must be a unit quaternion (|q| = 1 within {UNIT_TOL}), got |q| = {np.linalg.norm(quat):.9g}")
+        if not robot.has_rotation:
+            raise LayoutError(source, "conveyor.orientation", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so the tool "
+                                                              "orientation would change nothing: leave it out, or hold the rotation coordinates it should fix")
+        msg = unheld_rotation_error(robot, "the orientation", _quat_matrix(quat))
+        if msg is not None:
+            raise LayoutError(source, "conveyor.orientation", msg)
     if path == "arc":
         centre = _vector(c, "centre", source, 3, where="conveyor", what="the arc's centre, m")
         axis = _unit(c, "axis", source, "unit axis the part turns about (counter-clockwise)")
@@ -285,11 +358,23 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         msg = unheld_motion_error(robot, "the arc", [start, np.cross(axis, start)])
         if msg is not None:
             raise LayoutError(source, "conveyor.axis", msg)
+        msg = unheld_position_error(robot, "conveyor.centre", centre)
+        if msg is not None:
+            raise LayoutError(source, "conveyor.centre", msg)
         _near("centre", float(np.linalg.norm(np.subtract(centre, robot.base))), "the distance of the centre from the robot's base", robot, source)
         _near("radius", radius, "the radius", robot, source)
         turns = c.get("tool_turns", True)
         if not isinstance(turns, bool):
             raise LayoutError(source, "conveyor.tool_turns", f"expected true or false, got {turns!r}")
+        if "tool_turns" in c and not robot.has_rotation:
+            raise LayoutError(source, "conveyor.tool_turns", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so whether the "
+                                                             "tool turns with the part would change nothing: leave it out")
+        if turns and robot.has_rotation:
+            tilted = [u for u in robot.fixed_tool_axes[0] if np.linalg.norm(np.cross(u, axis)) > ARM_TOL]
+            if tilted:
+                raise LayoutError(source, "conveyor.tool_turns", f"the tool turning with the part about the axis {list(axis)} would turn its axis "
+                                                                 f"along {_v(tilted[0])}, which no joint turns (robot.task = {_task(robot)}); "
+                                                                 "allowed: tool_turns = false, or an axis along it")
         return Conveyor(speed=speed, orientation=quat, path="arc", centre=centre, axis=axis, start=start, radius=radius, tool_turns=turns)
     origin = _vector(c, "origin", source, 3, where="conveyor", what="a point in m")
     b = _unit(c, "direction", source, "unit vector b along the belt")
@@ -300,6 +385,10 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
     if msg is not None:
         raise LayoutError(source, "conveyor.direction", msg)
     offset = _number(c, "offset", source, where="conveyor")
+    foot = np.asarray(origin) + offset * np.asarray(nrm)
+    msg = unheld_position_error(robot, "origin + offset * normal", foot)
+    if msg is not None:  # whose fault: the origin's where it is off already, else the offset's direction
+        raise LayoutError(source, "conveyor.origin" if unheld_position_error(robot, "", origin) else "conveyor.normal", msg)
     _near("origin", float(np.linalg.norm(np.subtract(origin, robot.base))), "the distance of the origin from the robot's base", robot, source)
     _near("offset", abs(offset), "|offset|", robot, source)
     return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed, orientation=quat)
@@ -515,8 +604,9 @@ def layout_dict(layout: Layout, relative_to: str | os.PathLike | None = None) ->
             "start": [float(x) for x in c.start],
             "radius": float(c.radius),
             "speed": float(c.speed),
-            "tool_turns": bool(c.tool_turns),
         }
+        if any(t in ("rx", "ry", "rz") for t in layout.task):  # else it would change nothing: load_layout refuses it
+            conveyor["tool_turns"] = bool(c.tool_turns)
     else:
         conveyor = {
             "origin": [float(x) for x in c.origin],

@@ -393,7 +393,8 @@ def placement_layout(layout: Layout, params: dict[str, float]) -> Layout:
         mujoco.mju_mat2Quat(q0, np.ascontiguousarray(rot, float).reshape(-1))
         mujoco.mju_axisAngle2Quat(turn, a, float(turns) * ang)
         mujoco.mju_mulQuat(quat, turn, q0)
-        return layout.with_conveyor(centre=centre + u * e1 + v * e2, radius=float(r), start=start / np.linalg.norm(start), orientation=quat / np.linalg.norm(quat))
+        return layout.with_conveyor(centre=centre + u * e1 + v * e2, radius=float(r), start=start / np.linalg.norm(start),
+                                    orientation=quat / np.linalg.norm(quat) if layout.robot.has_rotation else None)  # (a task without rotation takes none)
     fr = Frame(*_frame_np(layout))
     full = fr.defaults.copy()
     for k, v in params.items():

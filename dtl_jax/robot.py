@@ -124,6 +124,32 @@ class Robot:
         return d.xaxis[jnt].copy()
 
     @functools.cached_property
+    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), c (k,)): world unit vectors u along which no joint moves the site, with its
+        coordinate u . p [m] (the same at every one of ``RANK_SAMPLES`` random configurations, to
+        ``FIXED_TOL``): the normal of a planar arm's plane and its height (k = 1), none (k = 0)
+        for an arm that moves the site in 3-D. Each has components the task does not hold (else
+        the task Jacobian would be singular everywhere)."""
+        P = np.array([p for p, _ in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)])
+        mean = P.mean(axis=0)
+        _, sv, vt = np.linalg.svd(P - mean)
+        U = _signed(vt[sv <= FIXED_TOL * max(1.0, self.reach)])
+        return U, U @ mean
+
+    @functools.cached_property
+    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), W (k, 3)): world unit vectors u that the site frame sees the same in every
+        configuration, R(q)^T u = w (at ``RANK_SAMPLES`` random ones, to ``FIXED_TOL``): no joint
+        turns the tool's axis w away from u. A SCARA's or a planar arm's: u = z (k = 1); an arm of
+        slides only: every u (k = 3); a 6-axis arm: none."""
+        Rs = [R for _, R in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)]
+        A = np.vstack([R.T - Rs[0].T for R in Rs[1:]])
+        _, sv, vt = np.linalg.svd(A)
+        sv = np.concatenate([sv, np.zeros(3 - len(sv))])
+        U = _signed(vt[sv <= FIXED_TOL])
+        return U, U @ Rs[0]  # rows: (R0^T u)^T = u^T R0
+
+    @functools.cached_property
     def _fingerprint(self) -> str:
         import hashlib
 
@@ -325,6 +351,33 @@ def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
         yield np.vstack([jacp, jacr])
+
+
+#: What counts as "the same at every sampled configuration" for ``Robot.fixed_positions`` (m,
+#: times the reach where above 1 m) and ``Robot.fixed_tool_axes`` (1): float64 forward kinematics
+#: repeats to 1e-15; any joint that moves it at all moves it by far more over random samples.
+FIXED_TOL = 1e-9
+
+
+def _signed(U: np.ndarray) -> np.ndarray:
+    """Rows of U, each with its largest component positive (z, not -z), without -0.0."""
+    s = np.sign(U[np.arange(len(U)), np.argmax(np.abs(U), axis=1)]) if len(U) else np.ones(0)
+    return U * s[:, None] + 0.0
+
+
+def _sampled_site_poses(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """(position (3,) [m], rotation (3, 3)) of the site at the configurations ``_sampled_jacobians``
+    samples (the same ones, seed 0)."""
+    rng = np.random.default_rng(0)
+    d = mujoco.MjData(m)
+    hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
+    span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
+    lo = np.where(np.isfinite(lower), lower, -span)
+    hi = np.where(np.isfinite(upper), upper, span)
+    for _ in range(RANK_SAMPLES):
+        d.qpos[:] = rng.uniform(lo, hi)
+        mujoco.mj_kinematics(m, d)
+        yield d.site_xpos[site_id].copy(), d.site_xmat[site_id].reshape(3, 3).copy()
 
 
 def follows_motion(robot: "Robot", v) -> bool:

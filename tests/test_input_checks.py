@@ -143,3 +143,109 @@ def test_an_edited_xacro_include_is_read_again_in_the_same_session(write):
     write("mass.xacro", f'<robot {ns}><xacro:property name="m" value="3.5"/></robot>')
     second = dtl_jax.load_layout(path).robot
     np.testing.assert_allclose(R.mass_matrix(second, np.zeros(2))[0, 0], M00_PER_KG * 3.5, atol=M_TOL)
+
+
+# D4 -------------------------------------------------------------------------------------------
+
+PAPER = (LAYOUTS / "paper_2link.toml").read_text().replace('mjcf = "robots/planar_2r.xml"', f'mjcf = "{(LAYOUTS / "robots" / "planar_2r.xml").as_posix()}"')
+SCARA = (LAYOUTS / "scara_conveyor.toml").read_text().replace('mjcf = "robots/scara_cobra600.xml"', f'mjcf = "{(LAYOUTS / "robots" / "scara_cobra600.xml").as_posix()}"')
+
+
+def _edit(write, text, old, new, name="e.toml"):
+    assert old in text
+    return write(name, text.replace(old, new))
+
+
+@pytest.mark.parametrize("old, new, key, words", [
+    ("normal = [0.0, 1.0, 0.0]", "normal = [0.0, 0.0, 1.0]", "conveyor.normal", "puts the line at z = 1.3 m, but the tool is at z = 0 m in every configuration"),
+    ("origin = [0.0, 0.0, 0.0]", "origin = [0.0, 0.0, 5.0]", "conveyor.origin", "puts the line at z = 5 m, but the tool is at z = 0 m"),
+], ids=["offset-along-z", "origin-above"])
+def test_a_line_off_the_plane_of_a_planar_arm_is_refused(write, old, new, key, words):
+    """Both gave the in-plane line's numbers (offset 0 and the paper's GTL) before."""
+    msg = _refused(_edit(write, PAPER, old, new), key, words)
+    assert "allowed: a line at z = 0 m (within 1e-06 m)" in msg
+
+
+def test_a_line_in_the_plane_loads_and_the_helper_says_the_same(write, paper_layout):
+    from dtl_jax.layout import ARM_TOL, unheld_position_error
+
+    lay = dtl_jax.load_layout(_edit(write, PAPER, "origin = [0.0, 0.0, 0.0]", f"origin = [0.0, 0.0, {ARM_TOL / 2}]"))
+    assert lay.conveyor.origin[2] == ARM_TOL / 2
+    rob = paper_layout.robot
+    assert unheld_position_error(rob, "origins[0]", [0.3, 1.3, 0.0]) is None
+    assert "origins[1] puts the line at z = 0.25 m" in unheld_position_error(rob, "origins[1]", [0.3, 1.3, 0.25])
+    with pytest.raises(dtl_jax.LayoutError, match="conveyor.origin: .*z = 0.5 m"):
+        paper_layout.with_conveyor(origin=(0.0, 0.0, 0.5))
+    # An arm that moves the tool in 3-D has no such direction: nothing to check.
+    assert dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").robot.fixed_positions[0].shape == (0, 3)
+
+
+def test_an_arc_centre_off_the_plane_is_refused(write):
+    text = PAPER[: PAPER.index("[conveyor]")] + ('[conveyor]\npath = "arc"\ncentre = [0.3, 1.2, 0.4]\naxis = [0.0, 0.0, 1.0]\n'
+                                                 'start = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.4\n')
+    _refused(write("arc.toml", text), "conveyor.centre", "conveyor.centre puts the line at z = 0.4 m, but the tool is at z = 0 m")
+
+
+TILT = 0.3  # rad: the paper arm's joint axes tilted about x, so its plane's normal is (0, -sin, cos)
+
+
+def test_a_line_off_a_tilted_plane_is_refused_and_one_in_it_loads(write):
+    """Task x, y of an arm in the plane -sin(a) y + cos(a) z = 0: z must be y tan(a) on the line."""
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    axis = f'axis="0 {-float(np.sin(TILT))!r} {float(np.cos(TILT))!r}"'
+    assert xml.count('axis="0 0 1"') == 2
+    write("tilted.xml", xml.replace('axis="0 0 1"', axis))
+    text = PAPER.replace(f'mjcf = "{(LAYOUTS / "robots" / "planar_2r.xml").as_posix()}"', 'mjcf = "tilted.xml"')
+    z = 1.3 * np.tan(TILT)
+    ok = dtl_jax.load_layout(_edit(write, text, "origin = [0.0, 0.0, 0.0]", f"origin = [0.0, 0.0, {float(z)!r}]", name="in.toml"))
+    assert ok.conveyor.foot[2] == pytest.approx(z, abs=1e-15)
+    # (The line lies in the plane only with the normal in it too: the offset moves along it.)
+    msg = _refused(write("off.toml", text), "conveyor.normal", "puts the line at n . p (n = [0.0, -0.29552, 0.955336]) = -0.384176 m")
+    assert "the tool is at n . p (n = [0.0, -0.29552, 0.955336]) = 0 m in every configuration" in msg
+
+
+# D5 -------------------------------------------------------------------------------------------
+
+
+def test_an_orientation_or_tool_turns_on_a_task_without_rotation_is_refused(write):
+    """paper_2link with the tool at 90 deg about z gave the very numbers it gives without."""
+    _refused(_edit(write, PAPER, "speed = 0.4 ", "orientation = [0.7071068, 0.0, 0.0, 0.7071068]\nspeed = 0.4 "),
+             "conveyor.orientation", "robot.task = ['x', 'y'] holds no rotation coordinate (rx, ry, rz), so the tool orientation would change nothing")
+    arc = PAPER[: PAPER.index("[conveyor]")] + ('[conveyor]\npath = "arc"\ncentre = [0.3, 1.2, 0.0]\naxis = [0.0, 0.0, 1.0]\n'
+                                                'start = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.4\n')
+    _refused(write("turns.toml", arc + "tool_turns = false\n"), "conveyor.tool_turns", "would change nothing: leave it out")
+    lay = dtl_jax.load_layout(write("arc.toml", arc))  # the default, and it saves without the key
+    assert "tool_turns" not in dtl_jax.layout.layout_dict(lay)["conveyor"]
+    assert lay.with_conveyor(radius=0.4).conveyor.radius == 0.4
+
+
+SCARA_CONVEYOR = "speed = 0.5 "
+
+
+@pytest.mark.parametrize("deg", [10.0, 90.0])
+def test_a_scara_tool_tilted_off_vertical_is_refused(write, deg):
+    """The SCARA's quill is vertical in every configuration: tilted by 90 deg about x it reported
+    the full GTL of the vertical tool."""
+    h = np.radians(deg) / 2
+    msg = _refused(_edit(write, SCARA, SCARA_CONVEYOR, f"orientation = [{float(np.cos(h))!r}, {float(np.sin(h))!r}, 0.0, 0.0]\n" + SCARA_CONVEYOR),
+                   "conveyor.orientation", f"{deg:.6g} deg from [0.0, 0.0, 1.0], where it is in every configuration")
+    assert "the arm cannot take that orientation" in msg
+
+
+def test_a_scara_yaw_loads_and_is_held(write):
+    """Any yaw keeps the quill vertical: it loads, and the held rz is the given one."""
+    from dtl_jax.speed import tool_rotation
+
+    yaw = np.radians(30.0)
+    lay = dtl_jax.load_layout(_edit(write, SCARA, SCARA_CONVEYOR, f"orientation = [{float(np.cos(yaw / 2))!r}, 0.0, 0.0, {float(np.sin(yaw / 2))!r}]\n" + SCARA_CONVEYOR))
+    R0 = tool_rotation(lay)
+    np.testing.assert_allclose(R0[:2, :2], [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]], atol=1e-15)
+
+
+def test_a_scara_tool_turning_about_a_tilted_arc_axis_is_refused(write):
+    s = float(np.sqrt(0.5))
+    arc = SCARA[: SCARA.index("[conveyor]")] + (f'[conveyor]\npath = "arc"\ncentre = [0.45, 0.0, 0.25]\naxis = [{s!r}, 0.0, {s!r}]\n'
+                                                'start = [0.0, 1.0, 0.0]\nradius = 0.05\nspeed = 0.3\n') + SCARA[SCARA.index("[ik]"):]
+    _refused(write("tilt.toml", arc), "conveyor.tool_turns", "would turn its axis along [0.0, 0.0, 1.0], which no joint turns")
+    lay = dtl_jax.load_layout(write("fixed.toml", arc.replace("speed = 0.3\n", "speed = 0.3\ntool_turns = false\n")))
+    assert lay.conveyor.tool_turns is False
