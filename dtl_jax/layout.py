@@ -25,6 +25,15 @@ __all__ = ["Conveyor", "Layout", "LayoutError", "bundled_layout", "bundled_layou
 #: Tolerance on |b| = 1, |n| = 1 and b . n = 0 for conveyor vectors given in a layout.
 UNIT_TOL = 1e-6
 
+#: Unit vectors and quaternions off length 1 by more than this (and at most ``UNIT_TOL``) are
+#: divided by their length; within it they are kept as given (rounding: a saved vector loads back
+#: equal).
+NORMALISED_TOL = 1e-12
+
+#: Largest payload mass [kg] and principal inertia [kg m^2]: 1000 t, far above any arm's rating
+#: (MuJoCo's inertia solve fails long before 1e300, with a message naming neither).
+MAX_PAYLOAD = 1e6
+
 #: Conveyor origins, offsets, arc centres and radii may be at most this many reaches from the
 #: robot's base: farther, the line's points lose the precision the interval search needs (float64
 #: spacing is 16 m at 1e17 m, 3e-11 m at 1e5 x 2 m). Not 1e3: a nearly straight belt may be
@@ -226,7 +235,14 @@ def _unit(c, key, source, what):
     v = _vector(c, key, source, 3, where="conveyor", what=what)
     if abs(np.linalg.norm(v) - 1.0) > UNIT_TOL:
         raise LayoutError(source, f"conveyor.{key}", f"must be a unit vector (|v| = 1 within {UNIT_TOL}), got |v| = {np.linalg.norm(v):.9g}")
-    return v
+    return _normalised(v)
+
+
+def _normalised(v: tuple[float, ...]) -> tuple[float, ...]:
+    """v / |v| where |v| is off 1 by more than rounding (a direction of length 1 + 1e-6 would
+    make lam 1e-6 off metres); as given otherwise, so that saved values load back equal."""
+    norm = float(np.linalg.norm(v))
+    return v if abs(norm - 1.0) <= NORMALISED_TOL else tuple(float(x) / norm for x in v)
 
 
 def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
@@ -342,6 +358,7 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         quat = _vector(c, "orientation", source, 4, where="conveyor", what="unit quaternion w, x, y, z")
         if abs(np.linalg.norm(quat) - 1.0) > UNIT_TOL:
             raise LayoutError(source, "conveyor.orientation", f"must be a unit quaternion (|q| = 1 within {UNIT_TOL}), got |q| = {np.linalg.norm(quat):.9g}")
+        quat = _normalised(quat)
         if not robot.has_rotation:
             raise LayoutError(source, "conveyor.orientation", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so the tool "
                                                               "orientation would change nothing: leave it out, or hold the rotation coordinates it should fix")
@@ -405,6 +422,9 @@ def _payload(p: Any, source) -> tuple:
     com = _vector(p, "com", source, 3, where="robot.payload", what="centre of mass in the site frame, m") if "com" in p else (0.0, 0.0, 0.0)
     # A point mass still needs a (tiny) inertia: MuJoCo rejects zero inertia on a moving body.
     inertia = _vector(p, "inertia", source, 3, where="robot.payload", what="diagonal inertia about the com, kg m^2", positive=True) if "inertia" in p else (1e-10,) * 3
+    for key, value, unit in (("mass", mass, "kg"), ("inertia", max(inertia), "kg m^2")):
+        if value > MAX_PAYLOAD:
+            raise LayoutError(source, f"robot.payload.{key}", f"must be at most {MAX_PAYLOAD:g} {unit}, got {value:.6g} {unit}")
     return (mass, com, inertia)
 
 

@@ -273,6 +273,9 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             m = spec.compile()
         except Exception as exc:
             raise RobotLoadError(f"MuJoCo could not add the payload: {robotfile._one_line(exc)}") from None
+    coupling = _coupling_error(m)
+    if coupling is not None:
+        raise RobotLoadError(coupling)
     if fmt == "mjcf":
         file_limits = robotfile.mjcf_limits(m)
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]
@@ -326,6 +329,28 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         files=files,
         file_stamps=stamps,
     )
+
+
+def _coupling_error(m: mujoco.MjModel) -> str | None:
+    """What is wrong where the model couples joints (None if nothing): an active ``<equality>``
+    (joint, connect, weld, tendon...; a URDF ``<mimic>`` becomes a joint equality) or a tendon
+    with a range. dtl_jax computes the free serial arm, so its numbers would ignore them."""
+    for e in range(m.neq):
+        if not m.eq_active0[e]:
+            continue  # inactive: MuJoCo ignores it too
+        kind = mujoco.mjtEq(int(m.eq_type[e])).name.removeprefix("mjEQ_").lower()
+        objtype = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "tendon": mujoco.mjtObj.mjOBJ_TENDON}.get(kind, mujoco.mjtObj(int(m.eq_objtype[e])))
+        objs = [mujoco.mj_id2name(m, objtype, int(i)) or f"#{int(i)}" for i in (m.eq_obj1id[e], m.eq_obj2id[e]) if i >= 0]
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_EQUALITY, e)
+        label = f"<equality><{kind}{f' name={name!r}' if name else ''}> on {', '.join(repr(o) for o in objs) or 'the world'}"
+        return (f"{label} constrains the arm, which dtl_jax does not model (it would compute the arm without it); allowed: no active "
+                "<equality> (remove it, or active=\"false\")")
+    for t in range(m.ntendon):
+        if m.tendon_limited[t]:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TENDON, t) or f"#{t}"
+            return (f"<tendon> {name!r} has a range, which couples the joints it spans; dtl_jax does not model it (it would compute the "
+                    "arm without it); allowed: tendons without a range")
+    return None
 
 
 #: Configurations sampled by ``_task_rank_error``, and the singular-value ratio below which the

@@ -10,9 +10,9 @@ Dynamics need each moving body's mass and inertia, not its geometry. So:
 - MJCF: meshes whose files are missing are dropped with the geoms that use them (one warning line);
   a body whose inertia would have come from those geoms is an error naming it.
 
-Limits: URDF ``<limit velocity effort>``; MJCF joint ``actuatorfrcrange``, or a single-joint
-actuator's ``forcerange`` times its gear (the smaller magnitude of the two ends: the bound is
-symmetric here). Each comes with the text saying where it came from.
+Limits: URDF ``<limit velocity effort>``; MJCF: the sum of the ``forcerange`` times gear of the
+actuators on a joint, clamped by its ``actuatorfrcrange`` (the smaller magnitude of the two ends:
+the bound is symmetric here). Each comes with the text saying where it came from.
 """
 
 from __future__ import annotations
@@ -204,6 +204,16 @@ def _urdf_spec(path: Path, xacro_args, files: list) -> tuple[mujoco.MjSpec, File
             child = j.find("child").get("link")
             if not welded_mass(child):
                 raise RobotFileError(f"link {child!r} moves (joint {j.get('name')!r}) but neither it nor a link welded to it has an <inertial>; dtl_jax reads no geometry, so give its mass and inertia")
+    for j in root.findall("joint"):
+        name, kind = j.get("name"), j.get("type")
+        mimic = j.find("mimic")
+        if mimic is not None:  # (MuJoCo makes it a joint equality)
+            raise RobotFileError(f"joint {name!r}: <mimic joint={mimic.get('joint')!r}> couples it to another joint, which dtl_jax does not model "
+                                 "(it would compute the arm without it); allowed: joints without <mimic>")
+        if kind in ("revolute", "prismatic") and (j.find("limit") is None or j.find("limit").get("lower") is None and j.find("limit").get("upper") is None):
+            other = 'type="continuous" for a hinge without range' if kind == "revolute" else "a range (a slide's travel bounds the workspace)"
+            raise RobotFileError(f"joint {name!r}: a {kind} joint needs <limit lower=... upper=...> (URDF: without it MuJoCo would take it as "
+                                 f"unlimited); allowed: its range, or {other}")
     velocity, torque = {}, {}
     for j in root.findall("joint"):
         lim = j.find("limit")
@@ -261,23 +271,32 @@ def _mjcf_spec(path: Path, files: list) -> tuple[mujoco.MjSpec, list[str]]:
 
 
 def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
-    """Torque limits an MJCF states: joint ``actuatorfrcrange``, a single-joint actuator's
-    ``forcerange`` x gear; where both, the smaller. MJCF has no joint velocity limits."""
+    """Torque limits an MJCF states, as MuJoCo applies them: the forces of the actuators on a
+    joint add (each its ``forcerange`` x gear), and the joint's ``actuatorfrcrange`` clamps the
+    total; the bound is the smaller magnitude of the ends (symmetric here). An actuator on the
+    joint without a force range leaves the sum unbounded (then only actuatorfrcrange bounds it).
+    MJCF has no joint velocity limits."""
     torque = {}
-
-    def put(j, value, source):
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
-        if value > 0 and (name not in torque or value < torque[name][0]):
-            torque[name] = (float(value), source)
-
-    for j in range(m.njnt):
-        if m.jnt_actfrclimited[j]:
-            put(j, min(abs(m.jnt_actfrcrange[j][0]), abs(m.jnt_actfrcrange[j][1])), "MJCF joint actuatorfrcrange")
+    acts: dict[int, list] = {}
     for a in range(m.nu):
-        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_forcelimited[a]:
-            lo, hi = m.actuator_forcerange[a]
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"
-            put(int(m.actuator_trnid[a][0]), abs(m.actuator_gear[a][0]) * min(abs(lo), abs(hi)), f"MJCF actuator {name!r} forcerange x gear")
+        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+            g = float(m.actuator_gear[a][0])
+            lo, hi = (sorted(g * m.actuator_forcerange[a]) if m.actuator_forcelimited[a] else (-np.inf, np.inf))
+            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"))
+    for j in range(m.njnt):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+        found = []
+        if j in acts:
+            lo, hi = sum(x[0] for x in acts[j]), sum(x[1] for x in acts[j])
+            names = [x[2] for x in acts[j]]
+            src = f"MJCF actuator {names[0]!r} forcerange x gear" if len(names) == 1 else f"MJCF actuators {' + '.join(map(repr, names))} forcerange x gear, summed"
+            found.append((min(abs(lo), abs(hi)), src))
+        if m.jnt_actfrclimited[j]:
+            found.append((min(abs(m.jnt_actfrcrange[j][0]), abs(m.jnt_actfrcrange[j][1])), "MJCF joint actuatorfrcrange"))
+        found = [(v, src) for v, src in found if np.isfinite(v) and v > 0]
+        if found:
+            v, src = min(found, key=lambda x: x[0])
+            torque[name] = (float(v), src)
     return FileLimits({}, torque)
 
 

@@ -249,3 +249,95 @@ def test_a_scara_tool_turning_about_a_tilted_arc_axis_is_refused(write):
     _refused(write("tilt.toml", arc), "conveyor.tool_turns", "would turn its axis along [0.0, 0.0, 1.0], which no joint turns")
     lay = dtl_jax.load_layout(write("fixed.toml", arc.replace("speed = 0.3\n", "speed = 0.3\ntool_turns = false\n")))
     assert lay.conveyor.tool_turns is False
+
+
+# D6 -------------------------------------------------------------------------------------------
+
+PLANAR = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+URDF_ARM = """<?xml version="1.0"?>
+<robot name="two">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tip"/>
+  <joint name="q1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="3.6" effort="0.5" velocity="0.8"/></joint>
+  <joint name="q2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="1 0 0"/><axis xyz="0 0 1"/>{q2}</joint>
+  <joint name="tipj" type="fixed"><parent link="l2"/><child link="tip"/><origin xyz="1 0 0"/></joint>
+</robot>
+"""
+Q2_LIMIT = '<limit lower="0" upper="2.5" effort="0.2" velocity="1.0"/>'
+
+
+def _urdf_layout(write, q2, name):
+    write(f"{name}.urdf", URDF_ARM.format(q2=q2))
+    return write(f"{name}.toml", LAYOUT.format(mjcf="", task='["x", "y"]', ones=[1.0, 1.0], conveyor=LINE.format(offset=1.3))
+                 .replace('mjcf = ""\nsite = "tool"', f'urdf = "{name}.urdf"\ntcp = {{ body = "tip" }}'))
+
+
+@pytest.mark.parametrize("coupling, words", [
+    ('<equality><joint joint1="q1" joint2="q2" polycoef="0 1 0 0 0"/></equality>', "<equality><joint> on 'q1', 'q2' constrains the arm"),
+    ('<equality><weld name="w" body1="link2"/></equality>', "<equality><weld name='w'> on 'link2', 'world' constrains the arm"),
+    ('<tendon><fixed name="t" limited="true" range="0 0.1"><joint joint="q1" coef="1"/><joint joint="q2" coef="1"/></fixed></tendon>',
+     "<tendon> 't' has a range, which couples the joints it spans"),
+], ids=["joint-equality", "weld", "tendon-range"])
+def test_joint_couplings_in_an_mjcf_are_refused(write, coupling, words):
+    """They were ignored: the GTL and DTL were the free arm's."""
+    write("c.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + coupling))
+    _refused(_layout(write, "c.xml"), "robot.mjcf", "c.xml: " + words)
+    # Inactive, MuJoCo ignores it too: it loads.
+    if "equality" in coupling:
+        write("i.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + coupling.replace("/></equality>", ' active="false"/></equality>')))
+        assert dtl_jax.load_layout(_layout(write, "i.xml", name="i.toml")).n == 2
+
+
+def test_a_urdf_mimic_is_refused(write):
+    _refused(_urdf_layout(write, Q2_LIMIT + '<mimic joint="q1" multiplier="1" offset="0"/>', "mimic"), "robot.urdf",
+             "mimic.urdf: joint 'q2': <mimic joint='q1'> couples it to another joint")
+
+
+def test_a_urdf_revolute_joint_without_limit_is_refused(write):
+    """The URDF spec requires it; it was taken as continuous."""
+    msg = _refused(_urdf_layout(write, "", "nolimit"), "robot.urdf", "joint 'q2': a revolute joint needs <limit lower=... upper=...>")
+    assert 'type="continuous" for a hinge without range' in msg
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lay = dtl_jax.load_layout(_urdf_layout(write, Q2_LIMIT, "ok"))
+    assert lay.robot.q_upper[1] == 2.5
+
+
+# D8 -------------------------------------------------------------------------------------------
+
+
+def test_motors_on_one_joint_add_and_actuatorfrcrange_clamps_the_sum(write):
+    """MuJoCo: actuator forces on a joint add; the joint's actuatorfrcrange clamps the total. Two
+    motors of forcerange +-1 (gear 1 and 0.5) on q1 give 1.5 N m, not the smaller 0.5."""
+    acts = ('<actuator><motor name="m1" joint="q1" forcerange="-1 1"/><motor name="m2" joint="q1" gear="0.5" forcerange="-1 1"/>'
+            '<motor name="m3" joint="q2" forcerange="-1 1"/></actuator>')
+    write("two.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + acts))
+    text = _layout(write, "two.xml").read_text().replace("torque = [1.0, 1.0]\n", "")
+    lay = dtl_jax.load_layout(write("two.toml", text))
+    np.testing.assert_allclose(lay.torque, (1.5, 1.0), rtol=1e-15)
+    assert dict(lay.limit_sources)["torque"] == ("MJCF actuators 'm1' + 'm2' forcerange x gear, summed", "MJCF actuator 'm3' forcerange x gear")
+    # A joint actuatorfrcrange of +-1.2 clamps q1's sum; one motor without a force range makes
+    # the sum unbounded, so that q2's bound is its actuatorfrcrange alone.
+    xml = PLANAR.replace('range="-0.5235987755982988 3.665191429188092"', 'range="-0.5235987755982988 3.665191429188092" actuatorfrcrange="-1.2 1.2"')
+    xml = xml.replace('range="0 2.5132741228718345"', 'range="0 2.5132741228718345" actuatorfrcrange="-0.7 0.7"')
+    write("clamp.xml", xml.replace("</worldbody>", "</worldbody>\n  " + acts.replace("</actuator>", '<motor name="m4" joint="q2"/></actuator>')))
+    lay = dtl_jax.load_layout(write("clamp.toml", text.replace("two.xml", "clamp.xml")))
+    np.testing.assert_allclose(lay.torque, (1.2, 0.7), rtol=1e-15)
+    assert dict(lay.limit_sources)["torque"] == ("MJCF joint actuatorfrcrange",) * 2
+
+
+# Minor ----------------------------------------------------------------------------------------
+
+
+def test_a_direction_within_the_unit_tolerance_is_normalised(write):
+    """[1.0000009, 0, 0] passed |b| = 1 within 1e-6 as given: lam came out 9e-7 off metres."""
+    lay = dtl_jax.load_layout(_edit(write, PAPER, "direction = [1.0, 0.0, 0.0]", "direction = [1.0000009, 0.0, 0.0]"))
+    assert lay.conveyor.direction == (1.0, 0.0, 0.0)
+    assert dtl_jax.load_layout(dtl_jax.save_layout(lay, lay.source.parent / "saved.toml")).conveyor == lay.conveyor
+
+
+def test_an_absurd_payload_is_refused_naming_the_key(write):
+    """mass 1e300 gave MuJoCo's singular-inertia warning, then an unrelated error."""
+    _refused(_edit(write, PAPER, 'task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1e300 }'), "robot.payload.mass", "must be at most 1e+06 kg, got 1e+300 kg")
