@@ -25,6 +25,15 @@ __all__ = ["Conveyor", "Layout", "LayoutError", "bundled_layout", "bundled_layou
 #: Tolerance on |b| = 1, |n| = 1 and b . n = 0 for conveyor vectors given in a layout.
 UNIT_TOL = 1e-6
 
+#: Unit vectors and quaternions off length 1 by more than this (and at most ``UNIT_TOL``) are
+#: divided by their length; within it they are kept as given (rounding: a saved vector loads back
+#: equal).
+NORMALISED_TOL = 1e-12
+
+#: Largest payload mass [kg] and principal inertia [kg m^2]: 1000 t, far above any arm's rating
+#: (MuJoCo's inertia solve fails long before 1e300, with a message naming neither).
+MAX_PAYLOAD = 1e6
+
 #: Conveyor origins, offsets, arc centres and radii may be at most this many reaches from the
 #: robot's base: farther, the line's points lose the precision the interval search needs (float64
 #: spacing is 16 m at 1e17 m, 3e-11 m at 1e5 x 2 m). Not 1e3: a nearly straight belt may be
@@ -175,6 +184,8 @@ class Layout:
             if key not in fields:
                 raise LayoutError(self.source, f"conveyor.{key}", f"unknown field; allowed: {sorted(fields)}")
         raw = dataclasses.asdict(self.conveyor) | {k: _plain(v) for k, v in changes.items()}
+        if "tool_turns" not in changes and not any(t in ("rx", "ry", "rz") for t in self.task):
+            raw.pop("tool_turns")  # the default: a task without rotation takes no tool_turns
         return dataclasses.replace(self, conveyor=_conveyor(raw, self.source, self.robot))
 
     def with_speed(self, speed: float) -> "Layout":
@@ -224,7 +235,14 @@ def _unit(c, key, source, what):
     v = _vector(c, key, source, 3, where="conveyor", what=what)
     if abs(np.linalg.norm(v) - 1.0) > UNIT_TOL:
         raise LayoutError(source, f"conveyor.{key}", f"must be a unit vector (|v| = 1 within {UNIT_TOL}), got |v| = {np.linalg.norm(v):.9g}")
-    return v
+    return _normalised(v)
+
+
+def _normalised(v: tuple[float, ...]) -> tuple[float, ...]:
+    """v / |v| where |v| is off 1 by more than rounding (a direction of length 1 + 1e-6 would
+    make lam 1e-6 off metres); as given otherwise, so that saved values load back equal."""
+    norm = float(np.linalg.norm(v))
+    return v if abs(norm - 1.0) <= NORMALISED_TOL else tuple(float(x) / norm for x in v)
 
 
 def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
@@ -253,6 +271,71 @@ def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
             f"could not track it there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'}), or in the arm's own plane")
 
 
+#: How far [m] a line may lie off the arm along a direction no joint moves the tool
+#: (``unheld_position_error``), and by how much [1] (sin of the angle) a tool axis that no joint
+#: turns may differ from the arm's (``unheld_rotation_error``): typed values to 6 digits pass.
+ARM_TOL = 1e-6
+
+
+def _axis_name(u: np.ndarray) -> str:
+    """"z" for a coordinate axis (either sign), else "n . p (n = the vector)"."""
+    i = int(np.argmax(np.abs(u)))
+    return _robot.TASK_COORDS[i] if abs(abs(u[i]) - 1.0) <= 1e-9 else f"n . p (n = {_v(u)})"
+
+
+def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
+    """What is wrong where ``point`` (3,) [m], a point of the line (its foot, an arc's centre),
+    lies off the arm along a direction no joint moves the tool (None if nothing): a planar arm's
+    tool stays in its plane (``Robot.fixed_positions``), and the analysis tracks the held
+    coordinates only, so a line above that plane would be computed as if it were in it. The
+    layout's check of ``conveyor.origin``/``offset``/``normal`` and an arc's centre; the CLI's
+    for ``sweep --origins`` (``what`` names the value, e.g. ``"origins[2]"``)."""
+    point = np.asarray(point, float)
+    for u, c in zip(*robot.fixed_positions):
+        x, c = float(u @ point), round(float(c), 12) + 0.0  # (c: no -2e-17 in the message)
+        if abs(x - c) > ARM_TOL:
+            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+            return (f"{what} puts the line at {_axis_name(u)} = {x:.6g} m, but the tool is at {_axis_name(u)} = {c:.6g} m in every "
+                    f"configuration (robot.task = {task} does not hold it and no joint moves it): the line would be computed as if it were "
+                    f"there; allowed: a line at {_axis_name(u)} = {c:.6g} m (within {ARM_TOL:g} m)")
+    return None
+
+
+def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
+    """What is wrong where the tool orientation ``rot`` (3, 3) (world from site) turns a tool
+    axis that no joint turns (``Robot.fixed_tool_axes``: a SCARA's quill stays vertical) away
+    from where the arm has it (None if nothing): the analysis holds the task's rotation
+    coordinates only, so the rest of such an orientation would be ignored."""
+    rot = np.asarray(rot, float)
+    for u, w in zip(*robot.fixed_tool_axes):
+        got = rot @ w  # where the orientation puts the tool axis w
+        err = float(np.linalg.norm(got - u))
+        if err > ARM_TOL:
+            angle = float(np.degrees(2 * np.arcsin(min(1.0, err / 2))))
+            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+            return (f"{what} turns the tool axis {_v(w)} (site frame) to {_v(got)}, {angle:.6g} deg from {_v(u)}, where it is in every "
+                    f"configuration (robot.task = {task}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
+                    f"with that axis along {_v(u)} (within {ARM_TOL:g})")
+    return None
+
+
+def _v(x) -> list[float]:
+    """A vector for a message: 6 decimals, no -0.0."""
+    return (np.round(np.asarray(x, float), 6) + 0.0).tolist()
+
+
+def _task(robot: _robot.Robot) -> list[str]:
+    return [_robot.TASK_COORDS[r] for r in robot.task_rows]
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    import mujoco
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(quat, float) / np.linalg.norm(quat))
+    return R.reshape(3, 3)
+
+
 def _near(key: str, value: float, what: str, robot: _robot.Robot, source) -> None:
     """Refuse a conveyor distance [m] beyond ``FAR_REACHES`` reaches of the robot."""
     msg = far_reach_error(robot, what, value)
@@ -275,6 +358,13 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         quat = _vector(c, "orientation", source, 4, where="conveyor", what="unit quaternion w, x, y, z")
         if abs(np.linalg.norm(quat) - 1.0) > UNIT_TOL:
             raise LayoutError(source, "conveyor.orientation", f"must be a unit quaternion (|q| = 1 within {UNIT_TOL}), got |q| = {np.linalg.norm(quat):.9g}")
+        quat = _normalised(quat)
+        if not robot.has_rotation:
+            raise LayoutError(source, "conveyor.orientation", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so the tool "
+                                                              "orientation would change nothing: leave it out, or hold the rotation coordinates it should fix")
+        msg = unheld_rotation_error(robot, "the orientation", _quat_matrix(quat))
+        if msg is not None:
+            raise LayoutError(source, "conveyor.orientation", msg)
     if path == "arc":
         centre = _vector(c, "centre", source, 3, where="conveyor", what="the arc's centre, m")
         axis = _unit(c, "axis", source, "unit axis the part turns about (counter-clockwise)")
@@ -285,11 +375,23 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         msg = unheld_motion_error(robot, "the arc", [start, np.cross(axis, start)])
         if msg is not None:
             raise LayoutError(source, "conveyor.axis", msg)
+        msg = unheld_position_error(robot, "conveyor.centre", centre)
+        if msg is not None:
+            raise LayoutError(source, "conveyor.centre", msg)
         _near("centre", float(np.linalg.norm(np.subtract(centre, robot.base))), "the distance of the centre from the robot's base", robot, source)
         _near("radius", radius, "the radius", robot, source)
         turns = c.get("tool_turns", True)
         if not isinstance(turns, bool):
             raise LayoutError(source, "conveyor.tool_turns", f"expected true or false, got {turns!r}")
+        if "tool_turns" in c and not robot.has_rotation:
+            raise LayoutError(source, "conveyor.tool_turns", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so whether the "
+                                                             "tool turns with the part would change nothing: leave it out")
+        if turns and robot.has_rotation:
+            tilted = [u for u in robot.fixed_tool_axes[0] if np.linalg.norm(np.cross(u, axis)) > ARM_TOL]
+            if tilted:
+                raise LayoutError(source, "conveyor.tool_turns", f"the tool turning with the part about the axis {list(axis)} would turn its axis "
+                                                                 f"along {_v(tilted[0])}, which no joint turns (robot.task = {_task(robot)}); "
+                                                                 "allowed: tool_turns = false, or an axis along it")
         return Conveyor(speed=speed, orientation=quat, path="arc", centre=centre, axis=axis, start=start, radius=radius, tool_turns=turns)
     origin = _vector(c, "origin", source, 3, where="conveyor", what="a point in m")
     b = _unit(c, "direction", source, "unit vector b along the belt")
@@ -300,6 +402,10 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
     if msg is not None:
         raise LayoutError(source, "conveyor.direction", msg)
     offset = _number(c, "offset", source, where="conveyor")
+    foot = np.asarray(origin) + offset * np.asarray(nrm)
+    msg = unheld_position_error(robot, "origin + offset * normal", foot)
+    if msg is not None:  # whose fault: the origin's where it is off already, else the offset's direction
+        raise LayoutError(source, "conveyor.origin" if unheld_position_error(robot, "", origin) else "conveyor.normal", msg)
     _near("origin", float(np.linalg.norm(np.subtract(origin, robot.base))), "the distance of the origin from the robot's base", robot, source)
     _near("offset", abs(offset), "|offset|", robot, source)
     return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed, orientation=quat)
@@ -316,6 +422,9 @@ def _payload(p: Any, source) -> tuple:
     com = _vector(p, "com", source, 3, where="robot.payload", what="centre of mass in the site frame, m") if "com" in p else (0.0, 0.0, 0.0)
     # A point mass still needs a (tiny) inertia: MuJoCo rejects zero inertia on a moving body.
     inertia = _vector(p, "inertia", source, 3, where="robot.payload", what="diagonal inertia about the com, kg m^2", positive=True) if "inertia" in p else (1e-10,) * 3
+    for key, value, unit in (("mass", mass, "kg"), ("inertia", max(inertia), "kg m^2")):
+        if value > MAX_PAYLOAD:
+            raise LayoutError(source, f"robot.payload.{key}", f"must be at most {MAX_PAYLOAD:g} {unit}, got {value:.6g} {unit}")
     return (mass, com, inertia)
 
 
@@ -515,8 +624,9 @@ def layout_dict(layout: Layout, relative_to: str | os.PathLike | None = None) ->
             "start": [float(x) for x in c.start],
             "radius": float(c.radius),
             "speed": float(c.speed),
-            "tool_turns": bool(c.tool_turns),
         }
+        if any(t in ("rx", "ry", "rz") for t in layout.task):  # else it would change nothing: load_layout refuses it
+            conveyor["tool_turns"] = bool(c.tool_turns)
     else:
         conveyor = {
             "origin": [float(x) for x in c.origin],

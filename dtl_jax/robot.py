@@ -9,6 +9,7 @@ argument, so a new conveyor or joint value never recompiles, a new robot does.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import os
@@ -59,6 +60,8 @@ class Robot:
         file_limit_sources: (velocity, torque) per joint, where each came from ("" for none).
         chain: the tree as :mod:`dtl_jax.chain` uses it.
         site_frame: (chain body index, pos (3,) [m], rotation (3, 3)) of the site in its body.
+        files: every file the model was read from (the robot file, MJCF includes and meshes,
+            xacro includes), absolute; file_stamps: their ``robotfile.file_stamps`` when read.
     """
 
     mjcf: Path
@@ -81,6 +84,8 @@ class Robot:
     file_limit_sources: tuple = ((), ())
     chain: _chain.Chain | None = None
     site_frame: tuple | None = None
+    files: tuple = ()
+    file_stamps: tuple = ()
 
     @property
     def n(self) -> int:
@@ -117,6 +122,32 @@ class Robot:
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
         return d.xaxis[jnt].copy()
+
+    @functools.cached_property
+    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), c (k,)): world unit vectors u along which no joint moves the site, with its
+        coordinate u . p [m] (the same at every one of ``RANK_SAMPLES`` random configurations, to
+        ``FIXED_TOL``): the normal of a planar arm's plane and its height (k = 1), none (k = 0)
+        for an arm that moves the site in 3-D. Each has components the task does not hold (else
+        the task Jacobian would be singular everywhere)."""
+        P = np.array([p for p, _ in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)])
+        mean = P.mean(axis=0)
+        _, sv, vt = np.linalg.svd(P - mean)
+        U = _signed(vt[sv <= FIXED_TOL * max(1.0, self.reach)])
+        return U, U @ mean
+
+    @functools.cached_property
+    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), W (k, 3)): world unit vectors u that the site frame sees the same in every
+        configuration, R(q)^T u = w (at ``RANK_SAMPLES`` random ones, to ``FIXED_TOL``): no joint
+        turns the tool's axis w away from u. A SCARA's or a planar arm's: u = z (k = 1); an arm of
+        slides only: every u (k = 3); a 6-axis arm: none."""
+        Rs = [R for _, R in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)]
+        A = np.vstack([R.T - Rs[0].T for R in Rs[1:]])
+        _, sv, vt = np.linalg.svd(A)
+        sv = np.concatenate([sv, np.zeros(3 - len(sv))])
+        U = _signed(vt[sv <= FIXED_TOL])
+        return U, U @ Rs[0]  # rows: (R0^T u)^T = u^T R0
 
     @functools.cached_property
     def _fingerprint(self) -> str:
@@ -159,7 +190,8 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     the site is at most the sum of the distances between consecutive joint anchors along the
     chain, then to the site, at qpos0, plus the slides' travel. A hinge turns the rest of the
     chain about its own anchor, so the distance from it to the next anchor (fixed in the frame
-    it turns) never changes; a slide changes it by at most its travel (inf where unlimited)."""
+    it turns) never changes; a slide changes it by at most its travel (every slide has a range:
+    :func:`build_robot` refuses one without, whose reach would be unbounded)."""
     joints = _chain_joints(m, site_id)
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
@@ -205,13 +237,16 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
 
     Raises:
         RobotLoadError: the file does not load, the site or tcp body is unknown or fixed to the
-            world, a joint is not a hinge or slide, or the task does not have one coordinate per
-            joint.
+            world, a joint is not a hinge or slide, a slide has no range, or the task does not
+            have one coordinate per joint.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
+    files: list = []
     try:
-        spec, file_limits, notes = robotfile.read_spec(path, fmt, xacro_args)
+        spec, file_limits, notes = robotfile.read_spec(path, fmt, xacro_args, files)
+        files = tuple(dict.fromkeys(files))
+        stamps = robotfile.file_stamps(files)  # as read (a file written while this compiles gives a new robot next time)
         if tcp is not None:
             robotfile.add_tcp(spec, *tcp)
             site = robotfile.TCP_SITE
@@ -238,6 +273,9 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             m = spec.compile()
         except Exception as exc:
             raise RobotLoadError(f"MuJoCo could not add the payload: {robotfile._one_line(exc)}") from None
+    coupling = _coupling_error(m)
+    if coupling is not None:
+        raise RobotLoadError(coupling)
     if fmt == "mjcf":
         file_limits = robotfile.mjcf_limits(m)
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]
@@ -253,6 +291,11 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
             raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower <= upper, or no range for an unlimited joint")
     limited = m.jnt_limited.astype(bool)
+    for j in range(m.njnt):
+        if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_SLIDE and not limited[j]:
+            where = "<limit lower upper> on the prismatic joint" if fmt == "urdf" else 'range="lower upper" on the joint'
+            raise RobotLoadError(f"slide joint {names[j]!r} has no range: its travel bounds the workspace (the reach, and the search for the lines "
+                                 f"over the belt, would be unbounded); give {where}, in m")
     lower = np.where(limited, m.jnt_range[:, 0], -np.inf)
     upper = np.where(limited, m.jnt_range[:, 1], np.inf)
     reach, base = _reach(m, site_id)
@@ -283,7 +326,31 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         file_limit_sources=(sv, st),
         chain=_chain.from_mj_model(m),
         site_frame=_chain.site_frame(m, site_id),
+        files=files,
+        file_stamps=stamps,
     )
+
+
+def _coupling_error(m: mujoco.MjModel) -> str | None:
+    """What is wrong where the model couples joints (None if nothing): an active ``<equality>``
+    (joint, connect, weld, tendon...; a URDF ``<mimic>`` becomes a joint equality) or a tendon
+    with a range. dtl_jax computes the free serial arm, so its numbers would ignore them."""
+    for e in range(m.neq):
+        if not m.eq_active0[e]:
+            continue  # inactive: MuJoCo ignores it too
+        kind = mujoco.mjtEq(int(m.eq_type[e])).name.removeprefix("mjEQ_").lower()
+        objtype = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "tendon": mujoco.mjtObj.mjOBJ_TENDON}.get(kind, mujoco.mjtObj(int(m.eq_objtype[e])))
+        objs = [mujoco.mj_id2name(m, objtype, int(i)) or f"#{int(i)}" for i in (m.eq_obj1id[e], m.eq_obj2id[e]) if i >= 0]
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_EQUALITY, e)
+        label = f"<equality><{kind}{f' name={name!r}' if name else ''}> on {', '.join(repr(o) for o in objs) or 'the world'}"
+        return (f"{label} constrains the arm, which dtl_jax does not model (it would compute the arm without it); allowed: no active "
+                "<equality> (remove it, or active=\"false\")")
+    for t in range(m.ntendon):
+        if m.tendon_limited[t]:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TENDON, t) or f"#{t}"
+            return (f"<tendon> {name!r} has a range, which couples the joints it spans; dtl_jax does not model it (it would compute the "
+                    "arm without it); allowed: tendons without a range")
+    return None
 
 
 #: Configurations sampled by ``_task_rank_error``, and the singular-value ratio below which the
@@ -309,6 +376,33 @@ def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
         yield np.vstack([jacp, jacr])
+
+
+#: What counts as "the same at every sampled configuration" for ``Robot.fixed_positions`` (m,
+#: times the reach where above 1 m) and ``Robot.fixed_tool_axes`` (1): float64 forward kinematics
+#: repeats to 1e-15; any joint that moves it at all moves it by far more over random samples.
+FIXED_TOL = 1e-9
+
+
+def _signed(U: np.ndarray) -> np.ndarray:
+    """Rows of U, each with its largest component positive (z, not -z), without -0.0."""
+    s = np.sign(U[np.arange(len(U)), np.argmax(np.abs(U), axis=1)]) if len(U) else np.ones(0)
+    return U * s[:, None] + 0.0
+
+
+def _sampled_site_poses(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """(position (3,) [m], rotation (3, 3)) of the site at the configurations ``_sampled_jacobians``
+    samples (the same ones, seed 0)."""
+    rng = np.random.default_rng(0)
+    d = mujoco.MjData(m)
+    hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
+    span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
+    lo = np.where(np.isfinite(lower), lower, -span)
+    hi = np.where(np.isfinite(upper), upper, span)
+    for _ in range(RANK_SAMPLES):
+        d.qpos[:] = rng.uniform(lo, hi)
+        mujoco.mj_kinematics(m, d)
+        yield d.site_xpos[site_id].copy(), d.site_xmat[site_id].reshape(3, 3).copy()
 
 
 def follows_motion(robot: "Robot", v) -> bool:
@@ -348,18 +442,29 @@ def _task_rank_error(m: mujoco.MjModel, site_id: int, task, lower: np.ndarray, u
             "the x-y plane: x and y, with rz where it has a third joint)")
 
 
-@functools.lru_cache(maxsize=32)
-def _cached_robot(path: str, mtime: float, site, task: tuple[str, ...], payload, x64: bool, backend: str, fmt: str, tcp, xacro_args) -> Robot:
-    del mtime, x64  # cache keys only: a changed file or dtype gives a new model
-    return build_robot(path, site, task, payload, backend, fmt=fmt, tcp=tcp, xacro_args=xacro_args)
+#: Robots kept by :func:`get_robot` (the least recently used goes first).
+ROBOT_CACHE_SIZE = 32
+_robots: "collections.OrderedDict[tuple, Robot]" = collections.OrderedDict()
 
 
 def get_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...], payload=None, backend: str = "chain", *,
               fmt: str = "mjcf", tcp: tuple | None = None, xacro_args: tuple = ()) -> Robot:
     """The cached :class:`Robot` for this file, site (or tcp), task, payload and backend, in the
-    current JAX float dtype (arguments as :func:`build_robot`'s)."""
+    current JAX float dtype (arguments as :func:`build_robot`'s). Built again where any file it
+    was read from (``Robot.files``: an ``<include>``d MJCF file or a mesh, a xacro include) has
+    changed since (its size, mtime or inode), so that an edit in the same session is seen."""
     p = Path(path).resolve()
-    return _cached_robot(str(p), p.stat().st_mtime, site, tuple(task), payload, bool(jax.config.jax_enable_x64), backend, fmt, tcp, tuple(xacro_args))
+    key = (str(p), site, tuple(task), payload, bool(jax.config.jax_enable_x64), backend, fmt, tcp, tuple(xacro_args))
+    robot = _robots.get(key)
+    if robot is not None and robotfile.file_stamps(robot.files) == robot.file_stamps:
+        _robots.move_to_end(key)
+        return robot
+    robot = build_robot(str(p), site, tuple(task), payload, backend, fmt=fmt, tcp=tcp, xacro_args=tuple(xacro_args))
+    _robots[key] = robot
+    _robots.move_to_end(key)
+    while len(_robots) > ROBOT_CACHE_SIZE:
+        _robots.popitem(last=False)
+    return robot
 
 
 # ----------------------------------------------------------------------------------------------

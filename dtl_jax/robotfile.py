@@ -10,9 +10,9 @@ Dynamics need each moving body's mass and inertia, not its geometry. So:
 - MJCF: meshes whose files are missing are dropped with the geoms that use them (one warning line);
   a body whose inertia would have come from those geoms is an error naming it.
 
-Limits: URDF ``<limit velocity effort>``; MJCF joint ``actuatorfrcrange``, or a single-joint
-actuator's ``forcerange`` times its gear (the smaller magnitude of the two ends: the bound is
-symmetric here). Each comes with the text saying where it came from.
+Limits: URDF ``<limit velocity effort>``; MJCF: the sum of the ``forcerange`` times gear of the
+actuators on a joint, clamped by its ``actuatorfrcrange`` (the smaller magnitude of the two ends:
+the bound is symmetric here). Each comes with the text saying where it came from.
 """
 
 from __future__ import annotations
@@ -110,7 +110,31 @@ def unknown_xacro_args(path: Path, args: tuple[tuple[str, str], ...]) -> tuple[l
     return (unknown, known) if unknown else None
 
 
-def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
+def _mjcf_files(path: Path) -> list[Path]:
+    """The files MuJoCo may read for the MJCF ``path`` besides its meshes: the file and those it
+    names by ``<include file>`` or ``<model file>`` (nested too). MuJoCo looks for a nested
+    include beside the main file, else beside the including file: both places are listed (a file
+    that appears at the first would change the model). Files that cannot be parsed end the walk
+    there (MuJoCo's own error then says why)."""
+    main_dir = path.parent
+    out, todo = [], [path]
+    while todo:
+        f = todo.pop()
+        if f in out:
+            continue
+        out.append(f)
+        try:
+            root = ET.parse(f).getroot()
+        except (OSError, ET.ParseError):
+            continue
+        for e in root.iter():
+            name = e.get("file") if e.tag in ("include", "model") else None
+            if name:
+                todo += [(d / name).resolve() for d in dict.fromkeys((main_dir, f.parent))]
+    return out
+
+
+def _xacro(path: Path, args: tuple[tuple[str, str], ...], files: list | None = None) -> str:
     try:
         import xacro
     except ImportError:  # pragma: no cover - a declared dependency
@@ -118,10 +142,14 @@ def _xacro(path: Path, args: tuple[tuple[str, str], ...]) -> str:
     bad = unknown_xacro_args(path, args)
     if bad is not None:  # (layouts check first, naming their key)
         raise RobotFileError(f"xacro_args {bad[0]}: not known to {path.name} (<xacro:arg name=...> or $(arg ...)); it knows {sorted(bad[1])}")
+    before = len(xacro.all_includes)  # xacro lists every file it includes (and YAML it loads) here
     try:
         return xacro.process_file(str(path), mappings=dict(args)).toxml()
     except Exception as exc:  # xacro raises its own XacroException and others
         raise RobotFileError(f"xacro could not expand it: {exc}") from None
+    finally:
+        if files is not None:
+            files += [Path(f).resolve() for f in xacro.all_includes[before:]]
 
 
 def _urdf_number(element, attr: str, joint: str | None) -> float | None:
@@ -138,9 +166,9 @@ def _urdf_number(element, attr: str, joint: str | None) -> float | None:
     return x
 
 
-def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[str]]:
+def _urdf_spec(path: Path, xacro_args, files: list) -> tuple[mujoco.MjSpec, FileLimits, list[str]]:
     is_xacro = path.suffix == ".xacro"
-    text = _xacro(path, xacro_args) if is_xacro else path.read_text()
+    text = _xacro(path, xacro_args, files) if is_xacro else path.read_text()
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -176,6 +204,16 @@ def _urdf_spec(path: Path, xacro_args) -> tuple[mujoco.MjSpec, FileLimits, list[
             child = j.find("child").get("link")
             if not welded_mass(child):
                 raise RobotFileError(f"link {child!r} moves (joint {j.get('name')!r}) but neither it nor a link welded to it has an <inertial>; dtl_jax reads no geometry, so give its mass and inertia")
+    for j in root.findall("joint"):
+        name, kind = j.get("name"), j.get("type")
+        mimic = j.find("mimic")
+        if mimic is not None:  # (MuJoCo makes it a joint equality)
+            raise RobotFileError(f"joint {name!r}: <mimic joint={mimic.get('joint')!r}> couples it to another joint, which dtl_jax does not model "
+                                 "(it would compute the arm without it); allowed: joints without <mimic>")
+        if kind in ("revolute", "prismatic") and (j.find("limit") is None or j.find("limit").get("lower") is None and j.find("limit").get("upper") is None):
+            other = 'type="continuous" for a hinge without range' if kind == "revolute" else "a range (a slide's travel bounds the workspace)"
+            raise RobotFileError(f"joint {name!r}: a {kind} joint needs <limit lower=... upper=...> (URDF: without it MuJoCo would take it as "
+                                 f"unlimited); allowed: its range, or {other}")
     velocity, torque = {}, {}
     for j in root.findall("joint"):
         lim = j.find("limit")
@@ -207,12 +245,14 @@ def _mesh_path(spec: mujoco.MjSpec, base: Path, file: str) -> Path:
     return p if p.is_absolute() else base / meshdir / p
 
 
-def _mjcf_spec(path: Path) -> tuple[mujoco.MjSpec, list[str]]:
+def _mjcf_spec(path: Path, files: list) -> tuple[mujoco.MjSpec, list[str]]:
+    files += _mjcf_files(path.resolve())
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:
         raise RobotFileError(f"MuJoCo could not load it: {_one_line(exc)}") from None
     base = path.parent
+    files += [_mesh_path(spec, base, m.file).resolve() for m in spec.meshes if m.file]  # missing ones too: one that appears changes the model
     missing = {m.name or Path(m.file).stem: m for m in spec.meshes if m.file and not _mesh_path(spec, base, m.file).is_file()}
     if missing:
         needs = set()
@@ -231,30 +271,43 @@ def _mjcf_spec(path: Path) -> tuple[mujoco.MjSpec, list[str]]:
 
 
 def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
-    """Torque limits an MJCF states: joint ``actuatorfrcrange``, a single-joint actuator's
-    ``forcerange`` x gear; where both, the smaller. MJCF has no joint velocity limits."""
+    """Torque limits an MJCF states, as MuJoCo applies them: the forces of the actuators on a
+    joint add (each its ``forcerange`` x gear), and the joint's ``actuatorfrcrange`` clamps the
+    total; the bound is the smaller magnitude of the ends (symmetric here). An actuator on the
+    joint without a force range leaves the sum unbounded (then only actuatorfrcrange bounds it).
+    MJCF has no joint velocity limits."""
     torque = {}
-
-    def put(j, value, source):
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
-        if value > 0 and (name not in torque or value < torque[name][0]):
-            torque[name] = (float(value), source)
-
-    for j in range(m.njnt):
-        if m.jnt_actfrclimited[j]:
-            put(j, min(abs(m.jnt_actfrcrange[j][0]), abs(m.jnt_actfrcrange[j][1])), "MJCF joint actuatorfrcrange")
+    acts: dict[int, list] = {}
     for a in range(m.nu):
-        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_forcelimited[a]:
-            lo, hi = m.actuator_forcerange[a]
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"
-            put(int(m.actuator_trnid[a][0]), abs(m.actuator_gear[a][0]) * min(abs(lo), abs(hi)), f"MJCF actuator {name!r} forcerange x gear")
+        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+            g = float(m.actuator_gear[a][0])
+            lo, hi = (sorted(g * m.actuator_forcerange[a]) if m.actuator_forcelimited[a] else (-np.inf, np.inf))
+            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"))
+    for j in range(m.njnt):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+        found = []
+        if j in acts:
+            lo, hi = sum(x[0] for x in acts[j]), sum(x[1] for x in acts[j])
+            names = [x[2] for x in acts[j]]
+            src = f"MJCF actuator {names[0]!r} forcerange x gear" if len(names) == 1 else f"MJCF actuators {' + '.join(map(repr, names))} forcerange x gear, summed"
+            found.append((min(abs(lo), abs(hi)), src))
+        if m.jnt_actfrclimited[j]:
+            found.append((min(abs(m.jnt_actfrcrange[j][0]), abs(m.jnt_actfrcrange[j][1])), "MJCF joint actuatorfrcrange"))
+        found = [(v, src) for v, src in found if np.isfinite(v) and v > 0]
+        if found:
+            v, src = min(found, key=lambda x: x[0])
+            torque[name] = (float(v), src)
     return FileLimits({}, torque)
 
 
-def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = ()) -> tuple[mujoco.MjSpec, FileLimits | None, list[str]]:
+def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = (), files: list | None = None) -> tuple[mujoco.MjSpec, FileLimits | None, list[str]]:
     """The robot file as a MuJoCo spec, (URDF) the limits it states (MJCF: None here; see
     :func:`mjcf_limits` on the compiled model), and what was dropped, as one line each (the
     caller warns once the robot has loaded: a file that fails says only why).
+
+    ``files``, where given, gets every file the model is read from appended (absolute paths):
+    the file, its MJCF includes and meshes (missing ones too) or xacro includes; a change to
+    any of them changes the model (``robot.get_robot`` re-reads it then).
 
     Raises:
         RobotFileError: the file cannot be read, expanded or used (message says why).
@@ -262,10 +315,26 @@ def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = ()
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
     path = Path(path)
+    files = [] if files is None else files
     if fmt == "urdf":
-        return _urdf_spec(path, tuple(xacro_args))
-    spec, notes = _mjcf_spec(path)
+        files.append(path.resolve())
+        return _urdf_spec(path, tuple(xacro_args), files)
+    spec, notes = _mjcf_spec(path, files)
     return spec, None, notes
+
+
+def file_stamps(files) -> tuple:
+    """(path, mtime [ns], size, inode) of each file, (path, None) where it is missing: what
+    changes when a file is written or replaced."""
+    out = []
+    for f in files:
+        try:
+            st = os.stat(f)
+        except OSError:
+            out.append((str(f), None))
+        else:
+            out.append((str(f), st.st_mtime_ns, st.st_size, st.st_ino))
+    return tuple(out)
 
 
 def add_tcp(spec: mujoco.MjSpec, body: str, pos, quat) -> None:
