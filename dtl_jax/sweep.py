@@ -22,11 +22,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from dtl_jax import _io
+from dtl_jax import layout as _layout
 from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program, caller_config
-from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, unheld_motion_error
+from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, unheld_motion_error, unheld_position_error
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
@@ -260,6 +261,7 @@ def sweep(
     else:
         feet = (origins[:, None, None, :] + offsets[None, None, :, None] * normals[None, :, None, :]).reshape(-1, 3)
         dirs = np.broadcast_to(directions[None, :, None, :], (O, K, D, 3)).reshape(-1, 3)
+    _check_in_arm_plane(rob, feet, (O, K, D), arc)
     L = feet.shape[0]
 
     devices = list(jax.local_devices() if devices is None else devices)
@@ -435,6 +437,20 @@ def _lines_per_chunk(L: int, per_dev: int, ndev: int) -> int:
     if n > BALANCE_CHUNKS:
         return per_dev * ndev
     return ndev * math.ceil(math.ceil(L / n) / ndev)
+
+
+def _check_in_arm_plane(rob, feet, shape, arc: bool) -> None:
+    """Refuse a line whose foot (an arc's centre) lies off the arm along a direction no joint
+    moves the tool (``layout.unheld_position_error``: a planar arm's plane): it would be computed
+    as if it were in the plane. All lines at once; the message names the first such one."""
+    U, c = rob.fixed_positions
+    if len(U) == 0:
+        return
+    bad = np.any(np.abs(feet @ U.T - c) > _layout.ARM_TOL, axis=1)
+    if np.any(bad):
+        o, k, d = np.unravel_index(int(np.argmax(bad)), shape)
+        what = f"origins[{o}]" if arc else f"origins[{o}] + offsets[{d}] * normal[{k}]"
+        raise ValueError(unheld_position_error(rob, what, feet[int(np.argmax(bad))]))
 
 
 #: Seconds between checkpoint writes during a sweep (it is also written on Ctrl-C).

@@ -82,6 +82,8 @@ CASES = [
     # An absolute path into a missing folder that happens to be called layouts is a missing file.
     (["dtl", "{tmp}/layouts/paper_2link.toml"], "{tmp}/layouts/paper_2link.toml: file: cannot be read"),
     (["profile", LAY, "--out", "/proc/p.png"], "--out /proc/p.png: the directory /proc is not writable"),
+    # A sweep origin 5 m above the planar arm's plane: computed as if in it, before.
+    (["sweep", LAY, "--origins", "0,0,0;0,0,5", "--out", "{tmp}/out/s.npz"], "origins[1] + offsets[0] * normal[0] puts the line at z = 5 m, but the tool is at z = 0 m"),
 ]
 
 

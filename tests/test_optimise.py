@@ -190,13 +190,16 @@ def test_placement_layout_geometry(paper_layout):
     foot, b, n = optimise.placement_line(fr, jnp.array([0.8, 0.0, 0.3, 0.0]))
     np.testing.assert_allclose(np.asarray(foot), c.foot, atol=1e-15)
     np.testing.assert_allclose(np.asarray(b), c.direction, atol=1e-15)
-    # Height moves the origin along the plane's upward normal (against gravity: +z here).
-    up = optimise.placement_layout(paper_layout, {"height": 0.25})
-    np.testing.assert_allclose(up.conveyor.origin, [0.0, 0.0, 0.25], atol=1e-15)
-    # Pitch tilts b toward that normal; the normal keeps the yaw's turn. On the SCARA, which
-    # holds z (b0 = y, n0 = x, so b0 x n0 = -z, turned against gravity: h = +z); the planar
-    # arm holds x, y only, so its belt may not tilt.
+    # Height moves the origin along the plane's upward normal (against gravity: +z here). On the
+    # SCARA, which holds z (b0 = y, n0 = x, so b0 x n0 = -z, turned against gravity: h = +z); the
+    # planar arm's tool stays at z = 0, so a belt raised off its plane is refused.
     scara = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml")
+    up = optimise.placement_layout(scara, {"height": 0.05})
+    np.testing.assert_allclose(up.conveyor.origin, [0.0, 0.0, 0.30], atol=1e-15)
+    with pytest.raises(dtl_jax.LayoutError, match="puts the line at z = 0.25 m, but the tool is at z = 0 m"):
+        optimise.placement_layout(paper_layout, {"height": 0.25})
+    # Pitch tilts b toward that normal; the normal keeps the yaw's turn; the planar arm holds
+    # x, y only, so its belt may not tilt.
     tilt = optimise.placement_layout(scara, {"direction": 0.3, "pitch": 0.2}).conveyor
     np.testing.assert_allclose(tilt.direction, [np.cos(0.2) * np.sin(0.3), np.cos(0.2) * np.cos(0.3), np.sin(0.2)], atol=1e-15)
     np.testing.assert_allclose(tilt.normal, [np.cos(0.3), -np.sin(0.3), 0.0], atol=1e-15)
