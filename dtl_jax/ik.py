@@ -332,37 +332,74 @@ def range_violation(robot: Robot, q: jax.Array) -> jax.Array:
     return jnp.where(circ, on_circle, jnp.where(wide, 0.0, plain))
 
 
+#: Levenberg-Marquardt damping of :func:`nearest_reachable`: the first, as a fraction of the
+#: Gauss-Newton curvature's mean diagonal, and the factors it falls by on an accepted step and
+#: rises by on a rejected one (Nielsen's 1/3 and 2, as in Madsen, Nielsen & Tingleff 2004).
+REACH_DAMPING, REACH_DAMPING_DOWN, REACH_DAMPING_UP = 1e-3, 1.0 / 3.0, 4.0
+#: Its largest step [rad or m]: no branch to keep here (a step is taken only where it lowers the
+#: cost), so longer than MAX_STEP: a target behind the arm is a half turn of the first joint away.
+REACH_MAX_STEP = 1.0
+
+
 def nearest_reachable(robot: Robot, target: jax.Array, target_rot: jax.Array, q0: jax.Array, iters: int) -> jax.Array:
-    """q minimising |[task(FK(q)) - target; reach * range_violation(q)]| (a local minimum), by
-    ``iters`` Levenberg-Marquardt steps from q0: it converges where Newton cannot, at targets out
-    of reach or reachable only outside the joint ranges, to the closest configuration in range.
+    """q minimising c(q) = |[task(FK(q)) - target; reach * range_violation(q)]|^2 / 2 (a local
+    minimum), by ``iters`` Levenberg-Marquardt steps from q0 on the exact Hessian: it converges
+    where Newton cannot, at targets out of reach or reachable only outside the joint ranges, to
+    the closest configuration in range.
+
+    The Hessian keeps the large-residual term sum_i e_i d2e_i/dq2: out of reach the minimum lies
+    on the stretched-arm boundary, where J^T J is singular along the bending direction and only
+    that term holds the iterate there (Gauss-Newton's model overshoots, its clipped steps
+    cycle). Each step solves (H + mu I) dq = -g and is taken only where it is finite, descends
+    and lowers c; mu falls after a taken step and rises after a refused one, so c never
+    increases. ``iters`` (static) counts tries, taken or not: a fixed ``lax.scan``.
 
     No derivative is defined through it; its use (the placement surrogate) needs only the residual
-    at the minimum, whose derivative in the target follows from the envelope theorem.
+    at the minimum, whose derivative in the target follows from the envelope theorem (exact
+    where the gradient in q vanishes, which this iteration reaches).
 
     Returns:
         (n,) joint configuration.
     """
     n = robot.n
     w = robot.reach  # [m/rad]: a radian outside a range counts like a reach-length miss
+    target, target_rot = jax.lax.stop_gradient(target), jax.lax.stop_gradient(target_rot)
+    eye = jnp.eye(n, dtype=target.dtype)
 
-    def body(q, _):
-        pos, rot, jac6 = _robot.site_pose_and_jacobian(robot, q)
-        r = residual(robot, pos, rot, target, target_rot)
-        J = task_jacobian(robot, jac6)
-        viol = range_violation(robot, q)
-        dv = (viol != 0).astype(q.dtype)  # d viol / dq (diagonal)
-        JtJ = linalg.gram(J) + jnp.diag((w * dv) ** 2)
-        g = linalg.matvec(J.T, r) + (w * dv) * (w * viol)
-        # Damping a thousandth of the mean curvature: Newton-like where J is regular, a gradient
-        # step along the singular directions at the workspace boundary where the minimum lies.
-        mu = 1e-3 * jnp.trace(JtJ) / n + 1e-12
-        dq = linalg.solve_spd(JtJ + mu * jnp.eye(n, dtype=q.dtype), g)
+    def stacked(q):
+        pos, rot = _robot.site_pose(robot, q)
+        return jnp.concatenate([residual(robot, pos, rot, target, target_rot), w * range_violation(robot, q)])
+
+    def gradient(q):
+        # The exact Jacobian of the stacked residual (the rotation rows' too: log(R R0^T)'s
+        # derivative is the angular Jacobian only where the orientation is reached).
+        z, Jz = stacked(q), jax.jacfwd(stacked)(q)
+        g = linalg.matvec(Jz.T, z)
+        return g, (g, 0.5 * jnp.sum(z**2), linalg.gram(Jz))
+
+    def state(q):
+        H, (g, c, gn) = jax.jacfwd(gradient, has_aux=True)(q)
+        ok = jnp.isfinite(c) & jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(H))
+        return jnp.where(ok, c, jnp.inf), jnp.where(ok, g, 0.0), jnp.where(ok, 0.5 * (H + H.T), 0.0), gn
+
+    def body(carry, _):
+        q, c, g, H, mu = carry
+        dq = -linalg.solve_spd(H + mu * eye, g)
         norm = jnp.linalg.norm(dq)
-        dq = dq * jnp.minimum(1.0, MAX_STEP / jnp.where(norm > 0, norm, 1.0))
-        return q - jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0), None
+        dq = dq * jnp.minimum(1.0, REACH_MAX_STEP / jnp.where(norm > 0, norm, 1.0))
+        dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, 0.0)
+        q_t = q + dq
+        c_t, g_t, H_t, _ = state(q_t)
+        take = (c_t < c) & (jnp.dot(g, dq) < 0)
+        mu = jnp.clip(mu * jnp.where(take, REACH_DAMPING_DOWN, REACH_DAMPING_UP), mu_lo, mu_hi)
+        keep = lambda a, b: jnp.where(take, a, b)
+        return (keep(q_t, q), keep(c_t, c), keep(g_t, g), keep(H_t, H), mu), None
 
-    q, _ = jax.lax.scan(body, jax.lax.stop_gradient(q0), None, length=iters)
+    q0 = jax.lax.stop_gradient(q0)
+    c0, g0, H0, gn0 = state(q0)
+    scale = jnp.trace(gn0) / n + jnp.finfo(target.dtype).tiny ** 0.5
+    mu_lo, mu_hi = 1e-12 * scale, 1e12 * scale
+    (q, *_), _ = jax.lax.scan(body, (q0, c0, g0, H0, REACH_DAMPING * scale), None, length=iters)
     return jax.lax.stop_gradient(q)
 
 

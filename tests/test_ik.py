@@ -265,3 +265,93 @@ def test_reach_interval_in_float32_far_along_the_line(paper_layout):
         i = np.arange(lam.size)
         outside = (i < a) | (i > b)
         assert b > a and np.all(gap[outside] > rob.reach + ik.converge_tol(rob)), d
+
+
+#: nearest_reachable's distance against the closed form: Newton's quadratic convergence takes the
+#: residual to rounding (the distances are O(1) m: a few ulps).
+R_TOL = 1e-12
+#: ... and its q: the cost is flat to rounding (eps c) within sqrt(eps c / c'') ~ 1e-8 of the
+#: minimum, so q is known to about that (1e-7 allows the curvature's spread).
+Q_NEAR_TOL = 1e-7
+
+
+def _nearest(rob, targets, rot, seed, iters=None):
+    """nearest_reachable at each target, the stacked residual's norm r at the result."""
+    from dtl_jax import optimise
+    from dtl_jax import robot as _robot
+
+    iters = optimise.REACH_ITERS if iters is None else iters
+
+    def one(t):
+        q = ik.nearest_reachable(rob, t, rot, seed, iters)
+        pos, R = _robot.site_pose(rob, q)
+        e = ik.residual(rob, pos, R, t, rot)
+        return q, jnp.sqrt(jnp.sum(e**2) + rob.reach**2 * jnp.sum(ik.range_violation(rob, q) ** 2))
+
+    return jax.jit(jax.vmap(one))(jnp.asarray(targets))
+
+
+def test_nearest_reachable_beyond_reach_is_the_distance_to_the_reach_disc(paper_layout):
+    """Beyond reach the two-link arm's nearest reachable point is the stretched arm's (q2 = 0, a
+    range end) pointing at the target, where q1's range [-30, 210] deg allows: r = |p| - 2 (the
+    reach disc of radius l1 + l2). Gauss-Newton with a fixed damping cycled there (J^T J is
+    singular along the bending direction), e.g. between q = (1.765, 0.0085) and (1.899, -0.260)
+    on the placement search's line at offset 2.3, direction 0.2 (its point nearest the base, the
+    first target here), and stopped up to 0.29 m short. The iteration count must not matter."""
+    from dtl_jax import tracking
+
+    rob = paper_layout.robot
+    rot = speed.line_of(paper_layout, jnp.float64).rot
+    seed = jnp.asarray(speed.seed_of(paper_layout, rob))
+    psi, hw = 0.2, tracking.search_half_width(rob)
+    b, n = np.array([np.cos(psi), np.sin(psi), 0.0]), np.array([-np.sin(psi), np.cos(psi), 0.0])
+    lam0 = np.linspace(-hw, hw, 512)[256]  # the placement search's reach sub-grid point nearest the base
+    angles = np.radians([101.5, -29.0, 0.0, 45.0, 90.0, 137.0, 179.0, 209.0])
+    dists = np.array([0.0, 0.3, 1.0, 0.05, 0.7, 1.3, 1e-3, 0.5]) + 2.0
+    targets = np.stack([dists * np.cos(angles), dists * np.sin(angles), 0 * dists], 1)
+    targets[0] = 2.3 * n + lam0 * b
+    ref = np.linalg.norm(targets[:, :2], axis=1) - 2.0
+    q, r = (np.asarray(x) for x in _nearest(rob, targets, rot, seed))
+    np.testing.assert_allclose(r, ref, rtol=0, atol=R_TOL)
+    np.testing.assert_allclose(q[:, 1], 0.0, atol=Q_NEAR_TOL)
+    np.testing.assert_allclose(np.mod(q[:, 0] - np.arctan2(targets[:, 1], targets[:, 0]) + np.pi, 2 * np.pi) - np.pi, 0.0, atol=Q_NEAR_TOL)
+    # No cycle: one more step changes nothing.
+    q33, r33 = (np.asarray(x) for x in _nearest(rob, targets, rot, seed, 33))
+    np.testing.assert_allclose(q33, q, rtol=0, atol=Q_NEAR_TOL)
+    np.testing.assert_allclose(r33, r, rtol=0, atol=R_TOL)
+
+
+def test_nearest_reachable_on_a_planar_3r_against_an_independent_minimiser():
+    """The UR5e's planar 3R (task x, y, rz; every angle in range): at targets beyond reach r is
+    the least |[x - tx, y - ty, rz error]| that scipy's least_squares finds from many starts on
+    MuJoCo's own forward kinematics (an independent model and minimiser). Gauss-Newton stopped
+    up to 60% off in the placement gradient here (the verifier's offset 1.1)."""
+    import mujoco
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    import dtl_jax
+    from conftest import LAYOUTS
+
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_planar3r_conveyor.toml")
+    rob = lay.robot
+    rot = np.asarray(speed.line_of(lay, jnp.float64).rot)
+    seed = jnp.asarray(speed.seed_of(lay, rob))
+    m = rob.mj_model
+    d = mujoco.MjData(m)
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "flange")
+
+    def res(q, t):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        R = d.site_xmat[site].reshape(3, 3)
+        return np.concatenate([d.site_xpos[site][:2] - t[:2], Rotation.from_matrix(R @ rot.T).as_rotvec()[2:]])
+
+    rng = np.random.default_rng(1)
+    targets = np.array([[-1.1, 0.0, 0.0], [-1.1, 0.4, 0.0], [-0.3, 1.2, 0.0], [0.9, -0.8, 0.0], [-1.0, -0.9, 0.0], [1.4, 0.2, 0.0]])
+    q, r = (np.asarray(x) for x in _nearest(rob, targets, jnp.asarray(rot), seed))
+    for t, rk in zip(targets, r):
+        starts = [np.asarray(seed)] + list(rng.uniform(-np.pi, np.pi, (24, 3)))
+        best = min(np.linalg.norm(least_squares(res, s, args=(t,), xtol=1e-15, ftol=1e-15, gtol=1e-15).fun) for s in starts)
+        assert abs(rk - best) < 1e-9, (t, rk, best)
+    assert np.all(r > 0.05)  # all beyond reach
