@@ -20,12 +20,18 @@ own implicit-function rule (``ik.solve_ik`` with zero iterations at the converge
 metres (so that its gradients are of the size of L's): at every grid point inside the GTL,
 reach * clip(log min(vbar / v, v / v_min), -FLOOR, 0) / FLOOR, in [-reach, 0]; at every
 ``REACH_STRIDE``-th grid point, -reach - r with r the distance from p(lam) to the set reachable
-within the joint ranges (``ik.nearest_reachable``: Levenberg-Marquardt on the task residual with a
-range penalty). s is the best of these, and its derivative that point's (the envelope theorem: the
-residual's q-derivative vanishes at the minimum, so dr = -e/r . dp).
+within the joint ranges (``ik.nearest_reachable``: Levenberg-Marquardt on the exact Hessian of the
+task residual with a range penalty, converged). s is the best of these, and its derivative that
+point's (the envelope theorem: the residual's q-derivative vanishes at the minimum, so
+dr = e/r . de, de the residual's change at that q as the target moves).
 
 **Window speed.** For ``max_line_speed``: the best window of k grid cells by its slowest point's
 vbar (windows must stay in one GTL piece with v_min below that speed), derivative at that point.
+
+**The grid moves.** A line's grid is centred on the base's projection onto it, an arc's spans
+[-pi r, pi r]: both move with the placement, and the surrogate's and the window's points are grid
+points, so their derivatives include that motion (dm = dm/dtheta + dm/dlam dlam). The roots do
+not move with the grid (each is where its condition holds), except one at the grid's end.
 
 **Searches.** Placements are (offset, height, direction, pitch) relative to the layout's conveyor
 (``placement_line``); all starts are vmapped through one jitted program (``_objective_batch``),
@@ -64,11 +70,13 @@ REACH_ITERS = 32
 REACH_STRIDE = 16
 
 
-def _point_tangents(robot, limits, seed, speed, lam_r, q_near, path, dpath, dspeed):
-    """At a point lam_r of the path (Newton from q_near), for tangents (dpath: the path pytree's,
-    dspeed): the root's d lam_r where lam_r is a root (see the module docstring), and at fixed
-    lam_r the derivatives of the surrogate's speed margin and of vbar. One function for the roots
-    and the surrogate's and window's points: one copy of the differentiated speed in the program."""
+def _point_tangents(robot, limits, seed, speed, lam_r, q_near, path, dlam_r, dpath, dspeed):
+    """At a point lam_r of the path (Newton from q_near), for tangents (dlam_r: the point's own,
+    dpath: the path pytree's, dspeed): the root's d lam_r where lam_r is a root (see the module
+    docstring; give a root dlam_r = 0), and the derivatives of the surrogate's speed margin and of
+    vbar at the point moving by dlam_r (a grid point: the search grid moves with the placement).
+    One function for the roots and the surrogate's and window's points: one copy of the
+    differentiated speed in the program."""
     q_r = jax.lax.stop_gradient(_ik.solve_ik(robot, path.point(lam_r), path.rotation(lam_r), q_near, _ik.STEP_ITERS))
     lo, hi = jnp.asarray(robot.q_lower, q_r.dtype), jnp.asarray(robot.q_upper, q_r.dtype)
     # On the circle: the bisected root may sit a hair past the range end.
@@ -91,7 +99,7 @@ def _point_tangents(robot, limits, seed, speed, lam_r, q_near, path, dpath, dspe
     # tangents and along lam (one copy of the computation to compile).
     primals = (lam_r, path, speed)
     z = jnp.zeros_like
-    tangents = (jnp.stack([z(lam_r), jnp.ones_like(lam_r)]), jax.tree_util.tree_map(lambda d, p: jnp.stack([d, z(p)]), dpath, path),
+    tangents = (jnp.stack([dlam_r, jnp.ones_like(lam_r)]), jax.tree_util.tree_map(lambda d, p: jnp.stack([d, z(p)]), dpath, path),
                 jnp.stack([dspeed, z(speed)]))
     (vals, rc), (d, _) = jax.vmap(lambda t: jax.jvp(conditions, primals, t))(tangents)
     f_eps, f_vmin, rc = vals[0, 0], vals[0, 1], rc[0]
@@ -186,7 +194,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     i_in, i_out = jnp.argmax(m_in), jnp.argmax(m_out)
     use_in = m_in[i_in] >= m_out[i_out]
     s_val = jnp.where(use_in, m_in[i_in], m_out[i_out])
-    aux.update(i_in=i_in, use_in=use_in, e_out=e[i_out], r_out=r[i_out], lam_out=sub[i_out])
+    aux.update(i_in=i_in, use_in=use_in, e_out=e[i_out], r_out=r[i_out], i_out=i_out, q_out=q_lm[i_out])
     # The best window of window_k cells (window_k + 1 points), by its slowest point; 0 where the
     # window leaves the GTL, crosses a singular split or has v_min above that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
@@ -246,24 +254,29 @@ def _line_measures_jvp(robot, n_iv, primals, tangents):
     # A root at the grid's end is the search range's end, not a condition: no derivative.
     at_grid_end = (roots <= lam[0]) | (roots >= lam[-1])
     # The roots, then the surrogate's best point inside the GTL (its speed margin) and the
-    # window's slowest point (its vbar): all derivatives from one vmapped pass.
+    # window's slowest point (its vbar): all derivatives from one vmapped pass. The two grid
+    # points move with the grid (dlam: a line's grid is centred on the base's projection, an
+    # arc's scales with its radius); a root is where its condition holds, wherever the grid is.
     pts = jnp.stack([aux["i_in"], aux["j_w"]])
     at = jnp.concatenate([roots, lam[pts]])
+    d_at = jnp.concatenate([jnp.zeros_like(roots), dlam[pts]])
     q_near = jnp.concatenate([states.q[inside], states.q[pts]])
-    tan, d_margin, d_vbar = jax.vmap(lambda r, qn: _point_tangents(robot, limits, seed, speed, r, qn, path, dpath, dspeed))(at, q_near)
-    # A root at the grid's end moves with it: not at all on a line (its search range is held),
-    # by -+pi dr on an arc's [-pi r, pi r] (the seam: a stretch through it is cut there).
+    tan, d_margin, d_vbar = jax.vmap(lambda r, qn, dl: _point_tangents(robot, limits, seed, speed, r, qn, path, dl, dpath, dspeed))(at, q_near, d_at)
+    # A root at the grid's end is the search range's end and moves with it: by the centre's
+    # motion on a line, by -+pi dr on an arc's [-pi r, pi r] (the seam: a stretch through it is cut there).
     end_tan = jnp.where(roots <= lam[0], dlam[0], dlam[-1])
     tan = jnp.where(mask, jnp.where(at_grid_end, end_tan, tan[: 2 * n_iv]), 0.0)
     d_total = jnp.sum(sign * tan)
     d_longest = jnp.where(iv.count > 0, tan[n_iv + aux["i_long"]] - tan[aux["i_long"]], 0.0)
     dm_in, dv = d_margin[2 * n_iv], d_vbar[2 * n_iv + 1]
     d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
-    # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . d(-target) (envelope).
+    # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . de with de the residual's
+    # change at that q (envelope) as its target moves: with the path, and along it with the grid.
     e, r = aux["e_out"], aux["r_out"]
-    dp = jax.jvp(lambda pth: pth.point(aux["lam_out"]), (path,), (dpath,))[1]
-    dp_task = jnp.concatenate([dp, jnp.zeros(3, dp.dtype)])[jnp.array(robot.task_rows)]
-    dr = -jnp.dot(e, dp_task) / jnp.where(r > 0, r, 1.0)
+    lam_out, dlam_out = lam[::REACH_STRIDE][aux["i_out"]], dlam[::REACH_STRIDE][aux["i_out"]]
+    pos, rot = _robot.site_pose(robot, aux["q_out"])
+    de = jax.jvp(lambda pth, l: _ik.residual(robot, pos, rot, pth.point(l), pth.rotation(l)), (path, lam_out), (dpath, dlam_out))[1]
+    dr = jnp.dot(e, de) / jnp.where(r > 0, r, 1.0)
     dm_out = jnp.where(r > 0, -dr, 0.0)
     d_sur = jnp.where(aux["use_in"], dm_in, dm_out)
     d_sur = jnp.where(jnp.isfinite(d_sur), d_sur, 0.0)
@@ -442,7 +455,9 @@ def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed,
             wk = jnp.clip(jnp.ceil(window / cell - 1e-9), 0, half.shape[0] - 1).astype(jnp.int32)
         else:
             foot, b, _ = placement_line(frame, full)
-            center = jax.lax.stop_gradient(jnp.dot(jnp.asarray(robot.base, foot.dtype) - foot, b))
+            # The grid is centred on the base's projection and moves with the line: the
+            # surrogate's and the window's grid points, and a root at the grid's end, move with it.
+            center = jnp.dot(jnp.asarray(robot.base, foot.dtype) - foot, b)
             path, lam, wk = _ik.Line(foot, b, rot), center + half, window_k
         v = jnp.where(for_speed, 0.0, v)  # the window search works on the GTL
         m = line_measures(robot, SEARCH_INTERVALS, limits, seed, lam, v, jnp.where(for_speed, wk, 0), path)

@@ -93,22 +93,49 @@ def test_gradient_against_closed_form_and_differences(paper_layout, objective):
     assert abs(ev.gradient[6, 0] - (d_end - d_start)) < 1e-6
 
 
-def test_surrogate_beyond_reach_points_back(objective):
-    """At d = 2.3 the line misses the reach disc |p| <= 2 by 0.3 m: L = 0 and the surrogate is
-    -reach - r with r the distance to the reachable set, within the LM subgrid's spacing of 0.3 m;
-    its gradient is finite, points back toward the arm and matches central differences."""
-    theta = np.array([c[:2] for c in CASES])
-    v = np.array([c[2] for c in CASES])
-    ev = objective(theta, v)
-    assert ev.length[7] == 0 and ev.objective[7] < 0
-    r = -(ev.surrogate[7] + 2.0)  # reach = l1 + l2 = 2 m
-    spacing = optimise.REACH_STRIDE * 2 * 2.0 / (optimise.SEARCH_GRID - 1)
-    assert 0.3 - 1e-6 <= r <= np.hypot(2.3, spacing / 2) - 2 + 1e-4  # LM stalls ~1e-5 m short at the singular edge
-    g = ev.gradient[7]
-    assert g[0] < 0 and np.all(np.isfinite(g))
-    e = np.array([H, 0.0])
-    fd = (objective(theta + e, v).objective[7] - objective(theta - e, v).objective[7]) / (2 * H)
-    np.testing.assert_allclose(g[0], fd, rtol=1e-4)
+#: Placements (offset, direction) beyond the two-link arm's reach whose point nearest the base
+#: points within q1's range [-30, 210] deg (90 deg + direction for a positive offset, -90 deg +
+#: direction for a negative one), so that there the nearest reachable point is the stretched
+#: arm's (q2 = 0 is allowed): r = |p| - 2. (2.3, 0.2) is the verifier's (Gauss-Newton cycled
+#: there: gradient 2.3e-3 off); the last row, (-2.4, -0.5), points outside q1's range (the range
+#: penalty binds: gradient only).
+BEYOND = [(2.3, 0.0), (2.3, 0.2), (2.05, -0.4), (2.45, 0.5), (2.2, -1.2), (-2.3, 1.3), (2.01, 0.9), (-2.4, -0.5)]
+#: The outside surrogate against the closed form: the distances are Newton-converged to rounding.
+SURROGATE_TOL = 1e-12
+#: Its gradient against central differences (step H): the objective is smooth here (one sub-grid
+#: point wins nearby), so truncation H^2 f'''/6 ~ 1e-10 / r^2 (r >= 0.01 m) and rounding
+#: ~1e-16 / H = 1e-11: 1e-7 leaves a margin; Gauss-Newton's stalled minimum was 1e-5..2e-3 off.
+SURROGATE_GRAD_TOL = 1e-7
+
+
+def test_surrogate_beyond_reach_is_the_distance_and_its_derivative(paper_layout, objective):
+    """Beyond reach L = 0 and the objective is the surrogate -reach - r, r the least distance
+    from the LM sub-grid's points (every REACH_STRIDE-th grid point, the grid centred on the
+    base's projection) to the reachable set: here the closed form min_k |p_k| - 2. Its gradient
+    is finite, points back toward the arm and equals central differences of the objective."""
+    from dtl_jax import tracking
+
+    theta = np.array(BEYOND)
+    ev = objective(theta, SPEED)
+    assert np.all(ev.length == 0) and np.all(ev.objective < -2.0)
+    np.testing.assert_array_equal(ev.objective, ev.surrogate)
+    hw = tracking.search_half_width(paper_layout.robot)
+    sub = np.linspace(-hw, hw, optimise.SEARCH_GRID)[:: optimise.REACH_STRIDE]
+    for k in range(len(BEYOND) - 1):
+        d, psi = BEYOND[k]
+        b, n = np.array([np.cos(psi), np.sin(psi)]), np.array([-np.sin(psi), np.cos(psi)])
+        p = d * n[None] + sub[:, None] * b[None]  # the base is the origin: the grid is centred on the foot
+        near = p[np.argmin(np.linalg.norm(p, axis=1))]
+        assert -30.0 < np.degrees(np.arctan2(near[1], near[0])) < 180.0  # within q1's range
+        np.testing.assert_allclose(ev.surrogate[k], -2.0 - (np.min(np.linalg.norm(p, axis=1)) - 2.0), rtol=0, atol=SURROGATE_TOL)
+    g = ev.gradient
+    assert np.all(np.isfinite(g)) and np.all(g[:, 0] * np.sign(theta[:, 0]) < -0.5)
+    fd = np.zeros_like(theta)
+    for i in range(theta.shape[1]):
+        e = np.zeros_like(theta)
+        e[:, i] = H
+        fd[:, i] = (objective(theta + e, SPEED).objective - objective(theta - e, SPEED).objective) / (2 * H)
+    np.testing.assert_allclose(g, fd, rtol=0, atol=SURROGATE_GRAD_TOL)
 
 
 _placements = st.lists(st.tuples(st.floats(-2.6, 2.6), st.floats(-np.pi, np.pi)), min_size=8, max_size=8)
@@ -285,3 +312,57 @@ def test_scara_gradient_against_differences_of_the_dtl():
         fd = [(length(p + e) - length(p - e)) / (2 * H) for e in np.eye(2) * H]
         np.testing.assert_allclose(ev.gradient[k], fd, rtol=1e-6, atol=1e-6)
     assert np.all(np.abs(ev.gradient[:, 0]) > 0.4)  # not trivially zero
+
+
+def _central(f, theta, h, **kw):
+    """Central differences of f(...).objective at each row of theta (S, P), step h, in one call
+    (one batch shape: one compiled program)."""
+    S, P = theta.shape
+    steps = np.concatenate([np.zeros((1, P)), h * np.eye(P), -h * np.eye(P)])
+    ev = f((theta[:, None, :] + steps[None]).reshape(-1, P), **kw)
+    J = ev.objective.reshape(S, 2 * P + 1)
+    g = ev.gradient.reshape(S, 2 * P + 1, P)[:, 0]
+    return g, (J[:, 1 : P + 1] - J[:, P + 1 :]) / (2 * h), ev
+
+
+@pytest.mark.xdist_group("planar3r")
+def test_planar_3r_surrogate_beyond_reach_against_differences():
+    """The UR5e's planar 3R (task x, y, rz): beyond reach the gradient equals central
+    differences of the objective (Gauss-Newton's stalled minimum put the direction component
+    60% off at the verifier's offset 1.1). Tolerance as SURROGATE_GRAD_TOL."""
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_planar3r_conveyor.toml")
+    f = optimise.placement_objective(lay, VARY)
+    theta = np.array([[1.1, 0.0], [1.05, 0.4], [-1.2, 0.3], [1.3, -0.7]])
+    g, fd, ev = _central(f, theta, H, speed=0.25)
+    assert np.all(ev.length == 0) and np.all(ev.objective < -lay.robot.reach)
+    np.testing.assert_allclose(g, fd, rtol=0, atol=SURROGATE_GRAD_TOL)
+
+
+#: The in-GTL surrogate's and the window speed's gradients against central differences at two
+#: steps (1e-4, 2e-4; their agreement to GRID_FD_TOL shows no kink within the step): the margin
+#: and vbar are computed from Newton-converged q to ~1e-13, so rounding ~1e-13 / 1e-4 = 1e-9;
+#: truncation h^2 f'''/6 was 1.4e-6 at h = 1e-3, so ~6e-8 at 2e-4. Leaving out the grid's motion
+#: was 8e-5 off.
+GRID_FD_TOL = 2e-7
+
+
+@pytest.mark.xdist_group("ur5e")
+def test_grid_motion_in_the_surrogate_and_window_gradients_on_the_ur5e():
+    """The line's search grid is centred on the base's projection, so it moves with the height
+    and pitch: the surrogate's best grid point (DTL(5 m/s) empty) and the window's slowest one
+    move along the line with it. Their derivatives must include that motion: at fixed lam the
+    height and pitch components were 4% off (-2.1069e-3 against -2.0255e-3)."""
+    lay = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml")
+    vary = ("offset", "height", "direction", "pitch")
+    f = optimise.placement_objective(lay, vary)
+    theta = np.array([[0.45, 0.1, 0.2, 0.1]])  # the verifier's (asymmetric; kinks lie close by elsewhere)
+    for kw in (dict(speed=5.0), dict(speed=5.0, window=0.3)):
+        g, fd1, ev = _central(f, theta, 1e-4, **kw)
+        _, fd2, _ = _central(f, theta, 2e-4, **kw)
+        if "window" in kw:
+            assert np.all(ev.window_speed[:: 2 * len(vary) + 1] > 0)  # the window objective
+        else:
+            assert np.all(ev.length == 0) and np.all(ev.objective > -lay.robot.reach)  # the in-GTL surrogate
+        np.testing.assert_allclose(fd1, fd2, rtol=0, atol=GRID_FD_TOL)  # no kink within the steps
+        np.testing.assert_allclose(g, fd1, rtol=0, atol=GRID_FD_TOL)
+        assert np.all(np.abs(g[:, 1]) > 1e-3) and np.all(np.abs(g[:, 3]) > 1e-3)  # height and pitch matter
