@@ -349,3 +349,38 @@ def test_tracking_region_over_radii_is_each_arcs_dtl_and_draws(tmp_path):
     # is 1.237 m from the centre (0.3, 1.2), so the reachable set (radius 2) spans it.
     ws = dtl_jax.plots.workspace_points(lay, samples=2000)
     assert np.max(np.linalg.norm(ws + [0.3, 1.2], axis=1)) <= 2.0 + 1e-9
+
+
+#: Surrogate gradients on an arc against central differences: the objective is a max over grid
+#: points at lam = r * half, smooth between kinks (the best point switching); steps h and 2h
+#: must agree (no kink within them) and the gradient must match, to truncation ~h^2 f''' ~1e-9
+#: plus the Newton/minimiser's rounding ~1e-12 / h: 2e-7 as the UR5e's.
+ARC_SURROGATE_FD_TOL = 2e-7
+
+
+def test_arc_surrogate_gradient_includes_the_grid_moving_with_the_radius(tmp_path):
+    """Where DTL(v) is empty the search follows the surrogate at grid points lam = r * half,
+    which move along the circle as the radius changes: the radius component must include that
+    motion (inside the GTL: the best point's speed margin; beyond reach: the distance of the
+    nearest point). The circle about (0.3, 1.2) of radius 0.5 is inside the arm's reach; one
+    about (2.6, 0.4) of radius 0.2 lies wholly beyond it (|p| >= 2.43 > 2)."""
+    vary = ("centre_u", "centre_v", "radius")
+    for centre, r, v, inside in (((0.3, 1.2, 0.0), 0.5, 50.0, True), ((2.6, 0.4, 0.0), 0.2, 0.4, False)):
+        lay = _arc_layout(tmp_path, centre, r, speed=v, name=f"arc_{inside}.toml")
+        f = dtl_jax.placement_objective(lay, vary=vary)
+        theta = np.array([[0.01, -0.02, r * 1.03]])
+        P = len(vary)
+        for h in (1e-4, 2e-4):
+            steps = np.concatenate([np.zeros((1, P)), h * np.eye(P), -h * np.eye(P)])
+            ev = f(theta + steps)
+            fd = (ev.objective[1 : P + 1] - ev.objective[P + 1 :]) / (2 * h)
+            if h == 1e-4:
+                fd1, g = fd, ev.gradient[0]
+        assert np.all(ev.length == 0)
+        if inside:
+            assert -lay.robot.reach < ev.objective[0] < 0  # the in-GTL surrogate
+        else:
+            assert ev.objective[0] < -lay.robot.reach  # beyond reach: -reach - distance
+        np.testing.assert_allclose(fd1, fd, rtol=0, atol=ARC_SURROGATE_FD_TOL)
+        np.testing.assert_allclose(g, fd1, rtol=0, atol=ARC_SURROGATE_FD_TOL)
+        assert abs(g[2]) > 1e-3  # the radius matters
