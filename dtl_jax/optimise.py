@@ -19,9 +19,10 @@ own implicit-function rule (``ik.solve_ik`` with zero iterations at the converge
 **Surrogate.** Where L = 0 its gradient is 0; the searches then follow a surrogate s <= 0 in
 metres (so that its gradients are of the size of L's): at every grid point inside the GTL,
 reach * clip(log min(vbar / v, v / v_min), -FLOOR, 0) / FLOOR, in [-reach, 0]; at every
-``REACH_STRIDE``-th grid point, -reach - r with r the distance from p(lam) to the set reachable
-within the joint ranges (``ik.nearest_reachable``: Levenberg-Marquardt on the exact Hessian of the
-task residual with a range penalty, converged). s is the best of these, and its derivative that
+``REACH_STRIDE``-th grid point, -reach - r with r = min over q of |[task miss; reach * range
+excess]| at p(lam) (``ik.nearest_reachable``: Levenberg-Marquardt on the exact Hessian of that
+residual, converged): the distance to the workspace where only reach is missing, below the
+distance to the set reachable within the ranges where a range is exceeded. s is the best of these, and its derivative that
 point's (the envelope theorem: the residual's q-derivative vanishes at the minimum, so
 dr = e/r . de, de the residual's change at that q as the target moves).
 
