@@ -238,11 +238,11 @@ def _layout(args):
         changes["speed"] = args.speed
     try:
         return lay.with_conveyor(**changes) if changes else lay
-    except LayoutError as exc:  # the flag's value is wrong, not the file: name the flag
-        flag = {"conveyor.offset": "--offset", "conveyor.speed": "--speed"}.get(exc.key)
-        if flag is None:
-            raise
-        raise UsageError(f"{flag} {changes[flag[2:]]:g}: {exc.problem} (layout {args.layout})") from None
+    except LayoutError as exc:
+        # The layout loaded as it is: what is wrong is the flags' values (an offset too far, or
+        # one that leaves a planar arm's plane along the layout's normal), not the file.
+        flags = " ".join(f"--{k} {v:g}" for k, v in changes.items())
+        raise UsageError(f"{flags}: {exc.problem} (layout {args.layout}, {exc.key})") from None
 
 
 def _run(args) -> None:

@@ -531,10 +531,13 @@ def _check_vary(layout, vary, bounds):
     if len(set(vary)) != len(vary):
         raise ValueError(f"vary: {vary} names a parameter twice")
     if layout.conveyor.path == "line":
-        # A turned or raised belt must stay where the arm tracks it (as a layout's must): the
-        # yaw turns it towards n0, the pitch towards h, the height moves it along h.
+        # A turned, moved or raised belt must stay where the arm tracks it (as a layout's must):
+        # the yaw turns it towards n0, the pitch towards h, the offset moves it along n0 (a
+        # layout's normal may leave a planar arm's plane where its offset is 0), the height
+        # along h.
         _, _, n0, h, _ = _frame_np(layout)
-        for k, v, how in (("direction", n0, "turns the belt towards"), ("pitch", h, "turns the belt towards"), ("height", h, "moves the belt along")):
+        for k, v, how in (("direction", n0, "turns the belt towards"), ("pitch", h, "turns the belt towards"), ("offset", n0, "moves the belt along"),
+                          ("height", h, "moves the belt along")):
             msg = unheld_motion_error(layout.robot, f"{k} (it {how} {np.round(v, 6).tolist()})", v) if k in vary else None
             if msg is not None:
                 raise ValueError(f"vary: {msg}; leave {k} out")

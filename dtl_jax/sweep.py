@@ -207,7 +207,8 @@ def sweep(
         checkpoint: NPZ file for the finished chunks: written on Ctrl-C (KeyboardInterrupt, which
             is then re-raised) and every ``CHECKPOINT_SECONDS``; left in place on success.
         resume: continue from ``checkpoint`` if it exists (it must be of this same sweep: layout
-            file, axes, dtype and chunk size; else ValueError).
+            file, compiled robot model, limits, axes, dtype, chunk size, stride, Newton loop,
+            platform, dtl_jax's code and the JAX/MuJoCo versions; else ValueError).
         stride: the IK continuation's segment length (``ik.ik_along_line``; the same values
             either way); default ``ik.default_stride`` for the devices' platform: 1 on CPU,
             about sqrt(N) on accelerators.
@@ -302,7 +303,7 @@ def sweep(
 
     # Checkpoint: the finished lines, written on Ctrl-C (and every CHECKPOINT_SECONDS), keyed by
     # everything that decides the values, so that a resumed sweep equals an uninterrupted one.
-    key = _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk)
+    key = _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk, (stride, newton, platform))
     done = 0  # chunks finished
     if checkpoint is not None and resume and os.path.exists(checkpoint):
         done = _load_checkpoint(checkpoint, key, arrays, lines_per_chunk)
@@ -457,7 +458,7 @@ def _check_in_arm_plane(rob, feet, shape, arc: bool) -> None:
 CHECKPOINT_SECONDS = 60.0
 
 
-def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk) -> str:
+def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_chunk, walk=()) -> str:
     import hashlib
 
     from dtl_jax import cache
@@ -471,6 +472,9 @@ def _checkpoint_key(layout, dtype, origins, directions, offsets, lam, lines_per_
     h.update(layout.robot.cache_fingerprint().encode())
     h.update(repr((layout.velocity, layout.acceleration, layout.torque, layout.seed, layout.payload, layout.conveyor)).encode())
     h.update(cache._source_digest().encode())
+    # The walk's choices (stride, Newton loop, platform) and the versions give the same values
+    # only to the tests' tolerances: a point on a joint-range end may fall either side.
+    h.update(f"{walk} {cache._versions()}".encode())
     for a in (origins, directions, offsets, lam):
         h.update(np.ascontiguousarray(a, np.float64).tobytes())
     h.update(f"{np.dtype(dtype)} {lines_per_chunk}".encode())

@@ -238,3 +238,21 @@ def test_an_empty_dtl_says_how_fast_the_line_can_go(capsys):
     # The search grid (2048 points over 4 m: 2 mm apart) samples vbar near its flat maximum:
     # within 1e-3 m/s of it, at a lam within a few spacings of the closed form's.
     assert abs(float(m.group(1)) - vbar.max()) < 1e-3 and abs(float(m.group(2)) - lam[np.argmax(vbar)]) < 0.02, (m.groups(), vbar.max(), lam[np.argmax(vbar)])
+
+
+def test_a_flag_that_moves_the_line_off_the_arms_plane_is_blamed(tmp_path, capsys):
+    """The layout (normal along z, offset 0: the line in the planar arm's plane) is valid; its
+    --offset 0.5 would lift the line 0.5 m above the plane. The error names the flag, not the
+    file's conveyor.normal."""
+    import shutil
+
+    shutil.copytree(LAYOUTS / "robots", tmp_path / "robots")
+    text = (LAYOUTS / "paper_2link.toml").read_text()
+    text = text.replace("normal = [0.0, 1.0, 0.0]", "normal = [0.0, 0.0, 1.0]").replace("offset = 1.3 ", "offset = 0.0 ")
+    (tmp_path / "up.toml").write_text(text)
+    import dtl_jax
+
+    assert dtl_jax.load_layout(tmp_path / "up.toml").conveyor.normal == (0.0, 0.0, 1.0)
+    assert cli.main(["dtl", str(tmp_path / "up.toml"), "--offset", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dtl-jax: error: --offset 0.5: ") and "z = 0.5 m" in err and "Traceback" not in err, err

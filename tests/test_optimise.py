@@ -234,6 +234,18 @@ def test_placement_layout_geometry(paper_layout):
         optimise.placement_layout(paper_layout, {"direction": 0.3, "pitch": 0.2})
 
 
+def test_varying_an_offset_off_the_planar_arms_plane_is_refused(paper_layout):
+    """A layout whose normal leaves the planar arm's plane loads at offset 0 (the line lies in
+    the plane); varying its offset would move the belt above the plane, where the search saw the
+    in-plane DTL (2.692 m at 0.5, 1 and 3 m above, gradient 0). Refused, as a layout at such an
+    offset is."""
+    up = paper_layout.with_conveyor(normal=[0.0, 0.0, 1.0], offset=0.0)
+    assert dtl_jax.dtl_length(up) > 0
+    with pytest.raises(ValueError, match=r"vary: offset \(it moves the belt along \[0.0, 0.0, 1.0\]\) moves the part along z"):
+        optimise.placement_objective(up, vary=("offset",))
+    optimise.placement_objective(paper_layout, vary=("offset",))  # in the plane: allowed
+
+
 def test_cli_optimise_writes_layout_figure_and_json(paper_layout, tmp_path, capsys):
     import json
 

@@ -311,7 +311,8 @@ def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, mo
 def test_checkpoint_key_follows_the_robot_file_and_the_limits(tmp_path):
     """A checkpoint is of the same sweep only where the values would be the same: the key changes
     when the robot file the layout names is edited (here its link masses, the layout file
-    unchanged) and when a limit changes, not only when the layout file or the axes do."""
+    unchanged), when a limit changes and when the walk's stride or platform does, not only when
+    the layout file or the axes do."""
     import importlib
     import shutil
 
@@ -329,6 +330,8 @@ def test_checkpoint_key_follows_the_robot_file_and_the_limits(tmp_path):
     k0 = key(lay)
     assert key(dtl_jax.load_layout(tmp_path / "cell.toml")) == k0  # the same sweep: resumable
     assert key(dataclasses.replace(lay, torque=tuple(2 * t for t in lay.torque))) != k0
+    walk = (1, "while", "cpu")
+    assert sweep_mod._checkpoint_key(lay, np.float64, *axes, 3, walk) != sweep_mod._checkpoint_key(lay, np.float64, *axes, 3, (17, "while", "gpu"))
     text = xml.read_text()
     assert 'mass="1"' in text
     xml.write_text(text.replace('mass="1"', 'mass="3"'))
