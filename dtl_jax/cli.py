@@ -57,7 +57,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dtl-jax", description="Dynamic tracking lines of robot arms on conveyors (JAX + MuJoCo MJX).")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.add_argument("--float32", action="store_true", help="compute in float32 (default: float64)")
-    p.add_argument("--cache-dir", type=Path, help=f"keep compiled programs here (default: ${{DTL_JAX_CACHE_DIR}}, else the user cache folder)")
+    p.add_argument("--cache-dir", type=Path, help="keep compiled programs here (default: ${DTL_JAX_CACHE_DIR}, else the user cache folder)")
     p.add_argument("--no-cache", action="store_true", help="neither read nor write compiled programs (also: DTL_JAX_CACHE_DIR=off)")
     sub = p.add_subparsers(dest="command", required=True)
 

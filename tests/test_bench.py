@@ -2,7 +2,6 @@
 batch engine, closed-form NumPy): at the same points they must agree with dtl_jax's sweep, or the
 speed table in BENCHMARKS.md compares different computations."""
 
-import numpy as np
 import pytest
 
 from dtl_jax import bench
