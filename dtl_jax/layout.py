@@ -272,9 +272,17 @@ def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
 
 
 #: How far [m] a line may lie off the arm along a direction no joint moves the tool
-#: (``unheld_position_error``), and by how much [1] (sin of the angle) a tool axis that no joint
-#: turns may differ from the arm's (``unheld_rotation_error``): typed values to 6 digits pass.
+#: (``unheld_position_error``: beyond the tool's slab, times max(1, reach): the typed origin,
+#: normal and offset are each off by up to ``UNIT_TOL`` relative, which moves a foot a reach away
+#: by ~UNIT_TOL x reach, so an absolute tolerance would refuse a big arm's correctly typed line),
+#: and by how much [1] (the chord, ~ the angle) a tool axis that no joint turns may differ from the
+#: arm's beyond its own sampled deviation (``unheld_rotation_error``): typed values to 6 digits pass.
 ARM_TOL = 1e-6
+
+
+def arm_tol(robot: _robot.Robot) -> float:
+    """``ARM_TOL`` [m] scaled with the reach: ARM_TOL x max(1, reach)."""
+    return ARM_TOL * max(1.0, float(robot.reach))
 
 
 def _axis_name(u: np.ndarray) -> str:
@@ -283,39 +291,66 @@ def _axis_name(u: np.ndarray) -> str:
     return _robot.TASK_COORDS[i] if abs(abs(u[i]) - 1.0) <= 1e-9 else f"n . p (n = {_v(u)})"
 
 
+def _off_slabs(robot: _robot.Robot, points) -> np.ndarray:
+    """(M,) bool: which points (M, 3) [m] lie outside a slab of ``Robot.fixed_slabs`` widened
+    by ``arm_tol``."""
+    P = np.atleast_2d(np.asarray(points, float))
+    U, lo, hi = robot.fixed_slabs
+    if not len(U):
+        return np.zeros(len(P), bool)
+    X, tol = P @ U.T, arm_tol(robot)
+    return np.any((X < lo - tol) | (X > hi + tol), axis=1)
+
+
+def first_off_arm(robot: _robot.Robot, feet) -> int | None:
+    """Index of the first of ``feet`` (M, 3) [m] (points of lines) that lies off the arm along a
+    direction no joint moves the tool (``unheld_position_error`` says why), or None."""
+    bad = _off_slabs(robot, feet)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
 def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
     """What is wrong where ``point`` (3,) [m], a point of the line (its foot, an arc's centre),
     lies off the arm along a direction no joint moves the tool (None if nothing): a planar arm's
-    tool stays in its plane (``Robot.fixed_positions``), and the analysis tracks the held
-    coordinates only, so a line above that plane would be computed as if it were in it. The
-    layout's check of ``conveyor.origin``/``offset``/``normal`` and an arc's centre; the CLI's
-    for ``sweep --origins`` (``what`` names the value, e.g. ``"origins[2]"``)."""
+    tool stays in its plane (``Robot.fixed_slabs``: a slab a few um thick for rounded axes), and
+    the analysis tracks the held coordinates only, so a line above that plane would be computed as
+    if it were in it. The layout's check of ``conveyor.origin``/``offset``/``normal`` and an arc's
+    centre; ``sweep._check_in_arm_plane``'s for ``sweep --origins`` (``what`` names the value, e.g.
+    ``"origins[2]"``). Allowed: the slab widened by ``arm_tol``."""
     point = np.asarray(point, float)
-    for u, c in zip(*robot.fixed_positions):
-        x, c = float(u @ point), round(float(c), 12) + 0.0  # (c: no -2e-17 in the message)
-        if abs(x - c) > ARM_TOL:
-            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
-            return (f"{what} puts the line at {_axis_name(u)} = {x:.6g} m, but the tool is at {_axis_name(u)} = {c:.6g} m in every "
-                    f"configuration (robot.task = {task} does not hold it and no joint moves it): the line would be computed as if it were "
-                    f"there; allowed: a line at {_axis_name(u)} = {c:.6g} m (within {ARM_TOL:g} m)")
+    tol = arm_tol(robot)
+    for u, lo, hi in zip(*robot.fixed_slabs):
+        x = float(u @ point)
+        if lo - tol <= x <= hi + tol:
+            continue
+        name = _axis_name(u)
+        if hi - lo <= tol:  # a plane to the tolerance: one height
+            c = round(float((lo + hi) / 2), 12) + 0.0  # (no -2e-17 in the message)
+            at, allowed = f"at {name} = {c:.6g} m", f"a line at {name} = {c:.6g} m (within {tol:g} m)"
+        else:
+            span = f"[{round(float(lo), 12) + 0.0:.9g}, {round(float(hi), 12) + 0.0:.9g}] m"
+            at, allowed = f"within {name} in {span}", f"a line with {name} in {span} (widened by {tol:g} m)"
+        return (f"{what} puts the line at {name} = {x:.6g} m, but the tool is {at} in every "
+                f"configuration (robot.task = {_task(robot)} does not hold it and no joint moves it): the line would be computed as if it were "
+                f"there; allowed: {allowed}")
     return None
 
 
 def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
     """What is wrong where the tool orientation ``rot`` (3, 3) (world from site) turns a tool
-    axis that no joint turns (``Robot.fixed_tool_axes``: a SCARA's quill stays vertical) away
-    from where the arm has it (None if nothing): the analysis holds the task's rotation
-    coordinates only, so the rest of such an orientation would be ignored."""
+    axis that no joint turns (``Robot.fixed_tool_cones``: a SCARA's quill stays vertical, to its
+    sampled deviation) away from where the arm has it (None if nothing): the analysis holds the
+    task's rotation coordinates only, so the rest of such an orientation would be ignored."""
     rot = np.asarray(rot, float)
-    for u, w in zip(*robot.fixed_tool_axes):
+    for u, w, dev in zip(*robot.fixed_tool_cones):
         got = rot @ w  # where the orientation puts the tool axis w
         err = float(np.linalg.norm(got - u))
-        if err > ARM_TOL:
+        if err > dev + ARM_TOL:
             angle = float(np.degrees(2 * np.arcsin(min(1.0, err / 2))))
-            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+            within = f"within {ARM_TOL:g}" if dev <= ARM_TOL else f"within {dev + ARM_TOL:.3g}: the arm's own deviation {dev:.3g} + {ARM_TOL:g}"
             return (f"{what} turns the tool axis {_v(w)} (site frame) to {_v(got)}, {angle:.6g} deg from {_v(u)}, where it is in every "
-                    f"configuration (robot.task = {task}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
-                    f"with that axis along {_v(u)} (within {ARM_TOL:g})")
+                    f"configuration (robot.task = {_task(robot)}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
+                    f"with that axis along {_v(u)} ({within})")
     return None
 
 
@@ -387,7 +422,8 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
             raise LayoutError(source, "conveyor.tool_turns", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so whether the "
                                                              "tool turns with the part would change nothing: leave it out")
         if turns and robot.has_rotation:
-            tilted = [u for u in robot.fixed_tool_axes[0] if np.linalg.norm(np.cross(u, axis)) > ARM_TOL]
+            U, _, dev = robot.fixed_tool_cones
+            tilted = [u for u, d in zip(U, dev) if np.linalg.norm(np.cross(u, axis)) > d + ARM_TOL]
             if tilted:
                 raise LayoutError(source, "conveyor.tool_turns", f"the tool turning with the part about the axis {list(axis)} would turn its axis "
                                                                  f"along {_v(tilted[0])}, which no joint turns (robot.task = {_task(robot)}); "

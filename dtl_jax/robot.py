@@ -124,30 +124,52 @@ class Robot:
         return d.xaxis[jnt].copy()
 
     @functools.cached_property
-    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (k, 3), c (k,)): world unit vectors u along which no joint moves the site, with its
-        coordinate u . p [m] (the same at every one of ``RANK_SAMPLES`` random configurations, to
-        ``FIXED_TOL``): the normal of a planar arm's plane and its height (k = 1), none (k = 0)
-        for an arm that moves the site in 3-D. Each has components the task does not hold (else
-        the task Jacobian would be singular everywhere)."""
+    def fixed_slabs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(U (k, 3), lo (k,), hi (k,)): world unit vectors u along which the joints (next to) do not
+        move the site, with the slab [lo, hi] [m] of u . p over ``RANK_SAMPLES`` random
+        configurations: the normal of a planar arm's plane and its height (k = 1; lo = hi to
+        rounding for an exactly planar arm, a few um apart for a vendor file's rounded axes), none
+        (k = 0) for an arm that moves the site in 3-D. A direction counts when its sampled spread
+        hi - lo is at most ``FIXED_SPREAD`` x max(1, reach)."""
         P = np.array([p for p, _ in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)])
-        mean = P.mean(axis=0)
-        _, sv, vt = np.linalg.svd(P - mean)
-        U = _signed(vt[sv <= FIXED_TOL * max(1.0, self.reach)])
-        return U, U @ mean
+        _, _, vt = np.linalg.svd(P - P.mean(axis=0))
+        X = P @ vt.T
+        keep = np.ptp(X, axis=0) <= FIXED_SPREAD * max(1.0, self.reach)
+        U = _signed(vt[keep])
+        X = P @ U.T
+        return U, X.min(axis=0) if len(U) else np.zeros(0), X.max(axis=0) if len(U) else np.zeros(0)
+
+    @property
+    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), c (k,)): ``fixed_slabs``' directions with the middle of each slab [m] (kept
+        for callers written for exactly planar arms; check points with ``fixed_slabs``, or
+        ``layout.first_off_arm``)."""
+        U, lo, hi = self.fixed_slabs
+        return U, (lo + hi) / 2
 
     @functools.cached_property
-    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (k, 3), W (k, 3)): world unit vectors u that the site frame sees the same in every
-        configuration, R(q)^T u = w (at ``RANK_SAMPLES`` random ones, to ``FIXED_TOL``): no joint
-        turns the tool's axis w away from u. A SCARA's or a planar arm's: u = z (k = 1); an arm of
-        slides only: every u (k = 3); a 6-axis arm: none."""
+    def fixed_tool_cones(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(U (k, 3), W (k, 3), dev (k,)): world unit vectors u that the site frame sees (next to)
+        the same in every configuration, R(q)^T u ~ w (at ``RANK_SAMPLES`` random ones): no joint
+        turns the tool's axis w away from u by more than dev = max |R(q) w - u| [1] over the
+        samples (0 to rounding for an exact SCARA; ~1e-5 for a vendor file's rounded axis). A
+        direction counts when the sampled R(q)^T u differ by at most ``FIXED_SPREAD``. A SCARA's or
+        a planar arm's: u = z (k = 1); an arm of slides only: every u (k = 3); a 6-axis arm: none."""
         Rs = [R for _, R in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)]
-        A = np.vstack([R.T - Rs[0].T for R in Rs[1:]])
-        _, sv, vt = np.linalg.svd(A)
-        sv = np.concatenate([sv, np.zeros(3 - len(sv))])
-        U = _signed(vt[sv <= FIXED_TOL])
-        return U, U @ Rs[0]  # rows: (R0^T u)^T = u^T R0
+        _, _, vt = np.linalg.svd(np.vstack([R.T - Rs[0].T for R in Rs[1:]]))
+        Ws = np.array([vt @ R for R in Rs])  # (samples, 3 candidates u, 3): rows (R^T u)^T = u^T R
+        spread = np.max(np.linalg.norm(Ws - Ws[:1], axis=2), axis=0)
+        U = _signed(vt[spread <= FIXED_SPREAD])
+        W = np.mean([U @ R for R in Rs], axis=0).reshape(len(U), 3)
+        W = W / np.linalg.norm(W, axis=1, keepdims=True) if len(U) else W
+        dev = np.array([max(float(np.linalg.norm(R @ w - u)) for R in Rs) for u, w in zip(U, W)])
+        return U, W, dev
+
+    @property
+    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), W (k, 3)) of ``fixed_tool_cones``."""
+        U, W, _ = self.fixed_tool_cones
+        return U, W
 
     @functools.cached_property
     def _fingerprint(self) -> str:
@@ -378,10 +400,15 @@ def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper
         yield np.vstack([jacp, jacr])
 
 
-#: What counts as "the same at every sampled configuration" for ``Robot.fixed_positions`` (m,
-#: times the reach where above 1 m) and ``Robot.fixed_tool_axes`` (1): float64 forward kinematics
-#: repeats to 1e-15; any joint that moves it at all moves it by far more over random samples.
-FIXED_TOL = 1e-9
+#: What counts as "the same at every sampled configuration" for ``Robot.fixed_slabs`` (the
+#: sampled spread of u . p, in m times max(1, reach)) and ``Robot.fixed_tool_cones`` (of R^T u, 1):
+#: random configurations over the joint ranges move the site by a sizeable fraction of the reach
+#: along every direction that a joint really moves it in (and turn a really turned axis by
+#: radians), while a vendor file's rounded axis (URDF rpy="1.5708 0 0" is 3.7e-6 rad off; printed
+#: to 3-4 digits, up to ~1e-4 rad) moves it by only reach x that angle. 1e-3 sits between the two:
+#: a 1 mm per m of reach (a 1 mrad tilt) spread is a plane that the file meant, and is kept as
+#: the slab it is (the checks allow the whole slab, so nothing the arm reaches is refused).
+FIXED_SPREAD = 1e-3
 
 
 def _signed(U: np.ndarray) -> np.ndarray:

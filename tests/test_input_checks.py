@@ -163,7 +163,7 @@ def _edit(write, text, old, new, name="e.toml"):
 def test_a_line_off_the_plane_of_a_planar_arm_is_refused(write, old, new, key, words):
     """Both gave the in-plane line's numbers (offset 0 and the paper's GTL) before."""
     msg = _refused(_edit(write, PAPER, old, new), key, words)
-    assert "allowed: a line at z = 0 m (within 1e-06 m)" in msg
+    assert "allowed: a line at z = 0 m (within 2e-06 m)" in msg  # ARM_TOL x the paper arm's reach, 2 m
 
 
 def test_a_line_in_the_plane_loads_and_the_helper_says_the_same(write, paper_layout):
@@ -178,6 +178,49 @@ def test_a_line_in_the_plane_loads_and_the_helper_says_the_same(write, paper_lay
         paper_layout.with_conveyor(origin=(0.0, 0.0, 0.5))
     # An arm that moves the tool in 3-D has no such direction: nothing to check.
     assert dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").robot.fixed_positions[0].shape == (0, 3)
+
+
+#: A vendor file's rounded axis: URDF rpy="1.5708 0 0" is 3.7e-6 rad off pi/2. The paper arm's
+#: second axis tilted by it moves the tool off z = 0 by up to ~1 reach x 3.7e-6 = 3.7e-6 m: well
+#: above the old exact test (1e-9), so the arm counted as 3-D and nothing was checked.
+NEAR_TILT = 3.7e-6
+
+
+def _near_planar(write, origin_z):
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    i = xml.rindex('axis="0 0 1"')  # q2's
+    write("near.xml", xml[:i] + f'axis="0 {NEAR_TILT!r} 1"' + xml[i + len('axis="0 0 1"'):])
+    text = PAPER.replace(f'mjcf = "{(LAYOUTS / "robots" / "planar_2r.xml").as_posix()}"', 'mjcf = "near.xml"')
+    return _edit(write, text, "origin = [0.0, 0.0, 0.0]", f"origin = [0.0, 0.0, {origin_z!r}]", name=f"near{origin_z}.toml")
+
+
+def test_a_belt_above_a_nearly_planar_arm_is_refused_and_one_in_its_plane_loads(write):
+    """Before: the belt 0.5 m above loaded and got the in-plane GTL (-1.5199, 1.5199)."""
+    msg = _refused(_near_planar(write, 0.5), "conveyor.origin", "puts the line at z = 0.5 m, but the tool is within z in [")
+    assert "widened by 2e-06 m" in msg  # ARM_TOL x reach (2 m)
+    lay = dtl_jax.load_layout(_near_planar(write, 0.0))
+    U, lo, hi = lay.robot.fixed_slabs
+    assert U.shape == (1, 3) and abs(U[0, 2]) > 1 - 1e-9
+    # The slab is the tool's sampled z: a few um thick (2 reaches x the tilt bounds it), not 0.
+    assert 1e-7 < hi[0] - lo[0] <= 2 * 2.0 * NEAR_TILT
+    from dtl_jax.layout import first_off_arm
+    assert first_off_arm(lay.robot, [[0.3, 1.3, 0.0], [0.3, 1.3, 0.5]]) == 1
+    assert first_off_arm(lay.robot, [[0.3, 1.3, 0.0]]) is None
+
+
+def test_a_tilted_tool_on_a_nearly_exact_scara_is_refused(write, tmp_path):
+    """The SCARA with j2's axis 3.7e-6 rad off vertical: its quill stays vertical to ~1e-5, and a
+    tool tilted 90 deg about x (which it cannot take) loaded before (fixed_tool_axes was empty)."""
+    xml = (LAYOUTS / "robots" / "scara_cobra600.xml").read_text()
+    old = '<joint name="j2" type="hinge" axis="0 0 1"'
+    assert old in xml
+    write("near_scara.xml", xml.replace(old, f'<joint name="j2" type="hinge" axis="0 {NEAR_TILT!r} 1"'))
+    text = SCARA.replace(f'mjcf = "{(LAYOUTS / "robots" / "scara_cobra600.xml").as_posix()}"', 'mjcf = "near_scara.xml"')
+    h = np.radians(90) / 2
+    _refused(_edit(write, text, SCARA_CONVEYOR, f"orientation = [{float(np.cos(h))!r}, {float(np.sin(h))!r}, 0.0, 0.0]\n" + SCARA_CONVEYOR),
+             "conveyor.orientation", "the arm cannot take that orientation")
+    # Upright it loads: the arm's own deviation (< 1e-4) is allowed.
+    assert dtl_jax.load_layout(write("up.toml", text)).robot.fixed_tool_cones[2][0] < 1e-4
 
 
 def test_an_arc_centre_off_the_plane_is_refused(write):
