@@ -309,9 +309,16 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
     unlimited = {js.name for js in spec.joints if js.limited == mujoco.mjtLimited.mjLIMITED_FALSE}
     for j in range(m.njnt):
         lo, hi = m.jnt_range[j]
-        if lo > hi and names[j] not in unlimited:  # MuJoCo takes such a range (limited="auto") as no range at all
-            unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
-            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower <= upper, or no range for an unlimited joint")
+        if names[j] in unlimited:
+            continue
+        unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
+        if lo > hi:  # MuJoCo takes such a range (limited="auto") as no range at all
+            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower < upper, or no range for an unlimited joint")
+        # range="1 1" (or limited="true" with lower = upper): MuJoCo ignores the limit and the joint
+        # is unlimited. (range="0 0" without limited="true" is MuJoCo's own "no range": left alone.)
+        if lo == hi and (lo != 0.0 or m.jnt_limited[j]):
+            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} cannot move: lower = upper (MuJoCo would read it as no range at "
+                                 "all, an unlimited joint); allowed: lower < upper, or no range for an unlimited joint (a locked joint: leave it out)")
     limited = m.jnt_limited.astype(bool)
     for j in range(m.njnt):
         if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_SLIDE and not limited[j]:

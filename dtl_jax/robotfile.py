@@ -224,9 +224,23 @@ def _urdf_spec(path: Path, xacro_args, files: list) -> tuple[mujoco.MjSpec, File
             if v is not None and v > 0:
                 out[j.get("name")] = (v, f"URDF <limit {attr}>")
         lo, hi = (_urdf_number(lim, attr, j.get("name")) for attr in ("lower", "upper"))  # MuJoCo names neither joint nor attribute
-        if j.get("type") in ("revolute", "prismatic") and lo is not None and hi is not None and lo > hi:
-            unit = "rad" if j.get("type") == "revolute" else "m"
-            raise RobotFileError(f"joint {j.get('name')!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (<limit lower> > upper), which MuJoCo would read as no range at all; allowed: lower <= upper")
+        if j.get("type") not in ("revolute", "prismatic"):
+            continue
+        # The URDF spec: a missing lower or upper is 0 (upper="1.0" alone is [0, 1]). MuJoCo's
+        # URDF reader instead takes a <limit> with one bound as no range at all (limited=false), so
+        # write the 0 in before it reads the file. (Neither bound: refused above.)
+        filled = ""
+        for attr, v in (("lower", lo), ("upper", hi)):
+            if v is None:
+                lim.set(attr, "0")
+                filled = f" (URDF: the missing {attr} is 0)"
+        lo, hi = lo or 0.0, hi or 0.0
+        unit = "rad" if j.get("type") == "revolute" else "m"
+        if lo > hi:
+            raise RobotFileError(f"joint {j.get('name')!r}: its range [{lo:.6g}, {hi:.6g}] {unit}{filled} is inverted (<limit lower> > upper), which MuJoCo would read as no range at all; allowed: lower < upper")
+        if lo == hi:
+            raise RobotFileError(f"joint {j.get('name')!r}: its range [{lo:.6g}, {hi:.6g}] {unit}{filled} cannot move: lower = upper (MuJoCo would read it as no range "
+                                 f"at all, an unlimited joint); allowed: lower < upper, or a fixed joint for a locked one")
     for m in root.findall("mujoco"):
         root.remove(m)
     ext = ET.SubElement(root, "mujoco")

@@ -14,6 +14,7 @@ import pytest
 import dtl_jax
 from conftest import LAYOUTS
 from dtl_jax import robot as R
+from dtl_jax.robot import RobotLoadError, build_robot
 from dtl_jax.robotfile import GeometryWarning
 
 #: Two compiled models of the same rigid bodies (MuJoCo's URDF and MJCF compilers) in float64:
@@ -367,3 +368,45 @@ def test_get_robot_refuses_unknown_xacro_args_too(files, tmp_path):
     files(f'urdf = "arm.urdf.xacro"\n{_tcp_exact()}')  # writes arm.urdf.xacro
     with pytest.raises(R.RobotLoadError, match=r"xacro_args \['lx'\]: not known to arm.urdf.xacro"):
         R.get_robot(tmp_path / "arm.urdf.xacro", None, ("x", "y"), None, fmt="urdf", tcp=("tool0", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), xacro_args=(("lx", "1.2"),))
+
+
+Q2_LIMIT = 'lower="0" upper="2.5132741228718345"'
+
+
+@pytest.mark.parametrize("limit, lower, upper", [('upper="2.5132741228718345"', 0.0, 2.5132741228718345), ('lower="-1.0"', -1.0, 0.0)],
+                         ids=["upper-only", "lower-only"])
+def test_a_urdf_limit_with_one_bound_takes_the_other_as_0(tmp_path, limit, lower, upper):
+    """The URDF spec: a missing lower/upper is 0. MuJoCo took q2 with one bound as unlimited (-inf, inf)."""
+    assert Q2_LIMIT in URDF
+    (tmp_path / "one.urdf").write_text(URDF.replace(Q2_LIMIT, limit))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GeometryWarning)
+        rob = build_robot(tmp_path / "one.urdf", None, ("x", "y"), fmt="urdf", tcp=("tool0", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)))
+    assert (rob.q_lower[1], rob.q_upper[1]) == (lower, upper)  # exact: the typed numbers
+
+
+@pytest.mark.parametrize("limit", ['lower="0" upper="0"', 'upper="0"', 'lower="0.5" upper="0.5"'])
+def test_a_urdf_joint_with_lower_equal_to_upper_is_refused(tmp_path, limit):
+    """MuJoCo reads lower = upper as no range at all: the locked joint loaded as unlimited."""
+    (tmp_path / "eq.urdf").write_text(URDF.replace(Q2_LIMIT, limit))
+    with pytest.raises(RobotLoadError, match="joint 'q2': its range .* cannot move: lower = upper.*allowed: lower < upper"):
+        build_robot(tmp_path / "eq.urdf", None, ("x", "y"), fmt="urdf", tcp=("tool0", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)))
+
+
+@pytest.mark.parametrize("attrs", ['range="1 1"', 'range="-0.5 -0.5"'])
+def test_an_mjcf_joint_with_lower_equal_to_upper_is_refused(tmp_path, attrs):
+    """MuJoCo ignores such a range (limited="auto"): the joint loaded as unlimited. (limited="true"
+    with range="0 0" MuJoCo refuses itself, naming the joint.)"""
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    old = 'range="0 2.5132741228718345"'
+    assert old in xml
+    (tmp_path / "eq.xml").write_text(xml.replace(old, attrs))
+    with pytest.raises(RobotLoadError, match=r"joint 'q2': its range \[-?[0-9.]+, -?[0-9.]+\] rad cannot move: lower = upper"):
+        build_robot(tmp_path / "eq.xml", "tool", ("x", "y"))
+
+
+def test_the_inverted_range_message_allows_lower_below_upper(tmp_path):
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    (tmp_path / "inv.xml").write_text(xml.replace('range="0 2.5132741228718345"', 'range="2.5 0"'))
+    with pytest.raises(RobotLoadError, match="is inverted .*allowed: lower < upper"):
+        build_robot(tmp_path / "inv.xml", "tool", ("x", "y"))
