@@ -223,6 +223,17 @@ def test_a_tilted_tool_on_a_nearly_exact_scara_is_refused(write, tmp_path):
     assert dtl_jax.load_layout(write("up.toml", text)).robot.fixed_tool_cones[2][0] < 1e-4
 
 
+def test_the_off_plane_tolerance_scales_with_the_reach(write):
+    """ARM_TOL x max(1, reach): the paper arm (reach 2 m) takes a line 1.5e-6 m off its plane (typed
+    values off by UNIT_TOL relative move a foot a reach away by ~that; the absolute 1e-6 m refused
+    it) and refuses one 2.5e-6 m off."""
+    from dtl_jax.layout import ARM_TOL, arm_tol
+
+    ok = dtl_jax.load_layout(_edit(write, PAPER, "origin = [0.0, 0.0, 0.0]", "origin = [0.0, 0.0, 1.5e-6]"))
+    assert arm_tol(ok.robot) == ARM_TOL * 2.0
+    _refused(_edit(write, PAPER, "origin = [0.0, 0.0, 0.0]", "origin = [0.0, 0.0, 2.5e-6]", name="f.toml"), "conveyor.origin", "(within 2e-06 m)")
+
+
 def test_an_arc_centre_off_the_plane_is_refused(write):
     text = PAPER[: PAPER.index("[conveyor]")] + ('[conveyor]\npath = "arc"\ncentre = [0.3, 1.2, 0.4]\naxis = [0.0, 0.0, 1.0]\n'
                                                  'start = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.4\n')
