@@ -136,6 +136,10 @@ class Layout:
             robot file states it (e.g. ``"URDF <limit effort>"``). Accelerations are always the layout's.
         backend: where kinematics and dynamics come from, ``"chain"`` (default) or ``"mjx"``
             (``robot.BACKENDS``; the same numbers): a computation choice, not written to TOML.
+        robot_stamps: the robot's ``Robot.file_stamps`` when the layout was loaded (() when built
+            in code: not checked): ``robot`` refuses a robot file edited since, whose model would
+            not match the limits, seed and conveyor checks taken from it at load. Not compared,
+            hashed or shown (a layout loaded again after the edit compares equal).
     """
 
     name: str
@@ -155,6 +159,7 @@ class Layout:
     xacro_args: tuple = ()
     limit_sources: tuple = ()
     backend: str = "chain"
+    robot_stamps: tuple = dataclasses.field(default=(), compare=False, repr=False)
 
     @property
     def n(self) -> int:
@@ -163,8 +168,18 @@ class Layout:
 
     @property
     def robot(self) -> _robot.Robot:
-        """The robot model (cached per robot file, site or tcp, task, payload and JAX float dtype)."""
-        return _robot.get_robot(self.mjcf, None if self.tcp else self.site, self.task, self.payload, self.backend, fmt=self.robot_format, tcp=self.tcp, xacro_args=self.xacro_args)
+        """The robot model (cached per robot file, site or tcp, task, payload and JAX float dtype).
+
+        Raises:
+            LayoutError: (key ``robot``) the robot file, or a file it includes, changed since this
+                layout was loaded: its limits and checks are the old file's.
+        """
+        rob = _robot.get_robot(self.mjcf, None if self.tcp else self.site, self.task, self.payload, self.backend, fmt=self.robot_format, tcp=self.tcp, xacro_args=self.xacro_args)
+        if self.robot_stamps and rob.file_stamps != self.robot_stamps:
+            changed = [str(f) for f, a, b in zip(rob.files, rob.file_stamps, self.robot_stamps) if a != b] if len(rob.file_stamps) == len(self.robot_stamps) else []
+            raise LayoutError(self.source, "robot", f"the robot file {self.mjcf.name} changed since this layout was loaded ({', '.join(changed) or 'its includes'}): its "
+                                                    "limits, seed and conveyor checks are the old file's; load the layout again")
+        return rob
 
     def with_backend(self, backend: str) -> "Layout":
         """A copy computing with another backend (``"chain"`` or ``"mjx"``: the same numbers)."""
@@ -574,6 +589,7 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
         tcp=tcp,
         xacro_args=xacro_args,
         limit_sources=tuple(sources),
+        robot_stamps=rob.file_stamps,
     )
 
 

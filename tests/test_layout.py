@@ -235,3 +235,24 @@ def test_an_unlimited_joint_may_keep_an_unused_inverted_range(write, tmp_path):
     (tmp_path / "unl.xml").write_text(xml.replace('range="0 2.5132741228718345"', 'limited="false" range="2.5 0"'))
     lay = dtl_jax.load_layout(write(GOOD.replace('mjcf = "planar_2r.xml"', 'mjcf = "unl.xml"'), "unl.toml"))
     assert lay.robot.q_upper[1] == float("inf")
+
+
+def test_a_robot_file_edited_after_load_is_refused_not_mixed_with_the_old_limits(write, tmp_path):
+    """Before: the same Layout computed with the new model (masses 3 kg) and the torque limits its
+    robot file stated at load (0.5 N m, not 5)."""
+    arm = tmp_path / "planar_2r.xml"
+    xml = arm.read_text()
+    motors = '<actuator><motor name="m1" joint="q1" forcerange="-{t} {t}"/><motor name="m2" joint="q2" forcerange="-{t} {t}"/></actuator>'
+    arm.write_text(xml.replace("</worldbody>", "</worldbody>" + motors.format(t=0.5)))
+    path = write(GOOD.replace("torque = [0.5, 0.2]\n", ""))
+    lay = dtl_jax.load_layout(path)
+    assert lay.torque == (0.5, 0.5) and lay.robot.n == 2
+    arm.write_text(xml.replace("</worldbody>", "</worldbody>" + motors.format(t=5.0)).replace('mass="1"', 'mass="3"'))
+    with pytest.raises(dtl_jax.LayoutError) as exc:
+        lay.robot
+    assert exc.value.key == "robot" and str(path) in str(exc.value) and "changed since this layout was loaded" in str(exc.value)
+    assert "load the layout again" in str(exc.value)
+    again = dtl_jax.load_layout(path)
+    assert again.torque == (5.0, 5.0) and again.robot.mj_model.body_mass[1] == 3.0
+    # The stamps are not compared: a layout is equal to itself loaded after the edit, limits aside.
+    assert dataclasses.replace(again, torque=lay.torque, limit_sources=lay.limit_sources) == lay
