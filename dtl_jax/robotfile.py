@@ -130,7 +130,7 @@ def _mjcf_files(path: Path) -> list[Path]:
         for e in root.iter():
             name = e.get("file") if e.tag in ("include", "model") else None
             if name:
-                todo += [(d / name).resolve() for d in dict.fromkeys((main_dir, f.parent))]
+                todo += [_abs(d / name) for d in dict.fromkeys((main_dir, f.parent))]
     return out
 
 
@@ -149,7 +149,7 @@ def _xacro(path: Path, args: tuple[tuple[str, str], ...], files: list | None = N
         raise RobotFileError(f"xacro could not expand it: {exc}") from None
     finally:
         if files is not None:
-            files += [Path(f).resolve() for f in xacro.all_includes[before:]]
+            files += [_abs(f) for f in xacro.all_includes[before:]]
 
 
 def _urdf_number(element, attr: str, joint: str | None) -> float | None:
@@ -260,13 +260,13 @@ def _mesh_path(spec: mujoco.MjSpec, base: Path, file: str) -> Path:
 
 
 def _mjcf_spec(path: Path, files: list) -> tuple[mujoco.MjSpec, list[str]]:
-    files += _mjcf_files(path.resolve())
+    files += _mjcf_files(_abs(path))
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:
         raise RobotFileError(f"MuJoCo could not load it: {_one_line(exc)}") from None
     base = path.parent
-    files += [_mesh_path(spec, base, m.file).resolve() for m in spec.meshes if m.file]  # missing ones too: one that appears changes the model
+    files += [_abs(_mesh_path(spec, base, m.file)) for m in spec.meshes if m.file]  # missing ones too: one that appears changes the model
     missing = {m.name or Path(m.file).stem: m for m in spec.meshes if m.file and not _mesh_path(spec, base, m.file).is_file()}
     if missing:
         needs = set()
@@ -331,15 +331,23 @@ def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = ()
     path = Path(path)
     files = [] if files is None else files
     if fmt == "urdf":
-        files.append(path.resolve())
+        files.append(_abs(path))
         return _urdf_spec(path, tuple(xacro_args), files)
     spec, notes = _mjcf_spec(path, files)
     return spec, None, notes
 
 
+def _abs(path) -> Path:
+    """``path`` made absolute as written: symlinks kept (``file_stamps`` follows them, and sees a
+    re-pointed one; a resolved path would name the old target for good)."""
+    return Path(os.path.abspath(path))
+
+
 def file_stamps(files) -> tuple:
-    """(path, mtime [ns], size, inode) of each file, (path, None) where it is missing: what
-    changes when a file is written or replaced."""
+    """(path, mtime [ns], ctime [ns], size, inode, the path with symlinks resolved) of each file,
+    (path, None) where it is missing: what changes when a file is written or replaced, or a
+    symlink on the way is re-pointed. The ctime (which no user can set) catches a same-size
+    rewrite that keeps the mtime (``cp -p``, ``rsync -t``, a clock coarser than the two writes)."""
     out = []
     for f in files:
         try:
@@ -347,7 +355,7 @@ def file_stamps(files) -> tuple:
         except OSError:
             out.append((str(f), None))
         else:
-            out.append((str(f), st.st_mtime_ns, st.st_size, st.st_ino))
+            out.append((str(f), st.st_mtime_ns, st.st_ctime_ns, st.st_size, st.st_ino, os.path.realpath(f)))
     return tuple(out)
 
 

@@ -145,6 +145,39 @@ def test_an_edited_xacro_include_is_read_again_in_the_same_session(write):
     np.testing.assert_allclose(R.mass_matrix(second, np.zeros(2))[0, 0], M00_PER_KG * 3.5, atol=M_TOL)
 
 
+def test_a_repointed_symlinked_include_is_read_again(write, tmp_path):
+    """The include's path was stored resolved (the old target), so re-pointing the link changed
+    no stamp and the cached robot kept the old masses."""
+    import os
+
+    write("arm_1.xml", ARM_BODIES.format(m=1))
+    write("arm_2.xml", ARM_BODIES.format(m=3.5))
+    os.symlink("arm_1.xml", tmp_path / "arm.xml")
+    main = write("main.xml", '<mujoco model="inc"><compiler angle="radian"/><include file="arm.xml"/></mujoco>')
+    first = R.get_robot(main, "tool", ("x", "y"))
+    assert [p.name for p in first.files] == ["main.xml", "arm.xml"]
+    os.remove(tmp_path / "arm.xml")
+    os.symlink("arm_2.xml", tmp_path / "arm.xml")
+    np.testing.assert_allclose(R.get_robot(main, "tool", ("x", "y")).mj_model.body_mass, [0.0, 3.5, 3.5], atol=0)
+
+
+def test_a_same_size_rewrite_keeping_the_mtime_is_read_again(write):
+    """cp -p / rsync -t of an equal-size variant, or a clock coarser than the two writes: mtime, size
+    and inode stay; only st_ctime_ns (which no user can set) tells."""
+    import os
+
+    arm = write("arm.xml", ARM_BODIES.format(m=1))
+    st = os.stat(arm)
+    first = R.get_robot(arm, "tool", ("x", "y"))
+    with open(arm, "r+") as f:  # in place: same inode
+        f.write(ARM_BODIES.format(m=7))  # same length
+    os.utime(arm, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert os.stat(arm).st_size == st.st_size and os.stat(arm).st_mtime_ns == st.st_mtime_ns
+    second = R.get_robot(arm, "tool", ("x", "y"))
+    assert second is not first
+    np.testing.assert_allclose(second.mj_model.body_mass, [0.0, 7.0, 7.0], atol=0)
+
+
 # D4 -------------------------------------------------------------------------------------------
 
 PAPER = (LAYOUTS / "paper_2link.toml").read_text().replace('mjcf = "robots/planar_2r.xml"', f'mjcf = "{(LAYOUTS / "robots" / "planar_2r.xml").as_posix()}"')
