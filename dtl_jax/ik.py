@@ -345,7 +345,10 @@ def nearest_reachable(robot: Robot, target: jax.Array, target_rot: jax.Array, q0
     """q minimising c(q) = |[task(FK(q)) - target; reach * range_violation(q)]|^2 / 2 (a local
     minimum), by ``iters`` Levenberg-Marquardt steps from q0 on the exact Hessian: it converges
     where Newton cannot, at targets out of reach or reachable only outside the joint ranges, to
-    the closest configuration in range.
+    the minimiser of that penalised miss. The range term is a quadratic penalty, not a bound: at
+    a target reachable only outside the ranges the minimiser lies outside them too, trading a
+    little range violation for a smaller miss (the paper arm at (0, -1.5): q = (-34.8, 161.4) deg,
+    with q1's range from -30 deg and q2's up to 144 deg), not at the closest configuration in range.
 
     The Hessian keeps the large-residual term sum_i e_i d2e_i/dq2: out of reach the minimum lies
     on the stretched-arm boundary, where J^T J is singular along the bending direction and only

@@ -199,7 +199,7 @@ class Layout:
             if key not in fields:
                 raise LayoutError(self.source, f"conveyor.{key}", f"unknown field; allowed: {sorted(fields)}")
         raw = dataclasses.asdict(self.conveyor) | {k: _plain(v) for k, v in changes.items()}
-        if "tool_turns" not in changes and not any(t in ("rx", "ry", "rz") for t in self.task):
+        if "tool_turns" not in changes and not _robot.holds_rotation(self.task):
             raw.pop("tool_turns")  # the default: a task without rotation takes no tool_turns
         return dataclasses.replace(self, conveyor=_conveyor(raw, self.source, self.robot))
 
@@ -281,8 +281,7 @@ def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
         return None
     off = [_robot.TASK_COORDS[i] for i in free if np.any(np.abs(v[:, i]) > UNIT_TOL)]
     held = [_robot.TASK_COORDS[i] for i in range(3) if i in robot.task_rows]
-    task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
-    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {task} does not hold and the arm does not follow: it "
+    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {_task(robot)} does not hold and the arm does not follow: it "
             f"could not track it there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'}), or in the arm's own plane")
 
 
@@ -375,7 +374,7 @@ def _v(x) -> list[float]:
 
 
 def _task(robot: _robot.Robot) -> list[str]:
-    return [_robot.TASK_COORDS[r] for r in robot.task_rows]
+    return robot.task
 
 
 def _quat_matrix(quat) -> np.ndarray:
@@ -677,7 +676,7 @@ def layout_dict(layout: Layout, relative_to: str | os.PathLike | None = None) ->
             "radius": float(c.radius),
             "speed": float(c.speed),
         }
-        if any(t in ("rx", "ry", "rz") for t in layout.task):  # else it would change nothing: load_layout refuses it
+        if _robot.holds_rotation(layout.task):  # else it would change nothing: load_layout refuses it
             conveyor["tool_turns"] = bool(c.tool_turns)
     else:
         conveyor = {

@@ -32,6 +32,11 @@ TASK_COORDS = ("x", "y", "z", "rx", "ry", "rz")
 #: pipeline). Both agree with MuJoCo C to rounding (the tests hold each to it).
 BACKENDS = ("chain", "mjx")
 
+def holds_rotation(task) -> bool:
+    """Whether the task coordinate names ``task`` hold a rotation (rx, ry or rz)."""
+    return any(TASK_COORDS.index(t) >= 3 for t in task)
+
+
 _SUPPORTED_JOINTS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
 
@@ -95,7 +100,12 @@ class Robot:
     @property
     def has_rotation(self) -> bool:
         """Whether any rotation coordinate (rx, ry, rz) is held on the line."""
-        return any(r >= 3 for r in self.task_rows)
+        return holds_rotation(self.task)
+
+    @property
+    def task(self) -> list[str]:
+        """The held task coordinate names (x y z rx ry rz), in ``task_rows`` order."""
+        return [TASK_COORDS[r] for r in self.task_rows]
 
     @property
     def dtype(self):
@@ -389,12 +399,13 @@ RANK_SAMPLES = 16
 RANK_RCOND = 1e-8
 
 
-def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
-    """(6, n) site Jacobians ``[jacp; jacr]`` (MuJoCo C's ``mj_jacSite``) at ``RANK_SAMPLES``
-    random configurations in the ranges (seed 0), one at a time."""
+def _sampled_configurations(m: mujoco.MjModel, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """``mujoco.MjData`` after ``mj_kinematics`` at ``RANK_SAMPLES`` random configurations in the
+    ranges (seed 0; +-pi for an unlimited hinge, +-reach for an unlimited slide), one at a time
+    (the same data object, overwritten): the one sampler of ``_sampled_jacobians`` and
+    ``_sampled_site_poses``, so they see the same configurations."""
     rng = np.random.default_rng(0)
     d = mujoco.MjData(m)
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
     span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
     lo = np.where(np.isfinite(lower), lower, -span)
@@ -402,6 +413,14 @@ def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper
     for _ in range(RANK_SAMPLES):
         d.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(m, d)
+        yield d
+
+
+def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """(6, n) site Jacobians ``[jacp; jacr]`` (MuJoCo C's ``mj_jacSite``) at the
+    ``_sampled_configurations``, one at a time."""
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for d in _sampled_configurations(m, lower, upper, reach):
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
         yield np.vstack([jacp, jacr])
@@ -425,17 +444,9 @@ def _signed(U: np.ndarray) -> np.ndarray:
 
 
 def _sampled_site_poses(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
-    """(position (3,) [m], rotation (3, 3)) of the site at the configurations ``_sampled_jacobians``
-    samples (the same ones, seed 0)."""
-    rng = np.random.default_rng(0)
-    d = mujoco.MjData(m)
-    hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
-    span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
-    lo = np.where(np.isfinite(lower), lower, -span)
-    hi = np.where(np.isfinite(upper), upper, span)
-    for _ in range(RANK_SAMPLES):
-        d.qpos[:] = rng.uniform(lo, hi)
-        mujoco.mj_kinematics(m, d)
+    """(position (3,) [m], rotation (3, 3)) of the site at the ``_sampled_configurations`` (those
+    of ``_sampled_jacobians``)."""
+    for d in _sampled_configurations(m, lower, upper, reach):
         yield d.site_xpos[site_id].copy(), d.site_xmat[site_id].reshape(3, 3).copy()
 
 
