@@ -305,9 +305,6 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             m = spec.compile()
         except Exception as exc:
             raise RobotLoadError(f"MuJoCo could not add the payload: {robotfile._one_line(exc)}") from None
-    coupling = _coupling_error(m)
-    if coupling is not None:
-        raise RobotLoadError(coupling)
     if fmt == "mjcf":
         file_limits = robotfile.mjcf_limits(m)
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]
@@ -315,6 +312,11 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         raise RobotLoadError("every joint must be a hinge or a slide (no free or ball joints)")
     if len(task) != m.njnt:
         raise RobotLoadError(f"task has {len(task)} coordinates but the robot has {m.njnt} joints {[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]}")
+    # Only now: a Menagerie arm with a gripper hears first that its joints outnumber the task
+    # (whose fix, dropping the gripper, drops the gripper's <equality> too).
+    coupling = _coupling_error(m)
+    if coupling is not None:
+        raise RobotLoadError(coupling)
     names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt))
     unlimited = {js.name for js in spec.joints if js.limited == mujoco.mjtLimited.mjLIMITED_FALSE}
     for j in range(m.njnt):

@@ -377,6 +377,20 @@ def test_joint_couplings_in_an_mjcf_are_refused(write, coupling, words):
         assert dtl_jax.load_layout(_layout(write, "i.xml", name="i.toml")).n == 2
 
 
+def test_an_arm_with_a_coupled_gripper_hears_of_the_joint_count_first(write):
+    """A Menagerie arm with a gripper: two finger slides coupled by an <equality> on link2. The
+    coupling refusal came first (fix it, and the joint count refused the file next); the joint
+    count is the one to fix (dropping the gripper drops its <equality> too)."""
+    old = '<site name="tool" pos="1 0 0"/>'
+    assert old in PLANAR
+    fingers = "".join(f'<body name="f{i}"><joint name="f{i}" type="slide" axis="0 1 0" range="0 0.04"/>'
+                      f'<inertial pos="0 0 0" mass="0.1" diaginertia="1e-4 1e-4 1e-4"/></body>' for i in (1, 2))
+    xml = PLANAR.replace(old, old + fingers).replace("</worldbody>", '</worldbody>\n  <equality><joint joint1="f1" joint2="f2"/></equality>')
+    write("g.xml", xml)
+    msg = _refused(_layout(write, "g.xml"), "robot.task", "task has 2 coordinates but the robot has 4 joints")
+    assert "equality" not in msg
+
+
 def test_a_urdf_mimic_is_refused(write):
     _refused(_urdf_layout(write, Q2_LIMIT + '<mimic joint="q1" multiplier="1" offset="0"/>', "mimic"), "robot.urdf",
              "mimic.urdf: joint 'q2': <mimic joint='q1'> couples it to another joint")
