@@ -136,6 +136,10 @@ class Layout:
             robot file states it (e.g. ``"URDF <limit effort>"``). Accelerations are always the layout's.
         backend: where kinematics and dynamics come from, ``"chain"`` (default) or ``"mjx"``
             (``robot.BACKENDS``; the same numbers): a computation choice, not written to TOML.
+        robot_stamps: the robot's ``Robot.file_stamps`` when the layout was loaded (() when built
+            in code: not checked): ``robot`` refuses a robot file edited since, whose model would
+            not match the limits, seed and conveyor checks taken from it at load. Not compared,
+            hashed or shown (a layout loaded again after the edit compares equal).
     """
 
     name: str
@@ -155,6 +159,7 @@ class Layout:
     xacro_args: tuple = ()
     limit_sources: tuple = ()
     backend: str = "chain"
+    robot_stamps: tuple = dataclasses.field(default=(), compare=False, repr=False)
 
     @property
     def n(self) -> int:
@@ -163,8 +168,18 @@ class Layout:
 
     @property
     def robot(self) -> _robot.Robot:
-        """The robot model (cached per robot file, site or tcp, task, payload and JAX float dtype)."""
-        return _robot.get_robot(self.mjcf, None if self.tcp else self.site, self.task, self.payload, self.backend, fmt=self.robot_format, tcp=self.tcp, xacro_args=self.xacro_args)
+        """The robot model (cached per robot file, site or tcp, task, payload and JAX float dtype).
+
+        Raises:
+            LayoutError: (key ``robot``) the robot file, or a file it includes, changed since this
+                layout was loaded: its limits and checks are the old file's.
+        """
+        rob = _robot.get_robot(self.mjcf, None if self.tcp else self.site, self.task, self.payload, self.backend, fmt=self.robot_format, tcp=self.tcp, xacro_args=self.xacro_args)
+        if self.robot_stamps and rob.file_stamps != self.robot_stamps:
+            changed = [str(f) for f, a, b in zip(rob.files, rob.file_stamps, self.robot_stamps) if a != b] if len(rob.file_stamps) == len(self.robot_stamps) else []
+            raise LayoutError(self.source, "robot", f"the robot file {self.mjcf.name} changed since this layout was loaded ({', '.join(changed) or 'its includes'}): its "
+                                                    "limits, seed and conveyor checks are the old file's; load the layout again")
+        return rob
 
     def with_backend(self, backend: str) -> "Layout":
         """A copy computing with another backend (``"chain"`` or ``"mjx"``: the same numbers)."""
@@ -184,7 +199,7 @@ class Layout:
             if key not in fields:
                 raise LayoutError(self.source, f"conveyor.{key}", f"unknown field; allowed: {sorted(fields)}")
         raw = dataclasses.asdict(self.conveyor) | {k: _plain(v) for k, v in changes.items()}
-        if "tool_turns" not in changes and not any(t in ("rx", "ry", "rz") for t in self.task):
+        if "tool_turns" not in changes and not _robot.holds_rotation(self.task):
             raw.pop("tool_turns")  # the default: a task without rotation takes no tool_turns
         return dataclasses.replace(self, conveyor=_conveyor(raw, self.source, self.robot))
 
@@ -266,15 +281,22 @@ def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
         return None
     off = [_robot.TASK_COORDS[i] for i in free if np.any(np.abs(v[:, i]) > UNIT_TOL)]
     held = [_robot.TASK_COORDS[i] for i in range(3) if i in robot.task_rows]
-    task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
-    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {task} does not hold and the arm does not follow: it "
+    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {_task(robot)} does not hold and the arm does not follow: it "
             f"could not track it there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'}), or in the arm's own plane")
 
 
 #: How far [m] a line may lie off the arm along a direction no joint moves the tool
-#: (``unheld_position_error``), and by how much [1] (sin of the angle) a tool axis that no joint
-#: turns may differ from the arm's (``unheld_rotation_error``): typed values to 6 digits pass.
+#: (``unheld_position_error``: beyond the tool's slab, times max(1, reach): the typed origin,
+#: normal and offset are each off by up to ``UNIT_TOL`` relative, which moves a foot a reach away
+#: by ~UNIT_TOL x reach, so an absolute tolerance would refuse a big arm's correctly typed line),
+#: and by how much [1] (the chord, ~ the angle) a tool axis that no joint turns may differ from the
+#: arm's beyond its own sampled deviation (``unheld_rotation_error``): typed values to 6 digits pass.
 ARM_TOL = 1e-6
+
+
+def arm_tol(robot: _robot.Robot) -> float:
+    """``ARM_TOL`` [m] scaled with the reach: ARM_TOL x max(1, reach)."""
+    return ARM_TOL * max(1.0, float(robot.reach))
 
 
 def _axis_name(u: np.ndarray) -> str:
@@ -283,39 +305,66 @@ def _axis_name(u: np.ndarray) -> str:
     return _robot.TASK_COORDS[i] if abs(abs(u[i]) - 1.0) <= 1e-9 else f"n . p (n = {_v(u)})"
 
 
+def _off_slabs(robot: _robot.Robot, points) -> np.ndarray:
+    """(M,) bool: which points (M, 3) [m] lie outside a slab of ``Robot.fixed_slabs`` widened
+    by ``arm_tol``."""
+    P = np.atleast_2d(np.asarray(points, float))
+    U, lo, hi = robot.fixed_slabs
+    if not len(U):
+        return np.zeros(len(P), bool)
+    X, tol = P @ U.T, arm_tol(robot)
+    return np.any((X < lo - tol) | (X > hi + tol), axis=1)
+
+
+def first_off_arm(robot: _robot.Robot, feet) -> int | None:
+    """Index of the first of ``feet`` (M, 3) [m] (points of lines) that lies off the arm along a
+    direction no joint moves the tool (``unheld_position_error`` says why), or None."""
+    bad = _off_slabs(robot, feet)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
 def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
     """What is wrong where ``point`` (3,) [m], a point of the line (its foot, an arc's centre),
     lies off the arm along a direction no joint moves the tool (None if nothing): a planar arm's
-    tool stays in its plane (``Robot.fixed_positions``), and the analysis tracks the held
-    coordinates only, so a line above that plane would be computed as if it were in it. The
-    layout's check of ``conveyor.origin``/``offset``/``normal`` and an arc's centre; the CLI's
-    for ``sweep --origins`` (``what`` names the value, e.g. ``"origins[2]"``)."""
+    tool stays in its plane (``Robot.fixed_slabs``: a slab a few um thick for rounded axes), and
+    the analysis tracks the held coordinates only, so a line above that plane would be computed as
+    if it were in it. The layout's check of ``conveyor.origin``/``offset``/``normal`` and an arc's
+    centre; ``sweep._check_in_arm_plane``'s for ``sweep --origins`` (``what`` names the value, e.g.
+    ``"origins[2]"``). Allowed: the slab widened by ``arm_tol``."""
     point = np.asarray(point, float)
-    for u, c in zip(*robot.fixed_positions):
-        x, c = float(u @ point), round(float(c), 12) + 0.0  # (c: no -2e-17 in the message)
-        if abs(x - c) > ARM_TOL:
-            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
-            return (f"{what} puts the line at {_axis_name(u)} = {x:.6g} m, but the tool is at {_axis_name(u)} = {c:.6g} m in every "
-                    f"configuration (robot.task = {task} does not hold it and no joint moves it): the line would be computed as if it were "
-                    f"there; allowed: a line at {_axis_name(u)} = {c:.6g} m (within {ARM_TOL:g} m)")
+    tol = arm_tol(robot)
+    for u, lo, hi in zip(*robot.fixed_slabs):
+        x = float(u @ point)
+        if lo - tol <= x <= hi + tol:
+            continue
+        name = _axis_name(u)
+        if hi - lo <= tol:  # a plane to the tolerance: one height
+            c = round(float((lo + hi) / 2), 12) + 0.0  # (no -2e-17 in the message)
+            at, allowed = f"at {name} = {c:.6g} m", f"a line at {name} = {c:.6g} m (within {tol:g} m)"
+        else:
+            span = f"[{round(float(lo), 12) + 0.0:.9g}, {round(float(hi), 12) + 0.0:.9g}] m"
+            at, allowed = f"within {name} in {span}", f"a line with {name} in {span} (widened by {tol:g} m)"
+        return (f"{what} puts the line at {name} = {x:.6g} m, but the tool is {at} in every "
+                f"configuration (robot.task = {_task(robot)} does not hold it and no joint moves it): the line would be computed as if it were "
+                f"there; allowed: {allowed}")
     return None
 
 
 def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
     """What is wrong where the tool orientation ``rot`` (3, 3) (world from site) turns a tool
-    axis that no joint turns (``Robot.fixed_tool_axes``: a SCARA's quill stays vertical) away
-    from where the arm has it (None if nothing): the analysis holds the task's rotation
-    coordinates only, so the rest of such an orientation would be ignored."""
+    axis that no joint turns (``Robot.fixed_tool_cones``: a SCARA's quill stays vertical, to its
+    sampled deviation) away from where the arm has it (None if nothing): the analysis holds the
+    task's rotation coordinates only, so the rest of such an orientation would be ignored."""
     rot = np.asarray(rot, float)
-    for u, w in zip(*robot.fixed_tool_axes):
+    for u, w, dev in zip(*robot.fixed_tool_cones):
         got = rot @ w  # where the orientation puts the tool axis w
         err = float(np.linalg.norm(got - u))
-        if err > ARM_TOL:
+        if err > dev + ARM_TOL:
             angle = float(np.degrees(2 * np.arcsin(min(1.0, err / 2))))
-            task = [_robot.TASK_COORDS[r] for r in robot.task_rows]
+            within = f"within {ARM_TOL:g}" if dev <= ARM_TOL else f"within {dev + ARM_TOL:.3g}: the arm's own deviation {dev:.3g} + {ARM_TOL:g}"
             return (f"{what} turns the tool axis {_v(w)} (site frame) to {_v(got)}, {angle:.6g} deg from {_v(u)}, where it is in every "
-                    f"configuration (robot.task = {task}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
-                    f"with that axis along {_v(u)} (within {ARM_TOL:g})")
+                    f"configuration (robot.task = {_task(robot)}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
+                    f"with that axis along {_v(u)} ({within})")
     return None
 
 
@@ -325,7 +374,7 @@ def _v(x) -> list[float]:
 
 
 def _task(robot: _robot.Robot) -> list[str]:
-    return [_robot.TASK_COORDS[r] for r in robot.task_rows]
+    return robot.task
 
 
 def _quat_matrix(quat) -> np.ndarray:
@@ -387,7 +436,8 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
             raise LayoutError(source, "conveyor.tool_turns", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so whether the "
                                                              "tool turns with the part would change nothing: leave it out")
         if turns and robot.has_rotation:
-            tilted = [u for u in robot.fixed_tool_axes[0] if np.linalg.norm(np.cross(u, axis)) > ARM_TOL]
+            U, _, dev = robot.fixed_tool_cones
+            tilted = [u for u, d in zip(U, dev) if np.linalg.norm(np.cross(u, axis)) > d + ARM_TOL]
             if tilted:
                 raise LayoutError(source, "conveyor.tool_turns", f"the tool turning with the part about the axis {list(axis)} would turn its axis "
                                                                  f"along {_v(tilted[0])}, which no joint turns (robot.task = {_task(robot)}); "
@@ -538,6 +588,7 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
         tcp=tcp,
         xacro_args=xacro_args,
         limit_sources=tuple(sources),
+        robot_stamps=rob.file_stamps,
     )
 
 
@@ -625,7 +676,7 @@ def layout_dict(layout: Layout, relative_to: str | os.PathLike | None = None) ->
             "radius": float(c.radius),
             "speed": float(c.speed),
         }
-        if any(t in ("rx", "ry", "rz") for t in layout.task):  # else it would change nothing: load_layout refuses it
+        if _robot.holds_rotation(layout.task):  # else it would change nothing: load_layout refuses it
             conveyor["tool_turns"] = bool(c.tool_turns)
     else:
         conveyor = {

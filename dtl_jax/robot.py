@@ -32,6 +32,11 @@ TASK_COORDS = ("x", "y", "z", "rx", "ry", "rz")
 #: pipeline). Both agree with MuJoCo C to rounding (the tests hold each to it).
 BACKENDS = ("chain", "mjx")
 
+def holds_rotation(task) -> bool:
+    """Whether the task coordinate names ``task`` hold a rotation (rx, ry or rz)."""
+    return any(TASK_COORDS.index(t) >= 3 for t in task)
+
+
 _SUPPORTED_JOINTS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
 
@@ -95,7 +100,12 @@ class Robot:
     @property
     def has_rotation(self) -> bool:
         """Whether any rotation coordinate (rx, ry, rz) is held on the line."""
-        return any(r >= 3 for r in self.task_rows)
+        return holds_rotation(self.task)
+
+    @property
+    def task(self) -> list[str]:
+        """The held task coordinate names (x y z rx ry rz), in ``task_rows`` order."""
+        return [TASK_COORDS[r] for r in self.task_rows]
 
     @property
     def dtype(self):
@@ -124,30 +134,52 @@ class Robot:
         return d.xaxis[jnt].copy()
 
     @functools.cached_property
-    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (k, 3), c (k,)): world unit vectors u along which no joint moves the site, with its
-        coordinate u . p [m] (the same at every one of ``RANK_SAMPLES`` random configurations, to
-        ``FIXED_TOL``): the normal of a planar arm's plane and its height (k = 1), none (k = 0)
-        for an arm that moves the site in 3-D. Each has components the task does not hold (else
-        the task Jacobian would be singular everywhere)."""
+    def fixed_slabs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(U (k, 3), lo (k,), hi (k,)): world unit vectors u along which the joints (next to) do not
+        move the site, with the slab [lo, hi] [m] of u . p over ``RANK_SAMPLES`` random
+        configurations: the normal of a planar arm's plane and its height (k = 1; lo = hi to
+        rounding for an exactly planar arm, a few um apart for a vendor file's rounded axes), none
+        (k = 0) for an arm that moves the site in 3-D. A direction counts when its sampled spread
+        hi - lo is at most ``FIXED_SPREAD`` x max(1, reach)."""
         P = np.array([p for p, _ in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)])
-        mean = P.mean(axis=0)
-        _, sv, vt = np.linalg.svd(P - mean)
-        U = _signed(vt[sv <= FIXED_TOL * max(1.0, self.reach)])
-        return U, U @ mean
+        _, _, vt = np.linalg.svd(P - P.mean(axis=0))
+        X = P @ vt.T
+        keep = np.ptp(X, axis=0) <= FIXED_SPREAD * max(1.0, self.reach)
+        U = _signed(vt[keep])
+        X = P @ U.T
+        return U, X.min(axis=0) if len(U) else np.zeros(0), X.max(axis=0) if len(U) else np.zeros(0)
+
+    @property
+    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), c (k,)): ``fixed_slabs``' directions with the middle of each slab [m] (kept
+        for callers written for exactly planar arms; check points with ``fixed_slabs``, or
+        ``layout.first_off_arm``)."""
+        U, lo, hi = self.fixed_slabs
+        return U, (lo + hi) / 2
 
     @functools.cached_property
-    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (k, 3), W (k, 3)): world unit vectors u that the site frame sees the same in every
-        configuration, R(q)^T u = w (at ``RANK_SAMPLES`` random ones, to ``FIXED_TOL``): no joint
-        turns the tool's axis w away from u. A SCARA's or a planar arm's: u = z (k = 1); an arm of
-        slides only: every u (k = 3); a 6-axis arm: none."""
+    def fixed_tool_cones(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(U (k, 3), W (k, 3), dev (k,)): world unit vectors u that the site frame sees (next to)
+        the same in every configuration, R(q)^T u ~ w (at ``RANK_SAMPLES`` random ones): no joint
+        turns the tool's axis w away from u by more than dev = max |R(q) w - u| [1] over the
+        samples (0 to rounding for an exact SCARA; ~1e-5 for a vendor file's rounded axis). A
+        direction counts when the sampled R(q)^T u differ by at most ``FIXED_SPREAD``. A SCARA's or
+        a planar arm's: u = z (k = 1); an arm of slides only: every u (k = 3); a 6-axis arm: none."""
         Rs = [R for _, R in _sampled_site_poses(self.mj_model, self.site_id, self.q_lower, self.q_upper, self.reach)]
-        A = np.vstack([R.T - Rs[0].T for R in Rs[1:]])
-        _, sv, vt = np.linalg.svd(A)
-        sv = np.concatenate([sv, np.zeros(3 - len(sv))])
-        U = _signed(vt[sv <= FIXED_TOL])
-        return U, U @ Rs[0]  # rows: (R0^T u)^T = u^T R0
+        _, _, vt = np.linalg.svd(np.vstack([R.T - Rs[0].T for R in Rs[1:]]))
+        Ws = np.array([vt @ R for R in Rs])  # (samples, 3 candidates u, 3): rows (R^T u)^T = u^T R
+        spread = np.max(np.linalg.norm(Ws - Ws[:1], axis=2), axis=0)
+        U = _signed(vt[spread <= FIXED_SPREAD])
+        W = np.mean([U @ R for R in Rs], axis=0).reshape(len(U), 3)
+        W = W / np.linalg.norm(W, axis=1, keepdims=True) if len(U) else W
+        dev = np.array([max(float(np.linalg.norm(R @ w - u)) for R in Rs) for u, w in zip(U, W)])
+        return U, W, dev
+
+    @property
+    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (k, 3), W (k, 3)) of ``fixed_tool_cones``."""
+        U, W, _ = self.fixed_tool_cones
+        return U, W
 
     @functools.cached_property
     def _fingerprint(self) -> str:
@@ -273,9 +305,6 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             m = spec.compile()
         except Exception as exc:
             raise RobotLoadError(f"MuJoCo could not add the payload: {robotfile._one_line(exc)}") from None
-    coupling = _coupling_error(m)
-    if coupling is not None:
-        raise RobotLoadError(coupling)
     if fmt == "mjcf":
         file_limits = robotfile.mjcf_limits(m)
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]
@@ -283,13 +312,25 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
         raise RobotLoadError("every joint must be a hinge or a slide (no free or ball joints)")
     if len(task) != m.njnt:
         raise RobotLoadError(f"task has {len(task)} coordinates but the robot has {m.njnt} joints {[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]}")
+    # Only now: a Menagerie arm with a gripper hears first that its joints outnumber the task
+    # (whose fix, dropping the gripper, drops the gripper's <equality> too).
+    coupling = _coupling_error(m)
+    if coupling is not None:
+        raise RobotLoadError(coupling)
     names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt))
     unlimited = {js.name for js in spec.joints if js.limited == mujoco.mjtLimited.mjLIMITED_FALSE}
     for j in range(m.njnt):
         lo, hi = m.jnt_range[j]
-        if lo > hi and names[j] not in unlimited:  # MuJoCo takes such a range (limited="auto") as no range at all
-            unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
-            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower <= upper, or no range for an unlimited joint")
+        if names[j] in unlimited:
+            continue
+        unit = "rad" if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE else "m"
+        if lo > hi:  # MuJoCo takes such a range (limited="auto") as no range at all
+            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} is inverted (lower > upper), which MuJoCo would read as no range at all; allowed: lower < upper, or no range for an unlimited joint")
+        # range="1 1" (or limited="true" with lower = upper): MuJoCo ignores the limit and the joint
+        # is unlimited. (range="0 0" without limited="true" is MuJoCo's own "no range": left alone.)
+        if lo == hi and (lo != 0.0 or m.jnt_limited[j]):
+            raise RobotLoadError(f"joint {names[j]!r}: its range [{lo:.6g}, {hi:.6g}] {unit} cannot move: lower = upper (MuJoCo would read it as no range at "
+                                 "all, an unlimited joint); allowed: lower < upper, or no range for an unlimited joint (a locked joint: leave it out)")
     limited = m.jnt_limited.astype(bool)
     for j in range(m.njnt):
         if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_SLIDE and not limited[j]:
@@ -360,12 +401,13 @@ RANK_SAMPLES = 16
 RANK_RCOND = 1e-8
 
 
-def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
-    """(6, n) site Jacobians ``[jacp; jacr]`` (MuJoCo C's ``mj_jacSite``) at ``RANK_SAMPLES``
-    random configurations in the ranges (seed 0), one at a time."""
+def _sampled_configurations(m: mujoco.MjModel, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """``mujoco.MjData`` after ``mj_kinematics`` at ``RANK_SAMPLES`` random configurations in the
+    ranges (seed 0; +-pi for an unlimited hinge, +-reach for an unlimited slide), one at a time
+    (the same data object, overwritten): the one sampler of ``_sampled_jacobians`` and
+    ``_sampled_site_poses``, so they see the same configurations."""
     rng = np.random.default_rng(0)
     d = mujoco.MjData(m)
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
     span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
     lo = np.where(np.isfinite(lower), lower, -span)
@@ -373,15 +415,28 @@ def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper
     for _ in range(RANK_SAMPLES):
         d.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(m, d)
+        yield d
+
+
+def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
+    """(6, n) site Jacobians ``[jacp; jacr]`` (MuJoCo C's ``mj_jacSite``) at the
+    ``_sampled_configurations``, one at a time."""
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for d in _sampled_configurations(m, lower, upper, reach):
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
         yield np.vstack([jacp, jacr])
 
 
-#: What counts as "the same at every sampled configuration" for ``Robot.fixed_positions`` (m,
-#: times the reach where above 1 m) and ``Robot.fixed_tool_axes`` (1): float64 forward kinematics
-#: repeats to 1e-15; any joint that moves it at all moves it by far more over random samples.
-FIXED_TOL = 1e-9
+#: What counts as "the same at every sampled configuration" for ``Robot.fixed_slabs`` (the
+#: sampled spread of u . p, in m times max(1, reach)) and ``Robot.fixed_tool_cones`` (of R^T u, 1):
+#: random configurations over the joint ranges move the site by a sizeable fraction of the reach
+#: along every direction that a joint really moves it in (and turn a really turned axis by
+#: radians), while a vendor file's rounded axis (URDF rpy="1.5708 0 0" is 3.7e-6 rad off; printed
+#: to 3-4 digits, up to ~1e-4 rad) moves it by only reach x that angle. 1e-3 sits between the two:
+#: a 1 mm per m of reach (a 1 mrad tilt) spread is a plane that the file meant, and is kept as
+#: the slab it is (the checks allow the whole slab, so nothing the arm reaches is refused).
+FIXED_SPREAD = 1e-3
 
 
 def _signed(U: np.ndarray) -> np.ndarray:
@@ -391,17 +446,9 @@ def _signed(U: np.ndarray) -> np.ndarray:
 
 
 def _sampled_site_poses(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper: np.ndarray, reach: float):
-    """(position (3,) [m], rotation (3, 3)) of the site at the configurations ``_sampled_jacobians``
-    samples (the same ones, seed 0)."""
-    rng = np.random.default_rng(0)
-    d = mujoco.MjData(m)
-    hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
-    span = np.where(hinge, np.pi, reach if np.isfinite(reach) else 1.0)
-    lo = np.where(np.isfinite(lower), lower, -span)
-    hi = np.where(np.isfinite(upper), upper, span)
-    for _ in range(RANK_SAMPLES):
-        d.qpos[:] = rng.uniform(lo, hi)
-        mujoco.mj_kinematics(m, d)
+    """(position (3,) [m], rotation (3, 3)) of the site at the ``_sampled_configurations`` (those
+    of ``_sampled_jacobians``)."""
+    for d in _sampled_configurations(m, lower, upper, reach):
         yield d.site_xpos[site_id].copy(), d.site_xmat[site_id].reshape(3, 3).copy()
 
 

@@ -145,6 +145,39 @@ def test_an_edited_xacro_include_is_read_again_in_the_same_session(write):
     np.testing.assert_allclose(R.mass_matrix(second, np.zeros(2))[0, 0], M00_PER_KG * 3.5, atol=M_TOL)
 
 
+def test_a_repointed_symlinked_include_is_read_again(write, tmp_path):
+    """The include's path was stored resolved (the old target), so re-pointing the link changed
+    no stamp and the cached robot kept the old masses."""
+    import os
+
+    write("arm_1.xml", ARM_BODIES.format(m=1))
+    write("arm_2.xml", ARM_BODIES.format(m=3.5))
+    os.symlink("arm_1.xml", tmp_path / "arm.xml")
+    main = write("main.xml", '<mujoco model="inc"><compiler angle="radian"/><include file="arm.xml"/></mujoco>')
+    first = R.get_robot(main, "tool", ("x", "y"))
+    assert [p.name for p in first.files] == ["main.xml", "arm.xml"]
+    os.remove(tmp_path / "arm.xml")
+    os.symlink("arm_2.xml", tmp_path / "arm.xml")
+    np.testing.assert_allclose(R.get_robot(main, "tool", ("x", "y")).mj_model.body_mass, [0.0, 3.5, 3.5], atol=0)
+
+
+def test_a_same_size_rewrite_keeping_the_mtime_is_read_again(write):
+    """cp -p / rsync -t of an equal-size variant, or a clock coarser than the two writes: mtime, size
+    and inode stay; only st_ctime_ns (which no user can set) tells."""
+    import os
+
+    arm = write("arm.xml", ARM_BODIES.format(m=1))
+    st = os.stat(arm)
+    first = R.get_robot(arm, "tool", ("x", "y"))
+    with open(arm, "r+") as f:  # in place: same inode
+        f.write(ARM_BODIES.format(m=7))  # same length
+    os.utime(arm, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert os.stat(arm).st_size == st.st_size and os.stat(arm).st_mtime_ns == st.st_mtime_ns
+    second = R.get_robot(arm, "tool", ("x", "y"))
+    assert second is not first
+    np.testing.assert_allclose(second.mj_model.body_mass, [0.0, 7.0, 7.0], atol=0)
+
+
 # D4 -------------------------------------------------------------------------------------------
 
 PAPER = (LAYOUTS / "paper_2link.toml").read_text().replace('mjcf = "robots/planar_2r.xml"', f'mjcf = "{(LAYOUTS / "robots" / "planar_2r.xml").as_posix()}"')
@@ -163,7 +196,7 @@ def _edit(write, text, old, new, name="e.toml"):
 def test_a_line_off_the_plane_of_a_planar_arm_is_refused(write, old, new, key, words):
     """Both gave the in-plane line's numbers (offset 0 and the paper's GTL) before."""
     msg = _refused(_edit(write, PAPER, old, new), key, words)
-    assert "allowed: a line at z = 0 m (within 1e-06 m)" in msg
+    assert "allowed: a line at z = 0 m (within 2e-06 m)" in msg  # ARM_TOL x the paper arm's reach, 2 m
 
 
 def test_a_line_in_the_plane_loads_and_the_helper_says_the_same(write, paper_layout):
@@ -178,6 +211,60 @@ def test_a_line_in_the_plane_loads_and_the_helper_says_the_same(write, paper_lay
         paper_layout.with_conveyor(origin=(0.0, 0.0, 0.5))
     # An arm that moves the tool in 3-D has no such direction: nothing to check.
     assert dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").robot.fixed_positions[0].shape == (0, 3)
+
+
+#: A vendor file's rounded axis: URDF rpy="1.5708 0 0" is 3.7e-6 rad off pi/2. The paper arm's
+#: second axis tilted by it moves the tool off z = 0 by up to ~1 reach x 3.7e-6 = 3.7e-6 m: well
+#: above the old exact test (1e-9), so the arm counted as 3-D and nothing was checked.
+NEAR_TILT = 3.7e-6
+
+
+def _near_planar(write, origin_z):
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text()
+    i = xml.rindex('axis="0 0 1"')  # q2's
+    write("near.xml", xml[:i] + f'axis="0 {NEAR_TILT!r} 1"' + xml[i + len('axis="0 0 1"'):])
+    text = PAPER.replace(f'mjcf = "{(LAYOUTS / "robots" / "planar_2r.xml").as_posix()}"', 'mjcf = "near.xml"')
+    return _edit(write, text, "origin = [0.0, 0.0, 0.0]", f"origin = [0.0, 0.0, {origin_z!r}]", name=f"near{origin_z}.toml")
+
+
+def test_a_belt_above_a_nearly_planar_arm_is_refused_and_one_in_its_plane_loads(write):
+    """Before: the belt 0.5 m above loaded and got the in-plane GTL (-1.5199, 1.5199)."""
+    msg = _refused(_near_planar(write, 0.5), "conveyor.origin", "puts the line at z = 0.5 m, but the tool is within z in [")
+    assert "widened by 2e-06 m" in msg  # ARM_TOL x reach (2 m)
+    lay = dtl_jax.load_layout(_near_planar(write, 0.0))
+    U, lo, hi = lay.robot.fixed_slabs
+    assert U.shape == (1, 3) and abs(U[0, 2]) > 1 - 1e-9
+    # The slab is the tool's sampled z: a few um thick (2 reaches x the tilt bounds it), not 0.
+    assert 1e-7 < hi[0] - lo[0] <= 2 * 2.0 * NEAR_TILT
+    from dtl_jax.layout import first_off_arm
+    assert first_off_arm(lay.robot, [[0.3, 1.3, 0.0], [0.3, 1.3, 0.5]]) == 1
+    assert first_off_arm(lay.robot, [[0.3, 1.3, 0.0]]) is None
+
+
+def test_a_tilted_tool_on_a_nearly_exact_scara_is_refused(write, tmp_path):
+    """The SCARA with j2's axis 3.7e-6 rad off vertical: its quill stays vertical to ~1e-5, and a
+    tool tilted 90 deg about x (which it cannot take) loaded before (fixed_tool_axes was empty)."""
+    xml = (LAYOUTS / "robots" / "scara_cobra600.xml").read_text()
+    old = '<joint name="j2" type="hinge" axis="0 0 1"'
+    assert old in xml
+    write("near_scara.xml", xml.replace(old, f'<joint name="j2" type="hinge" axis="0 {NEAR_TILT!r} 1"'))
+    text = SCARA.replace(f'mjcf = "{(LAYOUTS / "robots" / "scara_cobra600.xml").as_posix()}"', 'mjcf = "near_scara.xml"')
+    h = np.radians(90) / 2
+    _refused(_edit(write, text, SCARA_CONVEYOR, f"orientation = [{float(np.cos(h))!r}, {float(np.sin(h))!r}, 0.0, 0.0]\n" + SCARA_CONVEYOR),
+             "conveyor.orientation", "the arm cannot take that orientation")
+    # Upright it loads: the arm's own deviation (< 1e-4) is allowed.
+    assert dtl_jax.load_layout(write("up.toml", text)).robot.fixed_tool_cones[2][0] < 1e-4
+
+
+def test_the_off_plane_tolerance_scales_with_the_reach(write):
+    """ARM_TOL x max(1, reach): the paper arm (reach 2 m) takes a line 1.5e-6 m off its plane (typed
+    values off by UNIT_TOL relative move a foot a reach away by ~that; the absolute 1e-6 m refused
+    it) and refuses one 2.5e-6 m off."""
+    from dtl_jax.layout import ARM_TOL, arm_tol
+
+    ok = dtl_jax.load_layout(_edit(write, PAPER, "origin = [0.0, 0.0, 0.0]", "origin = [0.0, 0.0, 1.5e-6]"))
+    assert arm_tol(ok.robot) == ARM_TOL * 2.0
+    _refused(_edit(write, PAPER, "origin = [0.0, 0.0, 0.0]", "origin = [0.0, 0.0, 2.5e-6]", name="f.toml"), "conveyor.origin", "(within 2e-06 m)")
 
 
 def test_an_arc_centre_off_the_plane_is_refused(write):
@@ -288,6 +375,20 @@ def test_joint_couplings_in_an_mjcf_are_refused(write, coupling, words):
     if "equality" in coupling:
         write("i.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + coupling.replace("/></equality>", ' active="false"/></equality>')))
         assert dtl_jax.load_layout(_layout(write, "i.xml", name="i.toml")).n == 2
+
+
+def test_an_arm_with_a_coupled_gripper_hears_of_the_joint_count_first(write):
+    """A Menagerie arm with a gripper: two finger slides coupled by an <equality> on link2. The
+    coupling refusal came first (fix it, and the joint count refused the file next); the joint
+    count is the one to fix (dropping the gripper drops its <equality> too)."""
+    old = '<site name="tool" pos="1 0 0"/>'
+    assert old in PLANAR
+    fingers = "".join(f'<body name="f{i}"><joint name="f{i}" type="slide" axis="0 1 0" range="0 0.04"/>'
+                      f'<inertial pos="0 0 0" mass="0.1" diaginertia="1e-4 1e-4 1e-4"/></body>' for i in (1, 2))
+    xml = PLANAR.replace(old, old + fingers).replace("</worldbody>", '</worldbody>\n  <equality><joint joint1="f1" joint2="f2"/></equality>')
+    write("g.xml", xml)
+    msg = _refused(_layout(write, "g.xml"), "robot.task", "task has 2 coordinates but the robot has 4 joints")
+    assert "equality" not in msg
 
 
 def test_a_urdf_mimic_is_refused(write):
