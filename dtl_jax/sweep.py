@@ -444,14 +444,11 @@ def _check_in_arm_plane(rob, feet, shape, arc: bool) -> None:
     """Refuse a line whose foot (an arc's centre) lies off the arm along a direction no joint
     moves the tool (``layout.unheld_position_error``: a planar arm's plane): it would be computed
     as if it were in the plane. All lines at once; the message names the first such one."""
-    U, c = rob.fixed_positions
-    if len(U) == 0:
-        return
-    bad = np.any(np.abs(feet @ U.T - c) > _layout.ARM_TOL, axis=1)
-    if np.any(bad):
-        o, k, d = np.unravel_index(int(np.argmax(bad)), shape)
+    i = _layout.first_off_arm(rob, feet)
+    if i is not None:
+        o, k, d = np.unravel_index(i, shape)
         what = f"origins[{o}]" if arc else f"origins[{o}] + offsets[{d}] * normal[{k}]"
-        raise ValueError(unheld_position_error(rob, what, feet[int(np.argmax(bad))]))
+        raise ValueError(unheld_position_error(rob, what, feet[i]))
 
 
 #: Seconds between checkpoint writes during a sweep (it is also written on Ctrl-C).
