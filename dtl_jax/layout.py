@@ -281,7 +281,7 @@ def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
         return None
     off = [_robot.TASK_COORDS[i] for i in free if np.any(np.abs(v[:, i]) > UNIT_TOL)]
     held = [_robot.TASK_COORDS[i] for i in range(3) if i in robot.task_rows]
-    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {_task(robot)} does not hold and the arm does not follow: it "
+    return (f"{what} moves the part along {', '.join(off)}, which robot.task = {robot.task} does not hold and the arm does not follow: it "
             f"could not track it there; allowed: motion within the held position coordinates ({', '.join(held) or 'none'}), or in the arm's own plane")
 
 
@@ -306,20 +306,18 @@ def _axis_name(u: np.ndarray) -> str:
 
 
 def _off_slabs(robot: _robot.Robot, points) -> np.ndarray:
-    """(M,) bool: which points (M, 3) [m] lie outside a slab of ``Robot.fixed_slabs`` widened
-    by ``arm_tol``."""
+    """(M, k) bool: which points (M, 3) [m] lie outside which of the k slabs of
+    ``Robot.fixed_slabs``, each widened by ``arm_tol``."""
     P = np.atleast_2d(np.asarray(points, float))
     U, lo, hi = robot.fixed_slabs
-    if not len(U):
-        return np.zeros(len(P), bool)
     X, tol = P @ U.T, arm_tol(robot)
-    return np.any((X < lo - tol) | (X > hi + tol), axis=1)
+    return (X < lo - tol) | (X > hi + tol)
 
 
 def first_off_arm(robot: _robot.Robot, feet) -> int | None:
     """Index of the first of ``feet`` (M, 3) [m] (points of lines) that lies off the arm along a
     direction no joint moves the tool (``unheld_position_error`` says why), or None."""
-    bad = _off_slabs(robot, feet)
+    bad = _off_slabs(robot, feet).any(axis=1)
     return int(np.argmax(bad)) if bad.any() else None
 
 
@@ -333,11 +331,10 @@ def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
     ``"origins[2]"``). Allowed: the slab widened by ``arm_tol``."""
     point = np.asarray(point, float)
     tol = arm_tol(robot)
-    for u, lo, hi in zip(*robot.fixed_slabs):
-        x = float(u @ point)
-        if lo - tol <= x <= hi + tol:
+    for u, lo, hi, off in zip(*robot.fixed_slabs, _off_slabs(robot, point)[0]):
+        if not off:
             continue
-        name = _axis_name(u)
+        x, name = float(u @ point), _axis_name(u)
         if hi - lo <= tol:  # a plane to the tolerance: one height
             c = round(float((lo + hi) / 2), 12) + 0.0  # (no -2e-17 in the message)
             at, allowed = f"at {name} = {c:.6g} m", f"a line at {name} = {c:.6g} m (within {tol:g} m)"
@@ -345,7 +342,7 @@ def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
             span = f"[{round(float(lo), 12) + 0.0:.9g}, {round(float(hi), 12) + 0.0:.9g}] m"
             at, allowed = f"within {name} in {span}", f"a line with {name} in {span} (widened by {tol:g} m)"
         return (f"{what} puts the line at {name} = {x:.6g} m, but the tool is {at} in every "
-                f"configuration (robot.task = {_task(robot)} does not hold it and no joint moves it): the line would be computed as if it were "
+                f"configuration (robot.task = {robot.task} does not hold it and no joint moves it): the line would be computed as if it were "
                 f"there; allowed: {allowed}")
     return None
 
@@ -363,7 +360,7 @@ def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
             angle = float(np.degrees(2 * np.arcsin(min(1.0, err / 2))))
             within = f"within {ARM_TOL:g}" if dev <= ARM_TOL else f"within {dev + ARM_TOL:.3g}: the arm's own deviation {dev:.3g} + {ARM_TOL:g}"
             return (f"{what} turns the tool axis {_v(w)} (site frame) to {_v(got)}, {angle:.6g} deg from {_v(u)}, where it is in every "
-                    f"configuration (robot.task = {_task(robot)}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
+                    f"configuration (robot.task = {robot.task}; no joint turns it): the arm cannot take that orientation; allowed: orientations "
                     f"with that axis along {_v(u)} ({within})")
     return None
 
@@ -371,10 +368,6 @@ def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
 def _v(x) -> list[float]:
     """A vector for a message: 6 decimals, no -0.0."""
     return (np.round(np.asarray(x, float), 6) + 0.0).tolist()
-
-
-def _task(robot: _robot.Robot) -> list[str]:
-    return robot.task
 
 
 def _quat_matrix(quat) -> np.ndarray:
@@ -409,7 +402,7 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
             raise LayoutError(source, "conveyor.orientation", f"must be a unit quaternion (|q| = 1 within {UNIT_TOL}), got |q| = {np.linalg.norm(quat):.9g}")
         quat = _normalised(quat)
         if not robot.has_rotation:
-            raise LayoutError(source, "conveyor.orientation", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so the tool "
+            raise LayoutError(source, "conveyor.orientation", f"robot.task = {robot.task} holds no rotation coordinate (rx, ry, rz), so the tool "
                                                               "orientation would change nothing: leave it out, or hold the rotation coordinates it should fix")
         msg = unheld_rotation_error(robot, "the orientation", _quat_matrix(quat))
         if msg is not None:
@@ -433,14 +426,14 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         if not isinstance(turns, bool):
             raise LayoutError(source, "conveyor.tool_turns", f"expected true or false, got {turns!r}")
         if "tool_turns" in c and not robot.has_rotation:
-            raise LayoutError(source, "conveyor.tool_turns", f"robot.task = {_task(robot)} holds no rotation coordinate (rx, ry, rz), so whether the "
+            raise LayoutError(source, "conveyor.tool_turns", f"robot.task = {robot.task} holds no rotation coordinate (rx, ry, rz), so whether the "
                                                              "tool turns with the part would change nothing: leave it out")
         if turns and robot.has_rotation:
             U, _, dev = robot.fixed_tool_cones
             tilted = [u for u, d in zip(U, dev) if np.linalg.norm(np.cross(u, axis)) > d + ARM_TOL]
             if tilted:
                 raise LayoutError(source, "conveyor.tool_turns", f"the tool turning with the part about the axis {list(axis)} would turn its axis "
-                                                                 f"along {_v(tilted[0])}, which no joint turns (robot.task = {_task(robot)}); "
+                                                                 f"along {_v(tilted[0])}, which no joint turns (robot.task = {robot.task}); "
                                                                  "allowed: tool_turns = false, or an axis along it")
         return Conveyor(speed=speed, orientation=quat, path="arc", centre=centre, axis=axis, start=start, radius=radius, tool_turns=turns)
     origin = _vector(c, "origin", source, 3, where="conveyor", what="a point in m")

@@ -149,14 +149,6 @@ class Robot:
         X = P @ U.T
         return U, X.min(axis=0) if len(U) else np.zeros(0), X.max(axis=0) if len(U) else np.zeros(0)
 
-    @property
-    def fixed_positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (k, 3), c (k,)): ``fixed_slabs``' directions with the middle of each slab [m] (kept
-        for callers written for exactly planar arms; check points with ``fixed_slabs``, or
-        ``layout.first_off_arm``)."""
-        U, lo, hi = self.fixed_slabs
-        return U, (lo + hi) / 2
-
     @functools.cached_property
     def fixed_tool_cones(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(U (k, 3), W (k, 3), dev (k,)): world unit vectors u that the site frame sees (next to)
@@ -174,12 +166,6 @@ class Robot:
         W = W / np.linalg.norm(W, axis=1, keepdims=True) if len(U) else W
         dev = np.array([max(float(np.linalg.norm(R @ w - u)) for R in Rs) for u, w in zip(U, W)])
         return U, W, dev
-
-    @property
-    def fixed_tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (k, 3), W (k, 3)) of ``fixed_tool_cones``."""
-        U, W, _ = self.fixed_tool_cones
-        return U, W
 
     @functools.cached_property
     def _fingerprint(self) -> str:

@@ -22,12 +22,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from dtl_jax import _io
-from dtl_jax import layout as _layout
 from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program, caller_config
-from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, unheld_motion_error, unheld_position_error
+from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, first_off_arm, unheld_motion_error, unheld_position_error
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
@@ -444,7 +443,7 @@ def _check_in_arm_plane(rob, feet, shape, arc: bool) -> None:
     """Refuse a line whose foot (an arc's centre) lies off the arm along a direction no joint
     moves the tool (``layout.unheld_position_error``: a planar arm's plane): it would be computed
     as if it were in the plane. All lines at once; the message names the first such one."""
-    i = _layout.first_off_arm(rob, feet)
+    i = first_off_arm(rob, feet)
     if i is not None:
         o, k, d = np.unravel_index(i, shape)
         what = f"origins[{o}]" if arc else f"origins[{o}] + offsets[{d}] * normal[{k}]"

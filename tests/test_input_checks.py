@@ -210,7 +210,7 @@ def test_a_line_in_the_plane_loads_and_the_helper_says_the_same(write, paper_lay
     with pytest.raises(dtl_jax.LayoutError, match="conveyor.origin: .*z = 0.5 m"):
         paper_layout.with_conveyor(origin=(0.0, 0.0, 0.5))
     # An arm that moves the tool in 3-D has no such direction: nothing to check.
-    assert dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").robot.fixed_positions[0].shape == (0, 3)
+    assert dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").robot.fixed_slabs[0].shape == (0, 3)
 
 
 #: A vendor file's rounded axis: URDF rpy="1.5708 0 0" is 3.7e-6 rad off pi/2. The paper arm's
@@ -243,7 +243,7 @@ def test_a_belt_above_a_nearly_planar_arm_is_refused_and_one_in_its_plane_loads(
 
 def test_a_tilted_tool_on_a_nearly_exact_scara_is_refused(write, tmp_path):
     """The SCARA with j2's axis 3.7e-6 rad off vertical: its quill stays vertical to ~1e-5, and a
-    tool tilted 90 deg about x (which it cannot take) loaded before (fixed_tool_axes was empty)."""
+    tool tilted 90 deg about x (which it cannot take) loaded before (no fixed tool axis was found)."""
     xml = (LAYOUTS / "robots" / "scara_cobra600.xml").read_text()
     old = '<joint name="j2" type="hinge" axis="0 0 1"'
     assert old in xml
