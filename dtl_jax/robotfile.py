@@ -10,8 +10,9 @@ Dynamics need each moving body's mass and inertia, not its geometry. So:
 - MJCF: meshes whose files are missing are dropped with the geoms that use them (one warning line);
   a body whose inertia would have come from those geoms is an error naming it.
 
-Limits: URDF ``<limit velocity effort>``; MJCF: the sum of the ``forcerange`` times gear of the
-actuators on a joint, clamped by its ``actuatorfrcrange`` (the smaller magnitude of the two ends:
+Limits: URDF ``<limit velocity effort>``; MJCF: the sum of the force ranges times gear of the
+actuators on a joint (``forcerange``; for a plain motor also ``ctrlrange`` x gain), clamped by its
+``actuatorfrcrange`` (the smaller magnitude of the two ends:
 the bound is symmetric here). Each comes with the text saying where it came from.
 """
 
@@ -284,26 +285,57 @@ def _mjcf_spec(path: Path, files: list) -> tuple[mujoco.MjSpec, list[str]]:
     return spec, []
 
 
+def _actuator_force_range(m: mujoco.MjModel, a: int) -> tuple[float, float, str]:
+    """The range of actuator ``a``'s force (before gear) that the file bounds, and what bounds it.
+
+    MuJoCo clamps the force to ``forcerange`` where ``forcelimited``. A plain motor (fixed gain,
+    no bias, no activation dynamics) whose ``ctrlrange`` is clamped cannot exceed gain x ctrl
+    either; any other actuator's force depends on the state (a servo's bias term), so only its
+    ``forcerange`` bounds it. Unbounded ends are +-inf; the text is empty then."""
+    ranges = []
+    if m.actuator_forcelimited[a]:
+        ranges.append((*sorted(map(float, m.actuator_forcerange[a])), "forcerange"))
+    motor = (m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+             and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE)
+    clamped = m.actuator_ctrllimited[a] and not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL
+    if motor and clamped:
+        ranges.append((*sorted(float(m.actuator_gainprm[a][0]) * m.actuator_ctrlrange[a]), "ctrlrange x gain"))
+    if not ranges:
+        return -np.inf, np.inf, ""
+    lo, hi = max(r[0] for r in ranges), min(r[1] for r in ranges)
+    # Name what sets the ends (both ranges where each sets one).
+    what = dict.fromkeys([max(ranges, key=lambda r: r[0])[2], min(ranges, key=lambda r: r[1])[2]])
+    return lo, hi, " and ".join(what)
+
+
 def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
     """Torque limits an MJCF states, as MuJoCo applies them: the forces of the actuators on a
-    joint add (each its ``forcerange`` x gear), and the joint's ``actuatorfrcrange`` clamps the
-    total; the bound is the smaller magnitude of the ends (symmetric here). An actuator on the
-    joint without a force range leaves the sum unbounded (then only actuatorfrcrange bounds it).
+    joint add (each its force range x gear: ``forcerange``, and for a plain motor also its
+    clamped ``ctrlrange`` x gain), and the joint's ``actuatorfrcrange`` clamps the total; the
+    bound is the smaller magnitude of the ends (symmetric here). An actuator on the joint
+    without a force bound leaves the sum unbounded (then only actuatorfrcrange bounds it).
     MJCF has no joint velocity limits."""
     torque = {}
     acts: dict[int, list] = {}
     for a in range(m.nu):
-        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+        # jointinparent differs from joint only for ball and free joints, which are refused.
+        if int(m.actuator_trntype[a]) in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT)):
             g = float(m.actuator_gear[a][0])
-            lo, hi = (sorted(g * m.actuator_forcerange[a]) if m.actuator_forcelimited[a] else (-np.inf, np.inf))
-            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"))
+            f_lo, f_hi, what = _actuator_force_range(m, a)
+            lo, hi = sorted((g * f_lo, g * f_hi)) if g else (0.0, 0.0)
+            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}", what))
     for j in range(m.njnt):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
         found = []
         if j in acts:
             lo, hi = sum(x[0] for x in acts[j]), sum(x[1] for x in acts[j])
-            names = [x[2] for x in acts[j]]
-            src = f"MJCF actuator {names[0]!r} forcerange x gear" if len(names) == 1 else f"MJCF actuators {' + '.join(map(repr, names))} forcerange x gear, summed"
+            kinds = {x[3] for x in acts[j]}
+            if len(acts[j]) == 1:
+                src = f"MJCF actuator {acts[j][0][2]!r} {acts[j][0][3]} x gear"
+            elif len(kinds) == 1:
+                src = f"MJCF actuators {' + '.join(repr(x[2]) for x in acts[j])} {kinds.pop()} x gear, summed"
+            else:
+                src = f"MJCF actuators {' + '.join(f'{x[2]!r} ({x[3]})' for x in acts[j])} x gear, summed"
             found.append((min(abs(lo), abs(hi)), src))
         if m.jnt_actfrclimited[j]:
             found.append((min(abs(m.jnt_actfrcrange[j][0]), abs(m.jnt_actfrcrange[j][1])), "MJCF joint actuatorfrcrange"))

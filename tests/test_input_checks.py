@@ -3,6 +3,7 @@ is now refused at load with one LayoutError line naming the file, the key and wh
 
 import warnings
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -427,6 +428,46 @@ def test_motors_on_one_joint_add_and_actuatorfrcrange_clamps_the_sum(write):
     lay = dtl_jax.load_layout(write("clamp.toml", text.replace("two.xml", "clamp.xml")))
     np.testing.assert_allclose(lay.torque, (1.2, 0.7), rtol=1e-15)
     assert dict(lay.limit_sources)["torque"] == ("MJCF joint actuatorfrcrange",) * 2
+
+
+def test_a_plain_motor_is_bounded_by_its_ctrlrange_as_mujoco_clamps_it(write):
+    """A motor without forcerange whose ctrlrange is clamped gives at most gear x gain x ctrl; it
+    was taken as unbounded (the layout had to restate it). A position servo's force depends on the
+    state, so its ctrlrange bounds nothing; nor does a ctrlrange that clampctrl="disable" lifts.
+    Each bound read is checked against the torque MuJoCo C applies at controls of +-1e6."""
+    acts = ('<actuator><motor name="m1" joint="q1" gear="50" ctrlrange="-1 2"/>'
+            '<motor name="m2" jointinparent="q2" gear="-20" ctrlrange="-1 1" forcerange="-0.5 0.5"/></actuator>')
+    write("motor.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + acts))
+    text = _layout(write, "motor.xml").read_text().replace("torque = [1.0, 1.0]\n", "")
+    lay = dtl_jax.load_layout(write("motor.toml", text))
+    # q1: 50 x min(|-1|, |2|) = 50 N m (ctrlrange); q2: 20 x 0.5 = 10 (forcerange is tighter).
+    np.testing.assert_allclose(lay.torque, (50.0, 10.0), rtol=1e-15)
+    assert dict(lay.limit_sources)["torque"] == ("MJCF actuator 'm1' ctrlrange x gain x gear", "MJCF actuator 'm2' forcerange x gear")
+    m = lay.robot.mj_model
+    # MuJoCo clamps the force to [-50, 100] on q1: the symmetric bound is the smaller end.
+    d = mujoco.MjData(m)
+    for j, want in enumerate((50.0, 10.0)):
+        ends = []
+        for sign in (1.0, -1.0):
+            d.ctrl[:] = sign * 1e6
+            mujoco.mj_forward(m, d)
+            ends.append(abs(d.qfrc_actuator[j]))
+        assert min(ends) == want, (j, ends)
+    # A servo: at the clamped control its force still grows with the position error.
+    write("servo.xml", PLANAR.replace("</worldbody>", '</worldbody>\n  <actuator><position name="p1" joint="q1" kp="10" ctrlrange="-1 1"/>'
+                                                      '<motor name="m2" joint="q2" ctrlrange="-1 1"/></actuator>'))
+    servo = mujoco.MjModel.from_xml_path(str(write("servo_c.xml", PLANAR.replace("</worldbody>", '</worldbody><actuator><position joint="q1" kp="10" ctrlrange="-1 1"/></actuator>'))))
+    d = mujoco.MjData(servo)
+    forces = []
+    for q in (0.0, -0.5):
+        d.qpos[0], d.ctrl[0] = q, 1e6
+        mujoco.mj_forward(servo, d)
+        forces.append(d.qfrc_actuator[0])
+    np.testing.assert_allclose(forces, (10.0, 15.0), rtol=1e-12)
+    _refused(write("servo.toml", text.replace("motor.xml", "servo.xml")), "limits.torque", "states none for joints ['q1']:")
+    # clampctrl disabled: MuJoCo applies any control, so only m2's forcerange bounds anything.
+    write("free.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + acts).replace("<worldbody>", '<option><flag clampctrl="disable"/></option>\n  <worldbody>', 1))
+    _refused(write("free.toml", text.replace("motor.xml", "free.xml")), "limits.torque", "states none for joints ['q1']:")
 
 
 # Minor ----------------------------------------------------------------------------------------
