@@ -276,12 +276,31 @@ def outside_codes(converged, in_range, regular) -> jax.Array:
     return jnp.where(~converged, 1, jnp.where(~in_range, 2, jnp.where(~regular, 3, 0))).astype(jnp.int8)
 
 
-#: Smallest padded grid size (the tracking-line grid), so profiles share its compiled code.
+#: Smallest grid a profile is computed on (the tracking-line grid's size, so that profiles share
+#: its compiled code): a shorter lam is filled up to it (:func:`_fill_grid`).
 BUCKET = 2048
 
 
 def _dtype():
     return jnp.result_type(float)
+
+
+def _fill_grid(lam: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``lam`` (N,) sorted and filled up to ``size`` >= N points: the extra points spread evenly
+    over [min, max], so that the walk continues over a fine grid with its start and re-solve
+    candidates (spread by index) on the user's stretch; repeating the last point instead put
+    nearly all of them there, and a coarse grid let the walk cross a singular point onto another
+    branch. Returns the grid and the index of each lam in it."""
+    order = np.argsort(lam, kind="stable")
+    fill = np.linspace(lam[order[0]], lam[order[-1]], size - lam.size)
+    grid = np.concatenate([lam[order], fill])
+    # Stable sort: the user's points first where values tie (the same point either way).
+    perm = np.argsort(grid, kind="stable")
+    where = np.empty_like(perm)
+    where[perm] = np.arange(perm.size)
+    at = np.empty_like(order)
+    at[order] = where[: lam.size]
+    return grid[perm], at
 
 
 def speed_profile(layout: Layout, lam) -> SpeedProfile:
@@ -305,10 +324,7 @@ def speed_profile(layout: Layout, lam) -> SpeedProfile:
         raise ValueError("lam is empty")
     if not np.all(np.isfinite(lam)):
         raise ValueError("lam must be finite")
-    order = np.argsort(lam, kind="stable")
-    # Pad to a bucket size (repeating the last point) so that few shapes are ever compiled.
-    size = max(BUCKET, 1 << int(np.ceil(np.log2(lam.size))))
-    padded = np.concatenate([lam[order], np.full(size - lam.size, lam[order[-1]])])
+    padded, at = _fill_grid(lam, max(BUCKET, 1 << int(np.ceil(np.log2(lam.size)))))
     states, speeds = evaluate_line_jit(
         robot,
         limits_of(layout, dtype),
@@ -316,9 +332,7 @@ def speed_profile(layout: Layout, lam) -> SpeedProfile:
         jnp.asarray(padded, dtype),
         jnp.asarray(seed_of(layout, robot), dtype),
     )
-    inv = np.empty_like(order)
-    inv[order] = np.arange(order.size)
-    pick = lambda x: np.asarray(x)[: lam.size][inv]  # noqa: E731
+    pick = lambda x: np.asarray(x)[at]  # noqa: E731
     outside = np.asarray(outside_codes(*(pick(x) for x in (states.converged, states.in_range, states.regular))))
     return SpeedProfile(
         lam=lam.astype(dtype),
