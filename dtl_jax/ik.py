@@ -36,10 +36,12 @@ START_CANDIDATES = 8
 
 #: Grid points at the middles of equal cells of a line's stretch within reach, solved from the
 #: seed where the first walk is past a break (:func:`walk_pieces`): a piece
-#: of the GTL there is found when it holds one, i.e. when it is longer than 1/16 of the stretch
-#: (1/8 reach through the first joint's axis: the paper arm's piece [1.73, 2] on the line through
-#: its base is 0.27 m).
-PIECE_CANDIDATES = 16
+#: of the GTL there is found when it holds one, i.e. when it is longer than 1/17 of the stretch
+#: (2/17 reach through the first joint's axis: the paper arm's piece [1.73, 2] on the line through
+#: its base is 0.27 m). Odd, so that one lies at the stretch's middle, the foot of the
+#: perpendicular from the first joint's anchor: where a line grazing the workspace meets it (a
+#: 25 mm GTL 0.1 mm inside a yaw-pitch-pitch arm's reach lay between two of 16 and was lost).
+PIECE_CANDIDATES = 17
 #: Homotopies per batch when solving candidates past a break (``walk_pieces``).
 PIECE_BLOCK = 64
 
@@ -876,7 +878,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     A walk follows one branch; past a gap (a stretch out of range or beyond reach, a singular
     point on the line such as the first joint's axis) its carried configuration is stale and
     Newton from it may never converge again, or converge on another branch: the pieces beyond
-    are lost. So each of ``PIECE_CANDIDATES`` grid points spread over the stretch within reach
+    are lost. So each of ``PIECE_CANDIDATES`` grid points spread over the stretch within reach (one at its middle)
     that is not in the GTL after the first walk, past a break in it (a point not converged or
     singular, or a change of det J's sign, between the start and it), is solved from the seed by
     homotopy (as the start was). So are those the first walk reached past a break: continuation

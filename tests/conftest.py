@@ -19,6 +19,7 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "jax"))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
+import dataclasses  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
@@ -32,3 +33,42 @@ LAYOUTS = ROOT / "layouts"
 @pytest.fixture(scope="session")
 def paper_layout() -> dtl_jax.Layout:
     return dtl_jax.load_layout(LAYOUTS / "paper_2link.toml")
+
+
+#: A yaw-pitch-pitch arm: shoulder at z = 0.4, links 0.4 and 0.3 m, the site at the tip.
+RRR = """<mujoco model="rrr"><compiler angle="radian" autolimits="true"/><option gravity="0 0 -9.81"/>
+  <worldbody><body name="l1" pos="0 0 0.3"><joint name="j1" axis="0 0 1" range="-2.8 2.8"/>
+    <inertial pos="0 0.01 0.05" mass="2" diaginertia="0.01 0.012 0.008"/>
+    <body name="l2" pos="0 0 0.1"><joint name="j2" axis="0 1 0" range="-1.5 1.5"/>
+      <inertial pos="0.2 0 0" mass="3" diaginertia="0.005 0.04 0.04"/>
+      <body name="l3" pos="0.4 0 0"><joint name="j3" axis="0 1 0" range="0.05 2.9"/>
+        <inertial pos="0.15 0 0" mass="1.5" diaginertia="0.002 0.015 0.015"/><site name="tip" pos="0.3 0 0"/>
+  </body></body></body></worldbody></mujoco>"""
+RRR_LAYOUT = """name = "rrr"
+[robot]
+mjcf = "rrr.xml"
+site = "tip"
+task = ["x", "y", "z"]
+[limits]
+velocity = [2.0, 1.5, 2.5]
+acceleration = [6.0, 5.0, 8.0]
+torque = [40.0, 60.0, 25.0]
+[conveyor]
+origin = [0.0, 0.0, 0.2]
+direction = [0.0, 1.0, 0.0]
+normal = [1.0, 0.0, 0.0]
+offset = 0.0
+speed = 0.3
+[ik]
+seed = [0.0, 1.0, 2.0]
+"""
+
+
+def rrr_layout(folder: Path, tip=(0.3, 0.0, 0.0), seed=None, **conveyor) -> dtl_jax.Layout:
+    """The RRR layout, written into ``folder``: its site at ``tip`` in the last link's frame [m],
+    its IK seed and conveyor fields changed where given."""
+    (folder / "rrr.xml").write_text(RRR.replace('pos="0.3 0 0"/>', f'pos="{tip[0]} {tip[1]} {tip[2]}"/>'))
+    (folder / "rrr.toml").write_text(RRR_LAYOUT)
+    lay = dtl_jax.load_layout(folder / "rrr.toml")
+    lay = lay.with_conveyor(**conveyor) if conveyor else lay
+    return lay if seed is None else dataclasses.replace(lay, seed=tuple(seed))

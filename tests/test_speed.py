@@ -5,6 +5,7 @@ import pytest
 
 import dtl_jax
 from dtl_jax import BINDING_NAMES
+from conftest import rrr_layout
 from twolink_reference import TwoLink
 
 REF = TwoLink()
@@ -107,35 +108,6 @@ def test_why_a_point_is_outside_the_gtl(paper_layout):
     assert [dtl_jax.OUTSIDE_NAMES[k] for k in outside_codes(*flags.T)] == list(table.values())
 
 
-#: A yaw-pitch-pitch arm: shoulder at z = 0.4, links 0.4 and 0.3 m, the site at the tip.
-RRR = """<mujoco model="rrr"><compiler angle="radian" autolimits="true"/><option gravity="0 0 -9.81"/>
-  <worldbody><body name="l1" pos="0 0 0.3"><joint name="j1" axis="0 0 1" range="-2.8 2.8"/>
-    <inertial pos="0 0.01 0.05" mass="2" diaginertia="0.01 0.012 0.008"/>
-    <body name="l2" pos="0 0 0.1"><joint name="j2" axis="0 1 0" range="-1.5 1.5"/>
-      <inertial pos="0.2 0 0" mass="3" diaginertia="0.005 0.04 0.04"/>
-      <body name="l3" pos="0.4 0 0"><joint name="j3" axis="0 1 0" range="0.05 2.9"/>
-        <inertial pos="0.15 0 0" mass="1.5" diaginertia="0.002 0.015 0.015"/><site name="tip" pos="0.3 0 0"/>
-  </body></body></body></worldbody></mujoco>"""
-RRR_LAYOUT = """name = "rrr"
-[robot]
-mjcf = "rrr.xml"
-site = "tip"
-task = ["x", "y", "z"]
-[limits]
-velocity = [2.0, 1.5, 2.5]
-acceleration = [6.0, 5.0, 8.0]
-torque = [40.0, 60.0, 25.0]
-[conveyor]
-origin = [0.0, 0.0, 0.2]
-direction = [0.0, 1.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-offset = 0.0
-speed = 0.3
-[ik]
-seed = [0.0, 1.0, 2.0]
-"""
-
-
 def _rrr_ik(lam):
     """Closed-form IK of RRR at (0, lam, 0.2) on the walk's branch: the yaw turned away from the
     point (q1 = -sign(lam) pi/2, the arm reaching back over its shoulder: the branch the seed's
@@ -153,9 +125,7 @@ def test_a_short_profile_through_a_singular_point_keeps_the_branch(tmp_path):
     dense one, through the yaw axis (a singular point at lam = 0): before, the fill repeated the
     last point, so the walk's start candidates all lay there and every point of this profile came
     back unreached (v-bar 0), and coarse grids crossed to another branch."""
-    (tmp_path / "rrr.xml").write_text(RRR)
-    (tmp_path / "rrr.toml").write_text(RRR_LAYOUT)
-    lay = dtl_jax.load_layout(tmp_path / "rrr.toml")
+    lay = rrr_layout(tmp_path)
     lam = np.array([-0.3, -0.1, -0.01, -1e-4, 0.0, 1e-4, 0.01, 0.1, 0.3])
     prof = dtl_jax.speed_profile(lay, lam)
     np.testing.assert_array_equal(prof.in_gtl, [0, 1, 1, 1, 0, 1, 1, 1, 0])

@@ -91,11 +91,13 @@ def test_sweep_over_every_axis_equals_profiles(paper_layout, tmp_path):
         np.testing.assert_array_equal(s.in_gtl[o, k, d], p.in_gtl)
         np.testing.assert_array_equal(s.binding[o, k, d], p.binding)
         np.testing.assert_array_equal(s.outside[o, k, d], p.outside)
-        # Two programs with the same iterates up to rounding, which J's conditioning amplifies
-        # near the workspace's edge (eps ~ 500 beside ~2 inside: 1.8e-12 seen there): 1e-12
-        # inside, the map's 1e-9 near the edge.
+        # Two walks to the same solutions: the sweep's over these points, the profile's with
+        # points between them (speed._fill_grid), so Newton's last iterates differ below its
+        # (quadratic) convergence, amplified near the workspace's edge by J's conditioning
+        # (eps ~ 500 beside ~2 inside; 1.9e-12 seen at eps = 17.6): 1e-11 inside, the map's
+        # 1e-9 near the edge.
         inner = p.eps < 50
-        np.testing.assert_allclose(s.eps[o, k, d][inner], p.eps[inner], rtol=1e-12)
+        np.testing.assert_allclose(s.eps[o, k, d][inner], p.eps[inner], rtol=1e-11)
         np.testing.assert_allclose(s.eps[o, k, d], p.eps, rtol=1e-9)
         np.testing.assert_allclose(s.vbar[o, k, d], p.vbar, rtol=1e-9)
         np.testing.assert_allclose(s.vmin[o, k, d], p.vmin, rtol=1e-9)

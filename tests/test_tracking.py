@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import dtl_jax
+from conftest import rrr_layout
 from twolink_reference import TwoLink, dtl_reference, gtl_reference
 
 REF = TwoLink()
@@ -200,3 +201,20 @@ def test_a_2d_lam_or_bad_chunk_is_refused(paper_layout):
     for bad in (0, -5, 2.5):
         with pytest.raises(ValueError, match="chunk_points must be an integer >= 1"):
             dtl_jax.sweep(paper_layout, offsets=[1.3], lam=np.linspace(-1, 1, 11), chunk_points=bad, progress=False)
+
+
+def test_a_line_grazing_the_workspace_has_its_short_gtl(tmp_path):
+    """A belt at the shoulder's height, 0.1 mm inside the farthest reach (the tool point 0.35 m
+    along the last link and 0.05 m off it, so the reach is 0.4 + |(0.35, 0.05)| with the elbow at
+    atan(0.05/0.35), inside its range): its GTL is that sphere's chord, 2 x 12.3 mm, closed form.
+    The walk from the seed missed it and it lay between two of the 16 points re-solved from the
+    seed, so the query gave []; 17 put one at the middle of the stretch within reach, where such
+    a line meets the workspace."""
+    R = 0.4 + np.hypot(0.35, 0.05)
+    d = R - 1e-4
+    half = np.sqrt(R * R - d * d)
+    lay = rrr_layout(tmp_path, tip=(0.35, 0.0, 0.05), seed=(0.5, -0.3, 1.2), origin=[0.0, 0.0, 0.4], direction=[1.0, 0.0, 0.0], normal=[0.0, 1.0, 0.0], offset=float(d))
+    (a, b), = dtl_jax.geometric_tracking_line(lay)
+    # Ends at the workspace edge: GTL_TOL's Newton tolerance there, along a line that meets the
+    # sphere at a grazing angle, moves them R / half ~ 60 times as far (measured 3e-9 m).
+    np.testing.assert_allclose([a, b], [-half, half], atol=60 * GTL_TOL)
