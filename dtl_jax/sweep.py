@@ -598,16 +598,20 @@ class TrackingRegion:
     area: float
 
 
-def _region(robot, limits, line, feet, dirs, lams, seed, speed):
+def _region(robot, with_gtl, limits, line, feet, dirs, lams, seed, speed):
+    """Each line's intervals at ``speed`` and, where ``with_gtl`` (static), its GTL's too (an
+    arc's DTL intervals are reported in the numbers of the GTL interval that holds them)."""
+
     def one(foot, b, lam):
         ln = _member(line, foot, b)
         states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed)
-        return _tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, speed)
+        iv = _tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, speed)
+        return iv, (_tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, jnp.zeros_like(speed)) if with_gtl else None)
 
     return jax.vmap(one)(feet, dirs, lams)
 
 
-_region_jit = Program(_region, static_argnums=(0,))
+_region_jit = Program(_region, static_argnums=(0, 1))
 
 
 def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> TrackingRegion:
@@ -646,14 +650,14 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
         dirs = jnp.broadcast_to(jnp.asarray(c.direction, dtype), (offsets.size, 3))
         # Offsets move the line along the normal (perpendicular to b): every line has the same range.
         lams = jnp.broadcast_to(jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype), (offsets.size, grid))
-    iv = _region_jit(rob, _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
+    iv, gtl = _region_jit(rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
     if bool(jnp.any(iv.overflow)):
         raise _tracking.AnalysisError(f"more than {_tracking.MAX_INTERVALS} intervals on a line (tracking.MAX_INTERVALS): its feasibility changes too often to report")
-    counts = np.asarray(iv.count)
-    starts, ends = np.asarray(iv.start), np.asarray(iv.end)
-    intervals = [[(float(a), float(b)) for a, b in zip(starts[i, : counts[i]], ends[i, : counts[i]])] for i in range(offsets.size)]
+    as_lists = lambda x: [[(float(a), float(b)) for a, b in zip(np.asarray(x.start)[i, : c], np.asarray(x.end)[i, : c])] for i, c in enumerate(np.asarray(x.count))]  # noqa: E731
+    intervals = as_lists(iv)
     if arc:  # a stretch through the circle's seam is one interval (as tracking reports it)
-        intervals = [_tracking._wrap(ivs, -np.pi * r, np.pi * r) for ivs, r in zip(intervals, offsets)]
+        gtls = as_lists(gtl) if gtl is not None else intervals
+        intervals = [_tracking._wrap(ivs, -np.pi * r, np.pi * r, g) for ivs, r, g in zip(intervals, offsets, gtls)]
     length = np.asarray(jax.vmap(_tracking.Intervals.length)(iv))
     area = float(np.trapezoid(length, offsets)) if offsets.size > 1 else 0.0
     return TrackingRegion(speed=float(speed), offsets=offsets, intervals=intervals, length=length, area=area)

@@ -232,19 +232,30 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
     with _cache.in_background(_prepare_refine, rob, args, dtype, shapes):
         states, sp = _speed.evaluate_line_jit(rob, *args)
-    out = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list() for v in speeds]
+    refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
+    out = [refine(v) for v in speeds]
     if layout.conveyor.path == "arc":
-        out = [_wrap(ivs, lo, hi) for ivs in out]
+        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0)
+        out = [_wrap(ivs, lo, hi, gtl) for ivs in out]
     return out
 
 
-def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float) -> list[tuple[float, float]]:
+def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
     """On a closed path (an arc's full circle, lam in [lo, hi] = [-pi r, pi r]): a stretch that
     ends at hi and one that starts at lo are one stretch across lam = pi r, reported as
-    (its start, the other's end + 2 pi r), last. The whole circle stays (lo, hi)."""
+    (its start, the other's end + 2 pi r), last. The whole circle stays (lo, hi).
+
+    ``gtl`` is the GTL on [lo, hi] (as ``ivs`` are, before this): where it runs across the seam,
+    an interval of ``ivs`` in its piece from lo is reported past pi r (+ 2 pi r) as that stretch
+    is, so that every DTL interval lies within the GTL interval that holds it, in its numbers
+    (a profile or figure over that stretch shows it where it is)."""
     tol = 1e-12 * (hi - lo)
-    if len(ivs) >= 2 and ivs[0][0] <= lo + tol and ivs[-1][1] >= hi - tol:
-        return ivs[1:-1] + [(ivs[-1][0], ivs[0][1] + (hi - lo))]
+    crosses = lambda x: len(x) >= 2 and x[0][0] <= lo + tol and x[-1][1] >= hi - tol  # noqa: E731
+    if crosses(ivs):
+        ivs = ivs[1:-1] + [(ivs[-1][0], ivs[0][1] + (hi - lo))]
+    if crosses(gtl):
+        end = gtl[0][1] + tol  # the GTL's piece from lo: [lo, end]
+        ivs = sorted((a + (hi - lo), b + (hi - lo)) if b <= end else (a, b) for a, b in ivs)
     return ivs
 
 
@@ -275,6 +286,8 @@ def dynamic_tracking_line(layout: Layout, speed: float | None = None, *, grid: i
 
     Returns:
         [(lam_1, lam_2), (lam_3, lam_4), ...] where v_min(lam) <= v <= vbar(lam); [] if none.
+        On an arc, in [-pi r, pi r] but for those in a GTL interval through lam = pi r, which are
+        in its numbers (past pi r where they are past the seam).
     """
     v = _check_speed(layout.conveyor.speed if speed is None else speed, speed)
     return _line_intervals(layout, (v,), grid)[0]

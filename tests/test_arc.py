@@ -384,3 +384,39 @@ def test_arc_surrogate_gradient_includes_the_grid_moving_with_the_radius(tmp_pat
         np.testing.assert_allclose(fd1, fd, rtol=0, atol=ARC_SURROGATE_FD_TOL)
         np.testing.assert_allclose(g, fd1, rtol=0, atol=ARC_SURROGATE_FD_TOL)
         assert abs(g[2]) > 1e-3  # the radius matters
+
+
+def test_dtl_intervals_past_the_seam_are_in_the_numbers_of_their_gtl_interval(tmp_path):
+    """The RRR arm (tests/conftest.py) on a tilted arc of r = 0.3 m whose GTL runs through lam =
+    pi r, so it is one interval ending past pi r. A DTL interval past the seam was reported at
+    its lam - 2 pi r, outside that GTL interval, and the CLI profile drew it where no curve was.
+    Now every DTL interval lies in a GTL interval, v-bar >= v on it along a profile over that
+    stretch, and tracking_region reports the same intervals."""
+    from conftest import RRR, RRR_LAYOUT
+
+    (tmp_path / "rrr.xml").write_text(RRR.replace('pos="0.3 0 0"/>', 'pos="0.35 0 0.05"/>'))
+    arc = ('[conveyor]\npath = "arc"\ncentre = [0.45, 0.3, 0.3]\naxis = [0.0, 0.19611613513818404, 0.9805806756909202]\n'
+           'start = [1.0, 0.0, 0.0]\nradius = 0.3\nspeed = 0.3\n[ik]\nseed = [0.3, -0.3, 1.2]\n')
+    text = RRR_LAYOUT[: RRR_LAYOUT.index("[conveyor]")].replace("torque = [40.0, 60.0, 25.0]", "torque = [0.1, 16.0, 3.0]") + arc
+    (tmp_path / "arc.toml").write_text(text)
+    lay = dtl_jax.load_layout(tmp_path / "arc.toml")
+    r = 0.3
+    (g0, g1), = dtl_jax.geometric_tracking_line(lay)
+    assert g0 < np.pi * r < g1
+    lam = np.linspace(g0, g1, 4001)
+    prof = dtl_jax.speed_profile(lay, lam)
+    for v in (0.2, 0.3):
+        dtl = dtl_jax.dynamic_tracking_line(lay, v)
+        assert dtl and any(a > np.pi * r for a, _ in dtl)  # a piece wholly past the seam
+        assert all(g0 <= a < b <= g1 for a, b in dtl), dtl
+        # Along the profile over the GTL interval, v is feasible exactly on the DTL (points
+        # within a grid spacing of an end aside: the ends are roots between grid points).
+        near = np.zeros(lam.size, bool)
+        inside = np.zeros(lam.size, bool)
+        for a, b in dtl:
+            inside |= (lam > a) & (lam < b)
+            near |= (np.abs(lam - a) < 1e-3) | (np.abs(lam - b) < 1e-3)
+        feasible = prof.in_gtl & (prof.vbar >= v) & (prof.vmin <= v)
+        np.testing.assert_array_equal(feasible[~near], inside[~near])
+        reg = dtl_jax.tracking_region(lay, [0.25, r], v)
+        np.testing.assert_allclose(reg.intervals[1], dtl, atol=1e-9)
