@@ -364,7 +364,17 @@ def _note_empty(lay, gtl, prof=None, dtl=None) -> None:
     i = int(np.argmax(np.where(inside, prof.vbar, -np.inf)))
     j = int(np.argmin(np.where(inside, prof.vmin, np.inf)))
     top, low = float(prof.vbar[i]), float(prof.vmin[j])
-    if top < v:
+    if top == 0:  # no speed at all: say which torque cannot hold the arm, or that the band is empty
+        load = np.abs(np.asarray(prof.g)) / np.asarray(lay.torque)  # (N, n): gravity / limit
+        worst = np.where(inside, load.max(axis=1), np.inf)
+        k = int(np.argmin(worst))
+        if worst[k] > 1:
+            jj = int(np.argmax(load[k]))
+            why = (f"no speed is feasible on the GTL: holding the arm against gravity needs more torque than a limit at every point "
+                   f"(at best, lam = {float(prof.lam[k]):.4g} m, joint {lay.robot.joint_names[jj]!r} needs {abs(float(prof.g[k][jj])):.4g} of its {lay.torque[jj]:.4g} N m or N)")
+        else:
+            why = "no speed is feasible on the GTL: at every point the speed needed against gravity (v_min) exceeds the largest one the limits allow (vbar)"
+    elif top < v:
         why = f"on the GTL vbar is at most {top:.4g} m/s (at lam = {float(prof.lam[i]):.4g} m)"
     elif v < low:
         why = f"on the GTL v_min is at least {low:.4g} m/s (at lam = {float(prof.lam[j]):.4g} m): slower, the torques cannot hold the part against gravity"

@@ -141,3 +141,37 @@ def test_an_empty_dtl_below_v_min_says_the_line_is_too_slow(tmp_path, capsys):
     assert m, err
     # The search grid (2 mm) against the dense one (0.5 mm): v_min's minimum sampled to ~1e-2.
     assert abs(float(m.group(1)) - min(vmin)) < 2e-2, (m.group(1), min(vmin))
+
+
+def test_the_cli_says_when_gravity_alone_overloads_a_joint_everywhere(tmp_path, capsys):
+    """With limits of 0.2 and 0.1 N m the arm cannot hold itself at any point of the line (the
+    closed form: some joint's |g| exceeds its limit everywhere), so v-bar = 0 and v_min = inf on
+    the whole GTL. The note said "vbar is at most 0 m/s"; it now says that holding the arm needs
+    more torque than a limit, and where the overload is least (lam, joint, |g|: the closed form's)."""
+    import re
+
+    from dtl_jax import cli
+
+    (tmp_path / "arm.xml").write_text(MJCF)
+    p = tmp_path / "weakest.toml"
+    p.write_text(LAYOUT.format(offset=-0.6).replace("torque = [12.0, 6.0]", "torque = [0.2, 0.1]"))
+    tau = np.array([0.2, 0.1])
+    lam = np.linspace(-2.0, 2.0, 8001)
+    load = {}
+    for x in lam:
+        q = REF.ik(np.array([x, -0.6]))
+        if q is not None and REF.in_gtl(q):
+            load[x] = np.max(np.abs(REF.grav(q)) / tau)
+    assert min(load.values()) > 1  # overloaded everywhere
+    assert cli.main(["dtl", str(p)]) == 0
+    err = capsys.readouterr().err
+    m = re.fullmatch(r"dtl-jax: note: DTL\(0.5\) is empty: no speed is feasible on the GTL: holding the arm against gravity needs more torque than a limit at every point "
+                     r"\(at best, lam = (\S+) m, joint '(\w)' needs (\S+) of its (\S+) N m or N\)\n", err)
+    assert m, err
+    x, joint, g, limit = float(m.group(1)), m.group(2), float(m.group(3)), float(m.group(4))
+    q = REF.ik(np.array([x, -0.6]))
+    k = "ab".index(joint)
+    # The printed values (4 digits) are the closed form's at the printed lam, and that lam is
+    # where the overload is least (45 times joint b's limit there), to the 4 digits printed.
+    assert limit == tau[k] and abs(g - abs(REF.grav(q)[k])) <= 1e-3 * g
+    assert np.max(np.abs(REF.grav(q)) / tau) == pytest.approx(min(load.values()), rel=1e-3)
