@@ -627,7 +627,7 @@ def load_layout(path: str | os.PathLike) -> Layout:
     try:
         text = path.read_bytes().decode("utf-8")
     except OSError as exc:
-        hint = f" (bundled layouts, by name: {', '.join(bundled_layouts())}; dtl-jax layouts lists them)" if not path.exists() else ""
+        hint = f" (bundled layouts: {', '.join(bundled_layouts())}: NAME in the CLI, dtl_jax.bundled_layout(NAME) in Python)" if not path.exists() else ""
         raise LayoutError(path, "file", f"cannot be read: {exc.strerror or exc}{hint}") from None
     except UnicodeDecodeError:
         raise LayoutError(path, "file", "not UTF-8 text (a TOML layout is expected)") from None

@@ -161,6 +161,12 @@ def test_end_effector_fixed_to_the_world_is_a_layout_error(write, end, key):
 def test_missing_file(tmp_path):
     with pytest.raises(dtl_jax.LayoutError, match="cannot be read"):
         dtl_jax.load_layout(tmp_path / "none.toml")
+    # A bundled layout's name is not a path: the message says how to load one by name (it
+    # listed the names "by name" only, which load_layout does not take).
+    with pytest.raises(dtl_jax.LayoutError) as exc:
+        dtl_jax.load_layout("paper_2link")
+    assert "dtl_jax.bundled_layout(NAME) in Python" in str(exc.value) and "paper_2link_rods" in str(exc.value)
+    assert dtl_jax.load_layout(dtl_jax.bundled_layout("paper_2link")).name == "paper-2link"
 
 
 # The SCARA case runs beside test_properties' SCARA lines, the UR5e's beside test_shipped_robots'
