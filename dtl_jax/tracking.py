@@ -235,7 +235,9 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
     out = [refine(v) for v in speeds]
     if layout.conveyor.path == "arc":
-        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0)
+        # The GTL runs across the seam only if both ends of the grid are in it (else: no shift).
+        across = bool(states.valid[0]) and bool(states.valid[-1])
+        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if across else []
         out = [_wrap(ivs, lo, hi, gtl) for ivs in out]
     return out
 
