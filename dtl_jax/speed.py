@@ -291,16 +291,12 @@ def _fill_grid(lam: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
     candidates (spread by index) on the user's stretch; repeating the last point instead put
     nearly all of them there, and a coarse grid let the walk cross a singular point onto another
     branch. Returns the grid and the index of each lam in it."""
-    order = np.argsort(lam, kind="stable")
-    fill = np.linspace(lam[order[0]], lam[order[-1]], size - lam.size)
-    grid = np.concatenate([lam[order], fill])
-    # Stable sort: the user's points first where values tie (the same point either way).
+    grid = np.concatenate([lam, np.linspace(lam.min(), lam.max(), size - lam.size)])
+    # Stable: the user's points first where values tie (the same point either way).
     perm = np.argsort(grid, kind="stable")
-    where = np.empty_like(perm)
-    where[perm] = np.arange(perm.size)
-    at = np.empty_like(order)
-    at[order] = where[: lam.size]
-    return grid[perm], at
+    at = np.empty_like(perm)
+    at[perm] = np.arange(perm.size)
+    return grid[perm], at[: lam.size]
 
 
 def speed_profile(layout: Layout, lam) -> SpeedProfile:
