@@ -410,22 +410,27 @@ def test_a_urdf_revolute_joint_without_limit_is_refused(write):
 # D8 -------------------------------------------------------------------------------------------
 
 
+def _actuated(write, name, acts, xml=PLANAR):
+    """The planar 2R MJCF ``xml`` with the <actuator> element ``acts``, written as NAME.xml, and
+    the text of a layout for it that states no torque limits (they come from the file)."""
+    write(f"{name}.xml", xml.replace("</worldbody>", "</worldbody>\n  " + acts))
+    return _layout(write, f"{name}.xml").read_text().replace("torque = [1.0, 1.0]\n", "")
+
+
 def test_motors_on_one_joint_add_and_actuatorfrcrange_clamps_the_sum(write):
     """MuJoCo: actuator forces on a joint add; the joint's actuatorfrcrange clamps the total. Two
     motors of forcerange +-1 (gear 1 and 0.5) on q1 give 1.5 N m, not the smaller 0.5."""
     acts = ('<actuator><motor name="m1" joint="q1" forcerange="-1 1"/><motor name="m2" joint="q1" gear="0.5" forcerange="-1 1"/>'
             '<motor name="m3" joint="q2" forcerange="-1 1"/></actuator>')
-    write("two.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + acts))
-    text = _layout(write, "two.xml").read_text().replace("torque = [1.0, 1.0]\n", "")
-    lay = dtl_jax.load_layout(write("two.toml", text))
+    lay = dtl_jax.load_layout(write("two.toml", _actuated(write, "two", acts)))
     np.testing.assert_allclose(lay.torque, (1.5, 1.0), rtol=1e-15)
     assert dict(lay.limit_sources)["torque"] == ("MJCF actuators 'm1' + 'm2' forcerange x gear, summed", "MJCF actuator 'm3' forcerange x gear")
     # A joint actuatorfrcrange of +-1.2 clamps q1's sum; one motor without a force range makes
     # the sum unbounded, so that q2's bound is its actuatorfrcrange alone.
     xml = PLANAR.replace('range="-0.5235987755982988 3.665191429188092"', 'range="-0.5235987755982988 3.665191429188092" actuatorfrcrange="-1.2 1.2"')
     xml = xml.replace('range="0 2.5132741228718345"', 'range="0 2.5132741228718345" actuatorfrcrange="-0.7 0.7"')
-    write("clamp.xml", xml.replace("</worldbody>", "</worldbody>\n  " + acts.replace("</actuator>", '<motor name="m4" joint="q2"/></actuator>')))
-    lay = dtl_jax.load_layout(write("clamp.toml", text.replace("two.xml", "clamp.xml")))
+    text = _actuated(write, "clamp", acts.replace("</actuator>", '<motor name="m4" joint="q2"/></actuator>'), xml)
+    lay = dtl_jax.load_layout(write("clamp.toml", text))
     np.testing.assert_allclose(lay.torque, (1.2, 0.7), rtol=1e-15)
     assert dict(lay.limit_sources)["torque"] == ("MJCF joint actuatorfrcrange",) * 2
 
@@ -437,9 +442,7 @@ def test_a_plain_motor_is_bounded_by_its_ctrlrange_as_mujoco_clamps_it(write):
     Each bound read is checked against the torque MuJoCo C applies at controls of +-1e6."""
     acts = ('<actuator><motor name="m1" joint="q1" gear="50" ctrlrange="-1 2"/>'
             '<motor name="m2" jointinparent="q2" gear="-20" ctrlrange="-1 1" forcerange="-0.5 0.5"/></actuator>')
-    write("motor.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + acts))
-    text = _layout(write, "motor.xml").read_text().replace("torque = [1.0, 1.0]\n", "")
-    lay = dtl_jax.load_layout(write("motor.toml", text))
+    lay = dtl_jax.load_layout(write("motor.toml", _actuated(write, "motor", acts)))
     # q1: 50 x min(|-1|, |2|) = 50 N m (ctrlrange); q2: 20 x 0.5 = 10 (forcerange is tighter).
     np.testing.assert_allclose(lay.torque, (50.0, 10.0), rtol=1e-15)
     assert dict(lay.limit_sources)["torque"] == ("MJCF actuator 'm1' ctrlrange x gain x gear", "MJCF actuator 'm2' forcerange x gear")
@@ -454,8 +457,7 @@ def test_a_plain_motor_is_bounded_by_its_ctrlrange_as_mujoco_clamps_it(write):
             ends.append(abs(d.qfrc_actuator[j]))
         assert min(ends) == want, (j, ends)
     # A servo: at the clamped control its force still grows with the position error.
-    write("servo.xml", PLANAR.replace("</worldbody>", '</worldbody>\n  <actuator><position name="p1" joint="q1" kp="10" ctrlrange="-1 1"/>'
-                                                      '<motor name="m2" joint="q2" ctrlrange="-1 1"/></actuator>'))
+    servo_text = _actuated(write, "servo", '<actuator><position name="p1" joint="q1" kp="10" ctrlrange="-1 1"/><motor name="m2" joint="q2" ctrlrange="-1 1"/></actuator>')
     servo = mujoco.MjModel.from_xml_path(str(write("servo_c.xml", PLANAR.replace("</worldbody>", '</worldbody><actuator><position joint="q1" kp="10" ctrlrange="-1 1"/></actuator>'))))
     d = mujoco.MjData(servo)
     forces = []
@@ -464,10 +466,10 @@ def test_a_plain_motor_is_bounded_by_its_ctrlrange_as_mujoco_clamps_it(write):
         mujoco.mj_forward(servo, d)
         forces.append(d.qfrc_actuator[0])
     np.testing.assert_allclose(forces, (10.0, 15.0), rtol=1e-12)
-    _refused(write("servo.toml", text.replace("motor.xml", "servo.xml")), "limits.torque", "states none for joints ['q1']:")
+    _refused(write("servo.toml", servo_text), "limits.torque", "states none for joints ['q1']:")
     # clampctrl disabled: MuJoCo applies any control, so only m2's forcerange bounds anything.
-    write("free.xml", PLANAR.replace("</worldbody>", "</worldbody>\n  " + acts).replace("<worldbody>", '<option><flag clampctrl="disable"/></option>\n  <worldbody>', 1))
-    _refused(write("free.toml", text.replace("motor.xml", "free.xml")), "limits.torque", "states none for joints ['q1']:")
+    free = _actuated(write, "free", acts, PLANAR.replace("<worldbody>", '<option><flag clampctrl="disable"/></option>\n  <worldbody>', 1))
+    _refused(write("free.toml", free), "limits.torque", "states none for joints ['q1']:")
 
 
 # Minor ----------------------------------------------------------------------------------------
