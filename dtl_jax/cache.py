@@ -272,8 +272,19 @@ def _devices(leaves) -> str:
     out = [f"{dev.platform} {dev.client.platform_version} {dev.device_kind} x{jax.device_count()}"]
     for x in leaves:
         if isinstance(x, jax.Array):
-            out.append(str(x.sharding))
+            # The devices themselves, in mesh order: a sharding's text names only the mesh's
+            # shape, and a program compiled for devices 0-1 cannot run on devices 2-3.
+            sh = x.sharding
+            mesh = getattr(sh, "mesh", None)
+            ids = [d.id for d in mesh.devices.flat] if mesh is not None and hasattr(mesh, "devices") else sorted(d.id for d in sh.device_set)
+            out.append(f"{sh} on {ids}")
     return "\n".join(out)
+
+
+def _devices_of(ids: list[int]) -> list:
+    """The default backend's devices with these ids, in this order."""
+    by_id = {d.id: d for d in jax.devices()}
+    return [by_id[i] for i in ids]
 
 
 def _fingerprint(x: Any) -> str | None:
@@ -461,7 +472,7 @@ class Program:
                 payload = _read(path, kd)
                 if payload is not None:
                     entry = pickle.loads(payload)
-                    if len(entry) == 4:
+                    if len(entry) == 5:
                         self._keep(mem_key, ("payload", key, payload))  # read once: the call loads from it
                         return entry[2].unflatten([jax.ShapeDtypeStruct(shape, jax.numpy.dtype(dtype)) for shape, dtype in entry[3]])
             except Exception:  # noqa: BLE001 - an unreadable entry: the call rebuilds it, with its warning
@@ -544,8 +555,8 @@ class Program:
         try:
             payload = _read(path, kd) if payload is None else payload
             if payload is not None:
-                blob, in_tree, out_tree = pickle.loads(payload)[:3]
-                compiled = se.deserialize_and_load(blob, in_tree, out_tree)
+                blob, in_tree, out_tree, _, device_ids = pickle.loads(payload)
+                compiled = se.deserialize_and_load(blob, in_tree, out_tree, execution_devices=_devices_of(device_ids))
                 self.stats.loaded += 1
                 return compiled
         except OSError as exc:  # e.g. a folder we may not read
@@ -558,7 +569,10 @@ class Program:
             blob, in_tree, out_tree = se.serialize(compiled)
             # The outputs' shapes and dtypes too: ``out_shapes`` reads them without loading.
             outs = [(tuple(x.shape), x.dtype.name) for x in jax.tree_util.tree_leaves(compiled.out_info)]
-            _write(path, kd, pickle.dumps((blob, in_tree, out_tree, outs), protocol=pickle.HIGHEST_PROTOCOL))
+            # And the devices it was compiled for: loaded onto every device (the default), a
+            # program for one device of several expects a shard on each.
+            ids = [d.id for d in compiled._executable.xla_executable.local_devices()]
+            _write(path, kd, pickle.dumps((blob, in_tree, out_tree, outs, ids), protocol=pickle.HIGHEST_PROTOCOL))
         except OSError as exc:
             self.stats.write_failed += 1
             _warn_once(str(folder), f"dtl_jax: cannot use the program cache in {folder} ({exc}); continuing without it")

@@ -396,3 +396,45 @@ def test_out_shapes_keeps_little_for_calls_that_never_come(folder):
     assert len(p._pending) == cache.PENDING_ENTRIES - 1 and p.stats.compiled == 1
     p.out_shapes(3, X[:7])  # in memory now: nothing kept
     assert len(p._pending) == cache.PENDING_ENTRIES - 1
+
+
+DEVICE_SUBSETS = textwrap.dedent("""
+    import os, sys, json
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    import jax, jax.numpy as jnp, numpy as np
+    from dtl_jax import cache
+    cache.enable_cache(sys.argv[1])
+    f = lambda k, x: (jnp.sin(x) * k, jnp.cumsum(x))
+    def on(devs):
+        if devs is None:  # uncommitted: on the default device
+            return jnp.linspace(0.0, 1.0, 8)
+        sh = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("lines",)), jax.sharding.PartitionSpec("lines"))
+        return jax.device_put(jnp.linspace(0.0, 1.0, 8), sh)
+    d = jax.devices()
+    out = {}
+    for name, devs in (("first", d[:2]), ("last", d[2:]), ("first_again", d[:2]), ("default", None), ("default_again", None)):
+        prog = cache.Program(f, static_argnums=(0,), name="tests.subset")  # nothing in memory, as a new process
+        y = prog(3, on(devs))
+        out[name] = dict(compiled=prog.stats.compiled, loaded=prog.stats.loaded, devices=sorted(x.id for x in y[0].sharding.device_set),
+                         value=np.asarray(y[0]).tolist())
+    print(json.dumps(out))
+""")
+
+
+def test_programs_for_other_devices_are_other_entries(tmp_path):
+    """With 4 devices: a program compiled for devices 0-1 is not loaded for devices 2-3 (a mesh of
+    the same shape): its entry names the devices, so the second compiles its own and runs there,
+    and the first subset's entry is still found. A program for the default device alone loads
+    onto that device (loaded onto all four, it expected four shards and failed)."""
+    run = subprocess.run([sys.executable, "-c", DEVICE_SUBSETS, str(tmp_path / "c")], capture_output=True, text=True, timeout=300,
+                         env={k: v for k, v in os.environ.items() if k != "XLA_FLAGS"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert (out["first"]["compiled"], out["first"]["loaded"], out["first"]["devices"]) == (1, 0, [0, 1])
+    assert (out["last"]["compiled"], out["last"]["loaded"], out["last"]["devices"]) == (1, 0, [2, 3])
+    assert (out["first_again"]["compiled"], out["first_again"]["loaded"], out["first_again"]["devices"]) == (0, 1, [0, 1])
+    assert (out["default"]["compiled"], out["default"]["loaded"], out["default"]["devices"]) == (1, 0, [0])
+    assert (out["default_again"]["compiled"], out["default_again"]["loaded"], out["default_again"]["devices"]) == (0, 1, [0])
+    expected = (3 * np.sin(np.linspace(0.0, 1.0, 8))).tolist()
+    for name in out:
+        np.testing.assert_allclose(out[name]["value"], expected, rtol=1e-6)
