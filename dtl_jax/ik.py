@@ -13,6 +13,7 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.spatial.transform import Rotation
 import numpy as np
 
 from dtl_jax import linalg
@@ -510,7 +511,8 @@ def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, it
 def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, PointState]:
     """Solve p(lam) from the seed by homotopy: targets moved in ``HOMOTOPY_STEPS`` steps from
     FK(seed) (``seed_pos``, if known) to p(lam) (round the first joint's axis:
-    :func:`_homotopy_path`), ``HOMOTOPY_ITERS`` Newton iterations each, then ``STEP_ITERS`` at
+    :func:`_homotopy_path`; the tool's rotation along the geodesic from the seed's to the
+    point's: :func:`_rotation_path`), ``HOMOTOPY_ITERS`` Newton iterations each, then ``STEP_ITERS`` at
     p(lam) (one Newton loop in the program: its iteration count is traced). A homotopy that missed
     a step's target by more than ``HOMOTOPY_MISS`` (1 + reach) left the workspace on the way and
     may have jumped onto any branch: its point counts as not converged.
@@ -518,15 +520,15 @@ def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_p
     Returns:
         q: (n,) configuration (not wrapped into the ranges: a walk's carry); its PointState.
     """
-    start = _robot.site_pose(robot, seed)[0] if seed_pos is None else seed_pos
+    start, start_rot = _robot.site_pose(robot, seed)
+    start = start if seed_pos is None else seed_pos
     goal = line.point(lam)
-
-    rot = line.rotation(lam)
     path = _homotopy_path(robot, start, goal)
+    turn = _rotation_path(start_rot, line.rotation(lam))
 
     def step(c, x):
         s, iters = x
-        target = path(s)
+        target, rot = path(s), turn(s)
         q, pose = _newton(robot, target, rot, c[0], iters, max(HOMOTOPY_ITERS, STEP_ITERS))
         miss = jnp.maximum(c[2], jnp.linalg.norm(residual(robot, pose[0], pose[1], target, rot)))
         return (q, pose, miss), None
@@ -535,10 +537,19 @@ def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_p
     iters = jnp.asarray([HOMOTOPY_ITERS] * HOMOTOPY_STEPS + [STEP_ITERS])
     pose0 = (jnp.zeros(3, seed.dtype), jnp.eye(3, dtype=seed.dtype), jnp.zeros((6, robot.n), seed.dtype))
     (q, pose, miss), _ = jax.lax.scan(step, (seed, pose0, jnp.zeros((), seed.dtype)), (fracs, iters))
-    st = _classify(robot, line, lam, q, *pose)
+    st = _classify(robot, line, lam, q, *pose)  # at turn(1) = line.rotation(lam): the point's own target
     # A homotopy that lost its target on the way (a step it did not reach: the path left the
     # workspace) has jumped, onto whatever branch: not a solution on the seed's.
     return q, st._replace(converged=st.converged & (miss < HOMOTOPY_MISS * (1 + robot.reach)))
+
+
+def _rotation_path(start: jax.Array, goal: jax.Array) -> Callable:
+    """s in [0, 1] -> the homotopy's target rotation (3, 3): from ``start`` (the seed's tool) to
+    ``goal`` along the geodesic (the rotation vector of start^T goal scaled by s). Held at the
+    goal from the first step, a turning tool's target (a turntable's, up to pi from the seed's)
+    was out of Newton's reach there: the homotopy missed its step and found nothing."""
+    w = Rotation.from_matrix(start.T @ goal).as_rotvec()  # robust at 0 and pi (no NaN)
+    return lambda s: start @ Rotation.from_rotvec(s * w).as_matrix()
 
 
 def _homotopy_path(robot: Robot, start: jax.Array, goal: jax.Array) -> Callable:
@@ -881,9 +892,11 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     are lost. So each of ``PIECE_CANDIDATES`` grid points spread over the stretch within reach (one at its middle)
     that is not in the GTL after the first walk, past a break in it (a point not converged or
     singular, or a change of det J's sign, between the start and it), is solved from the seed by
-    homotopy (as the start was). So are those the first walk reached past a break: continuation
+    homotopy (as the start was). So are those the first walk reached past a break (converged and
+    regular, in range or not): continuation
     through a singular point or across a gap may go on onto another branch, and which one depends
-    on the grid (a profile's start and a GTL query's may lie on opposite sides of a singular point);
+    on the grid (a profile's start and a GTL query's may lie on opposite sides of a singular point,
+    and a line touching the inner reach circle takes an elbow through pi onto the other elbow);
     where the first of a stretch between breaks that converges from the seed is on another branch
     (``SAME_CARRY``, hinges on the circle), the stretch is walked again from it. While some line
     has such a point, all lines are walked again, each from its first such point; a walk's states
@@ -938,7 +951,9 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         cseg = at(seg, cand)
         k = jnp.arange(K)
         earlier = (k[None, :, None] < k[None, None, :]) & (cseg[:, :, None] == cseg[:, None, :])  # (L, k', k)
-        crossed = inside & valid
+        # Out of range too: a stretch the walk reached on another branch may be in the GTL only
+        # where no candidate falls (a 2-point profile's 45 of 2048 points).
+        crossed = inside & (states.converged & states.regular)[rows[:, None], cand]
         todo = lost | crossed
         # Solved in blocks of B: where few lines have any (a sweep's chunk grazing the
         # workspace), a block, not a homotopy at every candidate of the chunk.
@@ -947,20 +962,24 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         (pairs,) = jnp.nonzero(todo.reshape(-1), size=L * K, fill_value=0)  # those (line, candidate) pairs first
 
         def block(c):
-            j, q_cand, good, q_home = c
+            j, q_cand, good, reached, q_home = c
             sel = jax.lax.dynamic_slice(pairs, (j * B,), (B,))
             real = j * B + jnp.arange(B) < count
             l, k = sel // K, sel % K
             q, st = jax.vmap(lambda l, k: home_state(robot, jax.tree_util.tree_map(lambda x: x[l], lines), lam[cand[l, k]], seed, seed_pos))(l, k)
             l = jnp.where(real, l, L)  # index L: dropped by the scatter
-            return j + 1, q_cand.at[l, k].set(q, mode="drop"), good.at[l, k].set(st.valid, mode="drop"), q_home.at[l, k].set(st.q, mode="drop")
+            return (j + 1, q_cand.at[l, k].set(q, mode="drop"), good.at[l, k].set(st.valid, mode="drop"), reached.at[l, k].set(st.converged, mode="drop"),
+                    q_home.at[l, k].set(st.q, mode="drop"))
 
         zq = jnp.zeros((L, K, robot.n), seed.dtype)
-        init = (jnp.asarray(0, count.dtype), zq, jnp.zeros((L, K), bool), zq)
-        _, q_cand, good, q_home = jax.lax.while_loop(lambda c: c[0] * B < count, block, init)
+        zb = jnp.zeros((L, K), bool)
+        init = (jnp.asarray(0, count.dtype), zq, zb, zb, zq)
+        _, q_cand, good, reached, q_home = jax.lax.while_loop(lambda c: c[0] * B < count, block, init)
         # Another branch: the configurations differ by more than SAME_CARRY (hinges on the circle).
         other = jnp.max(joint_gap(robot, q_home, states.q[rows[:, None], cand]), axis=-1) > SAME_CARRY
-        home = crossed & good
+        # Where the seed's branch reaches the point out of range (or singular), the walk's
+        # stretch there is another branch's too: walked again, it leaves the GTL.
+        home = crossed & reached
         first = home & ~jnp.any(earlier & home[:, :, None], axis=1)  # of its stretch, solved from the seed
         replace = first & other
         return q_cand, (lost & good) | replace, replace, seg

@@ -20,6 +20,8 @@ jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__fi
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 import dataclasses  # noqa: E402
+
+import numpy as np  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
@@ -72,3 +74,47 @@ def rrr_layout(folder: Path, tip=(0.3, 0.0, 0.0), seed=None, **conveyor) -> dtl_
     lay = dtl_jax.load_layout(folder / "rrr.toml")
     lay = lay.with_conveyor(**conveyor) if conveyor else lay
     return lay if seed is None else dataclasses.replace(lay, seed=tuple(seed))
+
+
+#: The bundled SCARA (layouts/robots/scara_cobra600.xml, Cobra 600 kinematics): links [m], the
+#: quill's top height [m], and joint ranges (J1, J2 [rad], J3 [m]; J4's +-2 pi takes any yaw).
+SCARA_A1, SCARA_A2, SCARA_D1 = 0.325, 0.275, 0.387
+SCARA_Q1, SCARA_Q2, SCARA_Q3 = 0.8726646259971648, 1.5358897417550099, (0.0, 0.21)
+
+#: dtl_jax's GTL ends against scara_gtl's where joint ranges and the reach set them: bisected to
+#: ~1e-12 m (seen: 2.4e-14 m, and 1.6e-9 m at the outer reach, where Newton converges slowly at
+#: the fold): 1e-8 m.
+SCARA_END_TOL = 1e-8
+
+
+def scara_gtl(point, lo: float, hi: float, elbow: float = 1.0, step: float = 1e-5) -> list[tuple[float, float]]:
+    """Closed-form GTL of the bundled SCARA with the tool's yaw held (any yaw: J4 takes it) on
+    one elbow branch (sign of q2 = sign of det J), for the path ``point`` (lam (k,) -> (k, 3) [m])
+    over [lo, hi]: where the point is strictly inside the annulus |a1 - a2| < r < a1 + a2
+    (sin q2 != 0) and q1, q2, q3 are within their ranges (q1 wrapped by 2 pi where that helps).
+    A grid of ``step`` finds the pieces; 60 bisections of the closed form place their ends."""
+
+    def inside(lam):
+        p = point(np.atleast_1d(np.asarray(lam, float)))
+        x, y, z = p[:, 0], p[:, 1], p[:, 2]
+        c2 = (x**2 + y**2 - SCARA_A1**2 - SCARA_A2**2) / (2 * SCARA_A1 * SCARA_A2)
+        reach = np.abs(c2) < 1
+        q2 = elbow * np.arccos(np.clip(c2, -1, 1))
+        q1 = np.arctan2(y, x) - np.arctan2(SCARA_A2 * np.sin(q2), SCARA_A1 + SCARA_A2 * np.cos(q2))
+        q1 = np.where(q1 > SCARA_Q1, q1 - 2 * np.pi, np.where(q1 < -SCARA_Q1, q1 + 2 * np.pi, q1))
+        q3 = SCARA_D1 - z
+        return reach & (np.abs(q1) <= SCARA_Q1) & (np.abs(q2) <= SCARA_Q2) & (q3 >= SCARA_Q3[0]) & (q3 <= SCARA_Q3[1])
+
+    lam = np.linspace(lo, hi, int(np.ceil((hi - lo) / step)) + 1)
+    ok = inside(lam)
+    edges = np.flatnonzero(np.diff(ok.astype(np.int8)))
+
+    def end(i):  # the switch between lam[i] and lam[i + 1]
+        a, b = lam[i], lam[i + 1]
+        for _ in range(60):
+            m = 0.5 * (a + b)
+            a, b = (m, b) if inside(m)[0] == ok[i] else (a, m)
+        return 0.5 * (a + b)
+
+    bounds = ([lo] if ok[0] else []) + [end(i) for i in edges] + ([hi] if ok[-1] else [])
+    return list(zip(bounds[::2], bounds[1::2]))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import dtl_jax
-from conftest import LAYOUTS
+from conftest import LAYOUTS, SCARA_END_TOL, scara_gtl
 from twolink_reference import TwoLink, bisect
 
 #: eps from two exact evaluations (closed form, float64; dtl_jax's IK converged to ~1e-13 m):
@@ -168,10 +168,10 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
 SCARA = (LAYOUTS / "scara_conveyor.toml").read_text()
 
 
-def _turntable(tmp_path, turns: bool, name):
+def _turntable(tmp_path, turns: bool, name, radius=0.12):
     """The SCARA over a turntable: centre 0.45 m out at the belt's height, radius 0.12 m."""
     conveyor = ('[conveyor]\npath = "arc"\ncentre = [0.45, 0.0, 0.25]\naxis = [0.0, 0.0, 1.0]\nstart = [1.0, 0.0, 0.0]\n'
-                f'radius = 0.12\nspeed = 0.3\ntool_turns = {str(turns).lower()}\n')
+                f'radius = {radius!r}\nspeed = 0.3\ntool_turns = {str(turns).lower()}\n')
     return _on_arc(tmp_path, SCARA, "scara_cobra600.xml", conveyor, name)
 
 
@@ -420,3 +420,25 @@ def test_dtl_intervals_past_the_seam_are_in_the_numbers_of_their_gtl_interval(tm
         np.testing.assert_array_equal(feasible[~near], inside[~near])
         reg = dtl_jax.tracking_region(lay, [0.25, r], v)
         np.testing.assert_allclose(reg.intervals[1], dtl, atol=1e-9)
+
+
+@pytest.mark.parametrize("turns", [True, False], ids=["tool-turns", "tool-fixed"])
+def test_scara_turntables_reaching_out_of_the_workspace_against_the_closed_form(tmp_path, turns):
+    """Turntables 0.45 m out with radii 0.39-0.5 m: most of the circle is beyond the SCARA's
+    0.6 m reach, and the start (nearest the seed's tool point) is out of it. The seed's elbow
+    holds the closed form's pieces; with the tool turning, the homotopies from the seed held the
+    whole turn of the tool at their first step, missed it, and found nothing: the GTL was [] for
+    every radius (r = 0.39: the closed form has a 0.2 m piece). Every piece reported is the
+    closed form's, and every one of 5 cm or more is reported (the 11 mm and 0.4 mm slivers
+    where the circle leaves the reach within J1's range hold no candidate: see README)."""
+    for r in (0.39, 0.45, 0.5):
+        lay = _turntable(tmp_path, turns, f"tt{r}.toml", radius=r)
+        lo, hi = dtl_jax.search_range(lay)
+        ref = scara_gtl(lambda lam: np.stack([0.45 + r * np.cos(lam / r), r * np.sin(lam / r), 0.25 + 0 * lam], 1), lo, hi)
+        got = dtl_jax.geometric_tracking_line(lay)
+        assert sum(b - a >= 0.05 for a, b in ref) >= 1  # not vacuous
+        for a, b in got:
+            assert min(abs(a - ra) + abs(b - rb) for ra, rb in ref) < 2 * SCARA_END_TOL, (r, got, ref)
+        for ra, rb in ref:
+            if rb - ra >= 0.05:
+                assert min(abs(a - ra) + abs(b - rb) for a, b in got) < 2 * SCARA_END_TOL, (r, got, ref)

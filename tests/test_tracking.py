@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import dtl_jax
-from conftest import rrr_layout
+from conftest import LAYOUTS, SCARA_END_TOL, rrr_layout, scara_gtl
 from twolink_reference import TwoLink, dtl_reference, gtl_reference
 
 REF = TwoLink()
@@ -218,3 +218,26 @@ def test_a_line_grazing_the_workspace_has_its_short_gtl(tmp_path):
     # Ends at the workspace edge: GTL_TOL's Newton tolerance there, along a line that meets the
     # sphere at a grazing angle, moves them R / half ~ 60 times as far (measured 3e-9 m).
     np.testing.assert_allclose([a, b], [-half, half], atol=60 * GTL_TOL)
+
+
+def test_scara_gtl_is_the_seeds_elbow_alone_on_straight_lines():
+    """The bundled SCARA's belt at offsets from 0.05 to 0.58 m (and behind the base): the GTL is
+    the closed form's on the seed's elbow (J2 > 0) alone. At 0.05 m the belt touches the inner
+    reach circle at lam = 0, where the walk went on onto the other elbow (q2 through pi), and
+    (-0.4734, -0.4301), a piece the other elbow reaches (q1 = -0.81) but the seed's does not
+    (q1 = -2.11, out of its +-0.87 range), was reported. Profiles on a fine and a 2-point grid
+    agree."""
+    lay0 = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml")
+    for d in (0.05, 0.1, 0.2, 0.35, 0.5, 0.58, -0.3):
+        lay = lay0.with_conveyor(offset=d)
+        lo, hi = dtl_jax.search_range(lay)
+        line = lambda lam: np.stack([d + 0 * lam, lam, 0.25 + 0 * lam], 1)  # noqa: E731
+        ref, got = scara_gtl(line, lo, hi), dtl_jax.geometric_tracking_line(lay)
+        assert len(got) == len(ref), (d, got, ref)
+        np.testing.assert_allclose(np.ravel(got), np.ravel(ref), atol=SCARA_END_TOL, err_msg=f"offset {d}")
+        if d == 0.05:
+            assert len(ref) == 1 and scara_gtl(line, lo, hi, elbow=-1)[0][1] < 0  # the other elbow's piece: not vacuous
+            for lam in (np.linspace(-0.6, 0.6, 2401), np.array([-0.45, 0.45])):
+                prof = dtl_jax.speed_profile(lay, lam)
+                np.testing.assert_array_equal(prof.in_gtl, (prof.lam > ref[0][0]) & (prof.lam < ref[0][1]))
+                assert np.all(prof.q[prof.in_gtl, 1] > 0)
