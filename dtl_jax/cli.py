@@ -18,7 +18,7 @@ EXAMPLES = {
     "dtl": "example: dtl-jax dtl layouts/paper_2link.toml --speed 0.7",
     "draw": "example: dtl-jax draw layouts/ur5e_conveyor.toml --out cell.png  (top and side views: belt, GTL, DTL(v), the arm at the DTL's ends and middle)",
     "sweep": "example: dtl-jax sweep layouts/ur5e_conveyor.toml --offsets 0.3:0.8:51 --lam -0.8:0.8:401 --directions '0,1,0;0.2,0.98,0' --out sweep.npz\n"
-             "(Ctrl-C keeps the finished chunks in OUT.partial.npz; the same command with --resume continues)",
+             "(Ctrl-C or SIGTERM keeps the finished chunks in OUT.partial.npz; the same command with --resume continues)",
     "layouts": "examples:\n  dtl-jax layouts                          # the bundled layouts\n"
                "  dtl-jax layouts copy ur5e_conveyor cell/ # cell/ur5e_conveyor.toml and cell/robots/ur5e.xml, to edit\n"
                "Every command also takes a bundled layout by name: dtl-jax dtl paper_2link --speed 0.7",
@@ -26,6 +26,15 @@ EXAMPLES = {
     "optimise": "examples:\n  dtl-jax optimise layouts/paper_2link.toml --speed 0.4 --vary offset --out best.toml --figure best.png\n"
                 "  dtl-jax optimise layouts/ur5e_conveyor.toml --window 0.8 --vary offset,height --bounds height=-0.3:0.3 --out fast.toml",
 }
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a batch scheduler's stop, ``kill``) during a sweep: handled as Ctrl-C is, so the
+    finished chunks are kept in the checkpoint."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated
 
 
 class UsageError(ValueError):
@@ -440,11 +449,22 @@ def _sweep(args) -> None:
         raise UsageError(f"{partial} holds an interrupted sweep: continue it with --resume, or delete it")
     if args.resume and not partial.exists():
         print(f"dtl-jax: note: --resume: no interrupted sweep in {partial}; starting from the beginning", file=sys.stderr)
+    import signal
+    import threading
+
+    # SIGTERM as Ctrl-C: the sweep writes its checkpoint (else only the periodic one survives).
+    # Python takes signals in its main thread only (main() called from another keeps its own).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         s = dtl_jax.sweep(lay, checkpoint=partial, resume=args.resume, **kw)
-    except KeyboardInterrupt:
-        print(f"dtl-jax: interrupted; the finished chunks are in {partial}: run the same command with --resume to continue", file=sys.stderr)
-        raise SystemExit(130) from None
+    except KeyboardInterrupt as exc:
+        how = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"dtl-jax: {how}; the finished chunks are in {partial}: run the same command with --resume to continue", file=sys.stderr)
+        raise SystemExit(143 if isinstance(exc, Terminated) else 130) from None
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     s.save(args.out)
     partial.unlink(missing_ok=True)
     print(f"wrote {args.out}: {'x'.join(map(str, s.shape))} points (origins x directions x offsets x lam)")

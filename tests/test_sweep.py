@@ -411,3 +411,40 @@ def test_worker_threads_run_under_the_callers_thread_local_settings(paper_layout
     assert one.eps.dtype == threads.eps.dtype == np.float32
     for name in ("eps", "vmin", "binding", "in_gtl", "outside"):
         np.testing.assert_array_equal(getattr(threads, name), getattr(one, name))
+
+
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
+def test_cli_sweep_stopped_by_sigterm_keeps_its_finished_chunks(paper_layout, tmp_path, capsys, monkeypatch):
+    """SIGTERM (a scheduler's stop) during the CLI's sweep is handled as Ctrl-C: the chunks
+    finished before it are in OUT.partial.npz (before, only the checkpoint of once a minute was),
+    exit code 143, and --resume completes it to the uninterrupted sweep's arrays. The handler
+    is the caller's again afterwards."""
+    import importlib
+    import signal
+
+    from dtl_jax import cli
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: 1)  # chunks in order
+    real, calls = sweep_mod._sweep_jit, []
+
+    def terminated(*a):  # the third (last) chunk: SIGTERM to this process
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return real(*a)
+
+    out = tmp_path / "s.npz"
+    args = ["sweep", str(paper_layout.source), "--offsets", "0.8:1.6:8", "--lam=-2:2:301", "--chunk-points", str(3 * 301), "--out", str(out)]
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", terminated)
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(SystemExit) as stop:
+        cli.main(args)
+    assert stop.value.code == 143 and signal.getsignal(signal.SIGTERM) is before
+    assert "terminated; the finished chunks are in" in capsys.readouterr().err
+    with np.load(tmp_path / "s.npz.partial.npz") as z:
+        assert int(z["done"]) >= 2  # chunks 0 and 1 at least (the last one was dispatched when the signal came)
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", real)
+    assert cli.main(args + ["--resume"]) == 0 and not (tmp_path / "s.npz.partial.npz").exists()
+    ref = dtl_jax.sweep(paper_layout, offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2, 2, 301), chunk_points=3 * 301, progress=False)
+    np.testing.assert_array_equal(dtl_jax.load_sweep(out).eps, ref.eps)
