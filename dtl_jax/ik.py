@@ -456,6 +456,9 @@ class PointState(NamedTuple):
     # found past a gap (:func:`walk_pieces`). Neighbours in the GTL from different walks may be
     # on different branches: the robot cannot track from one to the other.
     piece: jax.Array
+    # The task Jacobian's reciprocal condition number (0 where not finite): a dip of it between
+    # grid points without a sign change is a singular point det J only touches (``tracking``).
+    rcond: jax.Array
 
     @property
     def valid(self) -> jax.Array:
@@ -495,11 +498,13 @@ def _classify_inv(robot: Robot, line: Line, lam, q, pos, rot, jac6) -> tuple[Poi
     converged = jnp.linalg.norm(r) < converge_tol(robot)
     J = task_jacobian(robot, jac6)
     Ji, det = linalg.solve_det(J, jnp.eye(robot.n, dtype=J.dtype))
-    regular = linalg.rcond(J, Ji) > singular_rcond(robot)
+    rc = linalg.rcond(J, Ji)
+    regular = rc > singular_rcond(robot)
     qw, in_range = wrap_to_range(robot, q)
     ok = jnp.all(jnp.isfinite(q))
     sign = jnp.where(ok, jnp.sign(det), 0.0)
-    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok, sign=sign, piece=jnp.zeros((), jnp.int32)), Ji
+    return PointState(q=qw, converged=converged & ok, in_range=in_range, regular=regular & ok, sign=sign, piece=jnp.zeros((), jnp.int32),
+                      rcond=jnp.where(ok & jnp.isfinite(rc), rc, 0.0)), Ji
 
 
 def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS) -> PointState:
@@ -1101,7 +1106,7 @@ def _walk_within_reach(robot: Robot, lines, lam: jax.Array, a: jax.Array, b: jax
     first = jax.vmap(lambda ln, i, q: _first_carry(robot, ln, lam, i, q))(lines, i0, q_first)
     L = i0.shape[0]
     # The states in walk order: (N, L, ...), slot k of every line written at step k.
-    proto = PointState(q=q_first[0], converged=True, in_range=True, regular=True, sign=q_first[0][0], piece=jnp.zeros((), jnp.int32))
+    proto = PointState(q=q_first[0], converged=True, in_range=True, regular=True, sign=q_first[0][0], piece=jnp.zeros((), jnp.int32), rcond=q_first[0][0])
     states = jax.tree_util.tree_map(lambda x: jnp.zeros((N, L) + jnp.shape(x), jnp.result_type(x)), proto)
 
     def step_one(line, carry, k, f, bk, nf, first_l, cnt):

@@ -126,7 +126,7 @@ def _point_tangents(robot, limits, seed, speed, lam_r, q_near, path, dlam_r, dpa
 def _point_at(robot, limits, seed, q, lam, path):
     """Speed quantities at p(lam) with the converged q held, and that q and its site Jacobian:
     derivatives in (lam, path) come from the IK map's implicit-function rule."""
-    st = _ik.PointState(q=q, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, q.dtype), piece=jnp.array(0, jnp.int32))
+    st = _ik.PointState(q=q, converged=jnp.array(True), in_range=jnp.array(True), regular=jnp.array(True), sign=jnp.array(1.0, q.dtype), piece=jnp.array(0, jnp.int32), rcond=jnp.array(1.0, q.dtype))
     return _speed.point_speed_and_pose(robot, limits, path, lam, st, seed)
 
 

@@ -7,7 +7,9 @@ continuation); every change of P between neighbours is refined by bisection to `
 changes because eps crosses 1/v this is the root of eps(lam) = 1/v of problem (36); where it
 changes at a joint-range end or the workspace edge it is that end. A singular point inside the line
 (a wrist singularity, say) is found even between two grid points, by the sign change of det J
-along the branch: it splits the GTL there, and every DTL with it. Pieces of the GTL past a gap
+along the branch: it splits the GTL there, and every DTL with it. So is one that det J only
+touches (an arc tangent to the reach sphere: the arm straightens and bends back on its branch),
+by a golden-section search of rcond about its dips on the grid. Pieces of the GTL past a gap
 come from further walks (``ik.walk_pieces``); two that touch but are not one branch are split where
 they meet. Other intervals narrower than the grid spacing can be missed (``grid`` sets the spacing).
 """
@@ -36,6 +38,18 @@ BISECT_STEPS = 52
 GRID = 2048
 #: Most intervals returned per line (a predicate changing more often is reported as an error).
 MAX_INTERVALS = 32
+#: A grid point in P whose task-Jacobian rcond is a local minimum below this may sit next to a
+#: singular point that det J only touches (no sign change: an arc tangent to the reach sphere,
+#: where q bends back on the same branch): a golden-section search between its neighbours looks
+#: for it. At such a point rcond falls linearly to 0 (seen: 0.0016 at the grid point nearest it,
+#: 1.5 mm spacing); at a regular minimum of the workspace's interior rcond stays of order 0.1.
+DIP_RCOND = 1e-2
+#: Grid dips searched per line, and golden-section steps (0.618^48 of two grid cells: ~1e-12 m).
+DIP_SLOTS = 4
+GOLDEN_STEPS = 48
+#: Newton iterations per golden-section point: next to a singular point Newton converges only
+#: linearly (the error halves per step at a fold), so the walk's 8 stop at rcond ~1e-5 there.
+DIP_NEWTON = 40
 
 
 class AnalysisError(RuntimeError):
@@ -119,7 +133,8 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     same = st_k.converged & (jnp.max(jnp.abs(st_k.q - states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
     junction = touch.at[jk].set(touch[jk] & ~same)
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
-    split = flip_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
+    dip_e, lam_dip = _touching_singular_points(robot, line, lam, states, p)
+    split = flip_e | dip_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
     # split's start. Starts and ends still alternate.
     slots = jnp.stack([change | split, split], axis=1).reshape(-1)
@@ -167,7 +182,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # For a singular split, the false end is the singular point itself, found from the split's
     # left side; at a change of branch each side's stretch is bisected towards the other.
     lam_sing = jax.vmap(singular_point)(lam[lo_i], lam[hi_i], states.q[lo_i], states.sign[lo_i])
-    b = jnp.where(flip_e[idx], lam_sing, b)
+    b = jnp.where(flip_e[idx], lam_sing, jnp.where(dip_e[idx], lam_dip[idx], b))
     root = jax.vmap(bisect)(a, b, states.q[true_i])
     root = jnp.where(at_edge, lam[true_i], root)
     start = root[0::2]
@@ -183,6 +198,55 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         count=count,
         overflow=n_change > 2 * max_intervals,
     )
+
+
+def _touching_singular_points(robot: Robot, line: _ik.Line, lam: jax.Array, states: _ik.PointState, p: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Singular points that det J touches without changing sign, between grid points in P.
+
+    At each of the first ``DIP_SLOTS`` grid points i in P whose neighbours are in P with the same
+    det J sign (from any walk: the walks' pieces may meet there) and whose rcond is a local minimum below ``DIP_RCOND``, a golden-section search
+    over [lam[i-1], lam[i+1]] (Newton carried from the best point so far) minimises rcond; a
+    minimum below ``ik.singular_rcond`` is a singular point (or a sub-grid gap of the workspace,
+    where Newton's iterate nears its edge: a split either way).
+
+    Returns:
+        (N+1,) bool: the gaps (between grid points k-1 and k) that hold one; (N+1,) its lam [m].
+    """
+    N = lam.shape[0]
+    rc = states.rcond
+    same = lambda x: (x[:-2] == x[1:-1]) & (x[2:] == x[1:-1])  # noqa: E731
+    dip = p[:-2] & p[1:-1] & p[2:] & same(states.sign) & (rc[1:-1] < rc[:-2]) & (rc[1:-1] <= rc[2:]) & (rc[1:-1] < DIP_RCOND)
+    (di,) = jnp.nonzero(dip, size=DIP_SLOTS, fill_value=0)
+    i = di + 1
+    real = jnp.arange(DIP_SLOTS) < jnp.sum(dip)
+    g = (3 - 5**0.5) / 2
+
+    def search(i):
+        def at(x, q):
+            st = _ik.solve_point(robot, line, x, q, DIP_NEWTON)
+            return st.rcond, st.q
+
+        a, b = lam[i - 1], lam[i + 1]
+        x1, x2 = a + g * (b - a), b - g * (b - a)
+        (f1, q1), (f2, q2) = at(x1, states.q[i]), at(x2, states.q[i])
+
+        def step(_, c):
+            a, b, x1, x2, f1, f2, q1, q2 = c
+            left = f1 < f2  # the minimum is in [a, x2]: x1 becomes x2
+            a, b = jnp.where(left, a, x1), jnp.where(left, x2, b)
+            xn = jnp.where(left, a + g * (b - a), b - g * (b - a))
+            fn, qn = at(xn, jnp.where(left, q1, q2))
+            return (a, b, jnp.where(left, xn, x2), jnp.where(left, x1, xn), jnp.where(left, fn, f2), jnp.where(left, f1, fn),
+                    jnp.where(left, qn, q2), jnp.where(left, q1, qn))
+
+        a, b, x1, x2, f1, f2, _, _ = jax.lax.fori_loop(0, GOLDEN_STEPS, step, (a, b, x1, x2, f1, f2, q1, q2))
+        return jnp.where(f1 < f2, x1, x2), jnp.minimum(f1, f2)
+
+    # Skipped where the grid has no dip (one condition per line: under a sweep's vmap both run).
+    x, f = jax.lax.cond(jnp.any(dip), lambda: jax.vmap(search)(i), lambda: (lam[i], jnp.ones(DIP_SLOTS, lam.dtype)))
+    hit = real & (f < _ik.singular_rcond(robot))
+    gap = jnp.where(hit, jnp.where(x < lam[i], i, i + 1), N + 1)  # index N + 1: dropped
+    return jnp.zeros(N + 1, bool).at[gap].set(True, mode="drop"), jnp.zeros(N + 1, lam.dtype).at[gap].set(x, mode="drop")
 
 
 _refine_jit = Program(refine_intervals, static_argnums=(0,), cpu_options=_speed.QUERY_CPU_OPTIONS)

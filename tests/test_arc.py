@@ -442,3 +442,38 @@ def test_scara_turntables_reaching_out_of_the_workspace_against_the_closed_form(
         for ra, rb in ref:
             if rb - ra >= 0.05:
                 assert min(abs(a - ra) + abs(b - rb) for a, b in got) < 2 * SCARA_END_TOL, (r, got, ref)
+
+
+#: A split at a singular point det J only touches: the rcond < 1e-6 band is +-3e-6 m about it
+#: (rcond ~ 0.35 |lam| per m here), and the GTL's ends stop within it or at its edge.
+TOUCH_TOL = 1e-5
+
+
+def test_an_arc_tangent_to_the_reach_circle_splits_the_gtl_and_dtl_there(tmp_path):
+    """The arc of radius 0.5 m about (1.5, 0) touches the 2 m reach circle at lam = 0, where the
+    arm is stretched (q2 = 0: det J = 0) and bends back on the same elbow: det J touches zero
+    without a sign change and q2 = k |lam| turns at a kink, which no speed > 0 tracks through.
+    The grid (1.5 mm spacing) has no point there (rcond 2.7e-4 at the nearest), and the GTL and
+    every DTL ran through it as one interval; now they are split there. The outer ends are the
+    closed form's (joint ranges), and the closed-form eps on either side, finite up to the
+    singular point, puts the DTL's inner ends there too (dtl_jax stops up to 1e-4 m short: Newton
+    converges only linearly next to the singular point)."""
+    centre, radius = (1.5, 0.0, 0.0), 0.5
+    lay = _arc_layout(tmp_path, centre, radius, speed=0.1)
+    gtl = dtl_jax.geometric_tracking_line(lay)
+    assert len(gtl) == 2, gtl
+    assert abs(gtl[0][1]) < TOUCH_TOL and abs(gtl[1][0]) < TOUCH_TOL and gtl[0][1] <= gtl[1][0], gtl
+    lam = np.linspace(-np.pi * radius, np.pi * radius, 4001)
+    inside = np.array([np.isfinite(_eps_ref(centre, radius, (1.0, 0.0, 0.0), x)) for x in lam])
+    f = lambda x: 1.0 if np.isfinite(_eps_ref(centre, radius, (1.0, 0.0, 0.0), x)) else -1.0  # noqa: E731
+    edges = [bisect(f, lam[i], lam[i + 1]) for i in np.flatnonzero(np.diff(inside.astype(int)))]
+    # The closed form's GTL: two stretches, split by its own singular test within 1.2e-8 m of 0.
+    assert len(edges) == 4 and max(abs(edges[1]), abs(edges[2])) < 1e-7, edges
+    edges = [edges[0], edges[3]]
+    np.testing.assert_allclose([gtl[0][0], gtl[1][1]], edges, atol=ROOT_TOL)
+    dtl = dtl_jax.dynamic_tracking_line(lay)
+    eps_max = max(_eps_ref(centre, radius, (1.0, 0.0, 0.0), x) for x in lam[inside])
+    assert eps_max < 10.0  # 1 / v: the closed form's DTL(0.1) is its whole GTL
+    assert len(dtl) == 2, dtl
+    np.testing.assert_allclose([dtl[0][0], dtl[1][1]], edges, atol=ROOT_TOL)
+    assert -1e-4 < dtl[0][1] < 0 < dtl[1][0] < 1e-4, dtl
