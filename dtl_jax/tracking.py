@@ -204,8 +204,9 @@ def _touching_singular_points(robot: Robot, line: _ik.Line, lam: jax.Array, stat
     """Singular points that det J touches without changing sign, between grid points in P.
 
     At each of the first ``DIP_SLOTS`` grid points i in P whose neighbours are in P with the same
-    det J sign (from any walk: the walks' pieces may meet there) and whose rcond is a local minimum below ``DIP_RCOND``, a golden-section search
-    over [lam[i-1], lam[i+1]] (Newton carried from the best point so far) minimises rcond; a
+    det J sign (from any walk: the walks' pieces may meet there) and whose rcond is a local
+    minimum below ``DIP_RCOND``, a golden-section search over [lam[i-1], lam[i+1]] (Newton
+    carried from the best point so far) minimises rcond; a
     minimum below ``ik.singular_rcond`` is a singular point (or a sub-grid gap of the workspace,
     where Newton's iterate nears its edge: a split either way).
 
@@ -222,25 +223,21 @@ def _touching_singular_points(robot: Robot, line: _ik.Line, lam: jax.Array, stat
     g = (3 - 5**0.5) / 2
 
     def search(i):
-        def at(x, q):
-            st = _ik.solve_point(robot, line, x, q, DIP_NEWTON)
-            return st.rcond, st.q
-
-        a, b = lam[i - 1], lam[i + 1]
-        x1, x2 = a + g * (b - a), b - g * (b - a)
-        (f1, q1), (f2, q2) = at(x1, states.q[i]), at(x2, states.q[i])
-
+        # Golden-section steps from the bracket (lam[i-1], lam[i], lam[i+1]) the dip gives
+        # (rcond at lam[i] below both ends'): each probes the larger side once, so one Newton
+        # (one copy of the kinematics in the program) per step.
         def step(_, c):
-            a, b, x1, x2, f1, f2, q1, q2 = c
-            left = f1 < f2  # the minimum is in [a, x2]: x1 becomes x2
-            a, b = jnp.where(left, a, x1), jnp.where(left, x2, b)
-            xn = jnp.where(left, a + g * (b - a), b - g * (b - a))
-            fn, qn = at(xn, jnp.where(left, q1, q2))
-            return (a, b, jnp.where(left, xn, x2), jnp.where(left, x1, xn), jnp.where(left, fn, f2), jnp.where(left, f1, fn),
-                    jnp.where(left, qn, q2), jnp.where(left, q1, qn))
+            a, b, x, f, q = c
+            right = b - x > x - a
+            u = jnp.where(right, x + g * (b - x), x - g * (x - a))
+            st = _ik.solve_point(robot, line, u, q, DIP_NEWTON)
+            better = st.rcond < f
+            a = jnp.where(better, jnp.where(right, x, a), jnp.where(right, a, u))
+            b = jnp.where(better, jnp.where(right, b, x), jnp.where(right, u, b))
+            return a, b, jnp.where(better, u, x), jnp.where(better, st.rcond, f), jnp.where(better, st.q, q)
 
-        a, b, x1, x2, f1, f2, _, _ = jax.lax.fori_loop(0, GOLDEN_STEPS, step, (a, b, x1, x2, f1, f2, q1, q2))
-        return jnp.where(f1 < f2, x1, x2), jnp.minimum(f1, f2)
+        _, _, x, f, _ = jax.lax.fori_loop(0, GOLDEN_STEPS, step, (lam[i - 1], lam[i + 1], lam[i], rc[i], states.q[i]))
+        return x, f
 
     # Skipped where the grid has no dip (one condition per line: under a sweep's vmap both run).
     x, f = jax.lax.cond(jnp.any(dip), lambda: jax.vmap(search)(i), lambda: (lam[i], jnp.ones(DIP_SLOTS, lam.dtype)))
