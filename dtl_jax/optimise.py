@@ -495,7 +495,9 @@ class PlacementResult:
         dtl_length: their total length [m].
         history: per start and step: "params" (S, T+1, P), "objective" (S, T+1) and "value"
             (S, T+1): the DTL length [m] (its longest interval's for objective="longest"; the
-            window speed [m/s] for ``max_line_speed``) the search saw.
+            window speed [m/s] for ``max_line_speed``) the search saw, on its coarser search
+            grid: an estimate, which can miss a gap of a few mm and so exceed ``dtl_length``
+            (a fresh query at the best placement, on the default grid: the number to use).
         vary: the parameter names, in the order of the last axis of history["params"].
         bounds: {name: (lo, hi)} used.
         best: (start, step) where the best was seen.
