@@ -513,9 +513,9 @@ def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, it
     return _classify(robot, line, lam, q, *pose)
 
 
-def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, PointState]:
+def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, PointState]:
     """Solve p(lam) from the seed by homotopy: targets moved in ``HOMOTOPY_STEPS`` steps from
-    FK(seed) (``seed_pos``, if known) to p(lam) (round the first joint's axis:
+    FK(seed) to p(lam) (round the first joint's axis:
     :func:`_homotopy_path`; the tool's rotation along the geodesic from the seed's to the
     point's: :func:`_rotation_path`), ``HOMOTOPY_ITERS`` Newton iterations each, then ``STEP_ITERS`` at
     p(lam) (one Newton loop in the program: its iteration count is traced). A homotopy that missed
@@ -525,8 +525,7 @@ def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_p
     Returns:
         q: (n,) configuration (not wrapped into the ranges: a walk's carry); its PointState.
     """
-    start, start_rot = _robot.site_pose(robot, seed)
-    start = start if seed_pos is None else seed_pos
+    start, start_rot = _robot.site_pose(robot, seed)  # under vmap over points: one FK (seed is not batched)
     goal = line.point(lam)
     path = _homotopy_path(robot, start, goal)
     turn = _rotation_path(start_rot, line.rotation(lam))
@@ -586,13 +585,13 @@ def _homotopy_path(robot: Robot, start: jax.Array, goal: jax.Array) -> Callable:
     return at
 
 
-def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Solve p(lam) from the seed by homotopy (:func:`home_state`).
 
     Returns:
         q: (n,) configuration; converged: bool, the residual at p(lam) below ``converge_tol``.
     """
-    q, st = home_state(robot, line, lam, seed, seed_pos)
+    q, st = home_state(robot, line, lam, seed)
     return q, st.converged
 
 
@@ -615,10 +614,10 @@ def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> t
     seed_pos = _robot.site_pose(robot, seed)[0]
 
     def nearest(line):  # (1,)-arrays: the nearest point as a candidate list of one
-        return _solve_candidates(robot, line, lam, seed, seed_pos, _nearest(robot, line, lam, seed_pos)[None])
+        return _solve_candidates(robot, line, lam, seed, _nearest(robot, line, lam, seed_pos)[None])
 
     def spread(line, near):
-        far = _solve_candidates(robot, line, lam, seed, seed_pos, _spread_indices(N))
+        far = _solve_candidates(robot, line, lam, seed, _spread_indices(N))
         return _choose(near[0][0], *(jnp.concatenate([a, b]) for a, b in zip(near, far)), N)
 
     near = jax.vmap(nearest)(lines)
@@ -630,11 +629,11 @@ def _spread_indices(N: int) -> jax.Array:
     return jnp.asarray(np.round(np.linspace(0, N - 1, min(N, START_CANDIDATES))).astype(np.int32))
 
 
-def _solve_candidates(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, seed_pos: jax.Array, cand: jax.Array):
+def _solve_candidates(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, cand: jax.Array):
     """The grid points ``cand`` solved from the seed by homotopy, all at once (one homotopy's
     sequential depth). Returns cand, their configurations and each one's rank: 0 in the GTL,
     1 converged only (out of range or singular), 2 not converged."""
-    q, st = jax.vmap(lambda i: home_state(robot, line, lam[i], seed, seed_pos))(cand)
+    q, st = jax.vmap(lambda i: home_state(robot, line, lam[i], seed))(cand)
     return cand, q, jnp.where(st.valid, 0, jnp.where(st.converged, 1, 2))
 
 
@@ -661,7 +660,7 @@ def _start(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[j
     N = lam.shape[0]
     seed_pos = _robot.site_pose(robot, seed)[0]
     i_near = _nearest(robot, line, lam, seed_pos)
-    return _choose(i_near, *_solve_candidates(robot, line, lam, seed, seed_pos, jnp.concatenate([i_near[None], _spread_indices(N)])), N)
+    return _choose(i_near, *_solve_candidates(robot, line, lam, seed, jnp.concatenate([i_near[None], _spread_indices(N)])), N)
 
 
 def _platform(platform: str | None) -> str:
@@ -931,7 +930,6 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     # equal cells (its ends lie in the reach margin, beyond the workspace; none where it is empty).
     frac = (jnp.arange(K, dtype=lam.dtype) + 0.5) / K
     cand = jnp.clip(jnp.round(a[:, None] + frac[None] * (b - a)[:, None].astype(lam.dtype)), 0, N - 1).astype(i_first.dtype)  # (L, K)
-    seed_pos = _robot.site_pose(robot, seed)[0]
     at = lambda X, i: jnp.take_along_axis(X, i, axis=1)  # noqa: E731
 
     def lost_after_first(states):
@@ -971,7 +969,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
             sel = jax.lax.dynamic_slice(pairs, (j * B,), (B,))
             real = j * B + jnp.arange(B) < count
             l, k = sel // K, sel % K
-            q, st = jax.vmap(lambda l, k: home_state(robot, jax.tree_util.tree_map(lambda x: x[l], lines), lam[cand[l, k]], seed, seed_pos))(l, k)
+            q, st = jax.vmap(lambda l, k: home_state(robot, jax.tree_util.tree_map(lambda x: x[l], lines), lam[cand[l, k]], seed))(l, k)
             l = jnp.where(real, l, L)  # index L: dropped by the scatter
             return (j + 1, q_cand.at[l, k].set(q, mode="drop"), good.at[l, k].set(st.valid, mode="drop"), reached.at[l, k].set(st.converged, mode="drop"),
                     q_home.at[l, k].set(st.q, mode="drop"))

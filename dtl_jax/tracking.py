@@ -206,17 +206,17 @@ def _touching_singular_points(robot: Robot, line: _ik.Line, lam: jax.Array, stat
     At each of the first ``DIP_SLOTS`` grid points i in P whose neighbours are in P with the same
     det J sign (from any walk: the walks' pieces may meet there) and whose rcond is a local
     minimum below ``DIP_RCOND``, a golden-section search over [lam[i-1], lam[i+1]] (Newton
-    carried from the best point so far) minimises rcond; a
-    minimum below ``ik.singular_rcond`` is a singular point (or a sub-grid gap of the workspace,
-    where Newton's iterate nears its edge: a split either way).
+    carried from the best point so far) minimises rcond; a minimum below ``ik.singular_rcond``
+    is a singular point (or a sub-grid gap of the workspace, where Newton's iterate nears its
+    edge: a split either way).
 
     Returns:
         (N+1,) bool: the gaps (between grid points k-1 and k) that hold one; (N+1,) its lam [m].
     """
     N = lam.shape[0]
     rc = states.rcond
-    same = lambda x: (x[:-2] == x[1:-1]) & (x[2:] == x[1:-1])  # noqa: E731
-    dip = p[:-2] & p[1:-1] & p[2:] & same(states.sign) & (rc[1:-1] < rc[:-2]) & (rc[1:-1] <= rc[2:]) & (rc[1:-1] < DIP_RCOND)
+    sg = states.sign
+    dip = p[:-2] & p[1:-1] & p[2:] & (sg[:-2] == sg[1:-1]) & (sg[2:] == sg[1:-1]) & (rc[1:-1] < rc[:-2]) & (rc[1:-1] <= rc[2:]) & (rc[1:-1] < DIP_RCOND)
     (di,) = jnp.nonzero(dip, size=DIP_SLOTS, fill_value=0)
     i = di + 1
     real = jnp.arange(DIP_SLOTS) < jnp.sum(dip)
