@@ -41,8 +41,8 @@ MAX_INTERVALS = 32
 #: A grid point in P whose task-Jacobian rcond is a local minimum below this may sit next to a
 #: singular point that det J only touches (no sign change: an arc tangent to the reach sphere,
 #: where q bends back on the same branch): a golden-section search between its neighbours looks
-#: for it. At such a point rcond falls linearly to 0 (seen: 0.0016 at the grid point nearest it,
-#: 1.5 mm spacing); at a regular minimum of the workspace's interior rcond stays of order 0.1.
+#: for it. At such a point rcond falls linearly to 0 (seen: 2.7e-4 at the grid point nearest it,
+#: 0.77 mm away on a 1.5 mm grid); a dip that is no singular point costs the search only.
 DIP_RCOND = 1e-2
 #: Grid dips searched per line, and golden-section steps (0.618^48 of two grid cells: ~1e-12 m).
 DIP_SLOTS = 4
