@@ -902,7 +902,9 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
     on the grid (a profile's start and a GTL query's may lie on opposite sides of a singular point,
     and a line touching the inner reach circle takes an elbow through pi onto the other elbow);
     where the first of a stretch between breaks that converges from the seed is on another branch
-    (``SAME_CARRY``, hinges on the circle), the stretch is walked again from it. While some line
+    (``SAME_CARRY``, hinges on the circle), the stretch is walked again from it. A candidate
+    the first walk did not converge at whose homotopy converges out of range or singular is
+    walked from too, on the seed's branch: the GTL beside it may hold no candidate. While some line
     has such a point, all lines are walked again, each from its first such point; a walk's states
     replace those not in the GTL where the new ones are, on the new walk's own stretch between
     breaks, and the whole stretch it walks again (their ``piece``: the round). Every piece of the
@@ -985,11 +987,16 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         home = crossed & reached
         first = home & ~jnp.any(earlier & home[:, :, None], axis=1)  # of its stretch, solved from the seed
         replace = first & other
-        return q_cand, (lost & good) | replace, replace, seg
+        # Where the first walk lost its branch (did not converge) and the seed's homotopy reaches
+        # the point, out of range or singular: a walk from it, on the seed's branch, reaches the
+        # GTL next to it that holds no candidate (a sliver between a joint's range end and the
+        # reach's edge: 11 mm of a SCARA's turntable, cells of 0.14 m).
+        stray = lost & reached & ~good & ~states.converged[rows[:, None], cand]
+        return q_cand, (lost & good) | replace | stray, replace, stray, seg
 
     def round_(c):
         """Round r: walk from (i, q) where ``found``, merge; then the next round's starts."""
-        states, i, q, found, repl, usable, q_cand, replace, seg, r = c
+        states, i, q, found, repl, usable, q_cand, replace, stray, seg, r = c
         new = walk((i, q))
         # The first walk's states everywhere (out of the GTL too: why a point is out); a later
         # walk's where, on its own stretch between breaks (past one it too may be on another
@@ -997,21 +1004,25 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         seg_new = _stretches(*_breaks(new))
         own = seg_new == at(seg_new, i[:, None])
         stretch = repl[:, None] & (seg == at(seg, i[:, None]))
-        take = found[:, None] & ((~states.valid & new.valid & own) | stretch | (r == 0))
+        # Points no walk converged at take a later walk's converged state too (out of the GTL
+        # either way; the reason becomes the right one, and a stray candidate there is done).
+        take = found[:, None] & ((~states.valid & new.valid & own) | (~states.converged & new.converged & own) | stretch | (r == 0))
         new = new._replace(piece=jnp.full_like(new.piece, r))
         states = jax.tree_util.tree_map(lambda x, y: jnp.where(take.reshape(take.shape + (1,) * (x.ndim - 2)), x, y), new, states)
-        q_cand, usable, replace, seg = jax.lax.cond(r == 0, lambda: lost_after_first(states), lambda: (q_cand, usable, replace, seg))
-        # A candidate a walk reached is no longer lost; one whose stretch was walked again, done.
-        usable = usable & jnp.where(replace, at(states.piece, cand) == 0, ~states.valid[rows[:, None], cand])
+        q_cand, usable, replace, stray, seg = jax.lax.cond(r == 0, lambda: lost_after_first(states), lambda: (q_cand, usable, replace, stray, seg))
+        # A candidate a walk reached is no longer lost (a stray one: reached converged); one whose
+        # stretch was walked again, done.
+        left = jnp.where(stray, ~states.converged[rows[:, None], cand], ~states.valid[rows[:, None], cand])
+        usable = usable & jnp.where(replace, at(states.piece, cand) == 0, left)
         k = jnp.argmax(usable, axis=1)  # each line's first usable candidate
-        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], replace[rows, k], usable.at[rows, k].set(False), q_cand, replace, seg, r + 1
+        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], replace[rows, k], usable.at[rows, k].set(False), q_cand, replace, stray, seg, r + 1
 
     shapes = jax.eval_shape(walk, (i_first, q_first))
     none = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)  # nothing in the GTL yet
     zK = jnp.zeros((L, K), bool)
-    init = (none, i_first, q_first.astype(seed.dtype), jnp.ones(L, bool), jnp.zeros(L, bool), zK, jnp.zeros((L, K, robot.n), seed.dtype), zK,
+    init = (none, i_first, q_first.astype(seed.dtype), jnp.ones(L, bool), jnp.zeros(L, bool), zK, jnp.zeros((L, K, robot.n), seed.dtype), zK, zK,
             jnp.zeros((L, N), jnp.int32), jnp.asarray(0, jnp.int32))
-    states = jax.lax.while_loop(lambda c: (c[9] == 0) | jnp.any(c[3]), round_, init)[0]
+    states = jax.lax.while_loop(lambda c: (c[10] == 0) | jnp.any(c[3]), round_, init)[0]
     return states
 
 

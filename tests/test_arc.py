@@ -429,18 +429,22 @@ def test_scara_turntables_reaching_out_of_the_workspace_against_the_closed_form(
     holds the closed form's pieces; with the tool turning, the homotopies from the seed held the
     whole turn of the tool at their first step, missed it, and found nothing: the GTL was [] for
     every radius (r = 0.39: the closed form has a 0.2 m piece). Every piece reported is the
-    closed form's, and every one of 5 cm or more is reported (the 11 mm and 0.4 mm slivers
-    where the circle leaves the reach within J1's range hold no candidate: see README)."""
+    closed form's, and every one of 5 mm (3.6 grid cells) or more is reported: r = 0.39 m has an
+    11 mm sliver where the circle leaves the reach just inside J1's range, which holds no
+    candidate (cells of 0.14 m) and which the first walk, lost across the stretch beyond reach,
+    missed; it is found from the candidates out of J1's range beside it. (r = 0.45 m's 0.46 mm
+    sliver is narrower than the grid's 1.4 mm spacing.)"""
     for r in (0.39, 0.45, 0.5):
         lay = _turntable(tmp_path, turns, f"tt{r}.toml", radius=r)
         lo, hi = dtl_jax.search_range(lay)
         ref = scara_gtl(lambda lam: np.stack([0.45 + r * np.cos(lam / r), r * np.sin(lam / r), 0.25 + 0 * lam], 1), lo, hi)
         got = dtl_jax.geometric_tracking_line(lay)
         assert sum(b - a >= 0.05 for a, b in ref) >= 1  # not vacuous
+        assert r != 0.39 or sum(0.005 <= b - a < 0.05 for a, b in ref) == 1  # the sliver
         for a, b in got:
             assert min(abs(a - ra) + abs(b - rb) for ra, rb in ref) < 2 * SCARA_END_TOL, (r, got, ref)
         for ra, rb in ref:
-            if rb - ra >= 0.05:
+            if rb - ra >= 0.005:
                 assert min(abs(a - ra) + abs(b - rb) for a, b in got) < 2 * SCARA_END_TOL, (r, got, ref)
 
 
