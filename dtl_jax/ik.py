@@ -996,8 +996,9 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
 
     def round_(c):
         """Round r: walk from (i, q) where ``found``, merge; then the next round's starts."""
-        states, i, q, found, repl, usable, q_cand, replace, stray, seg, r = c
+        states, i, q, found, repl, usable, q_cand, replace, stray, seg, r, origin = c
         new = walk((i, q))
+        origin = origin.at[:, r].set(i)  # where the round-r walk started (``_repair_entries``)
         # The first walk's states everywhere (out of the GTL too: why a point is out); a later
         # walk's where, on its own stretch between breaks (past one it too may be on another
         # branch), it reaches a point the GTL lacked, and over the first walk's stretch it replaces.
@@ -1015,15 +1016,81 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         left = jnp.where(stray, ~states.converged[rows[:, None], cand], ~states.valid[rows[:, None], cand])
         usable = usable & jnp.where(replace, at(states.piece, cand) == 0, left)
         k = jnp.argmax(usable, axis=1)  # each line's first usable candidate
-        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], replace[rows, k], usable.at[rows, k].set(False), q_cand, replace, stray, seg, r + 1
+        return states, cand[rows, k], q_cand[rows, k], usable[rows, k], replace[rows, k], usable.at[rows, k].set(False), q_cand, replace, stray, seg, r + 1, origin
 
     shapes = jax.eval_shape(walk, (i_first, q_first))
     none = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)  # nothing in the GTL yet
     zK = jnp.zeros((L, K), bool)
     init = (none, i_first, q_first.astype(seed.dtype), jnp.ones(L, bool), jnp.zeros(L, bool), zK, jnp.zeros((L, K, robot.n), seed.dtype), zK, zK,
-            jnp.zeros((L, N), jnp.int32), jnp.asarray(0, jnp.int32))
-    states = jax.lax.while_loop(lambda c: (c[10] == 0) | jnp.any(c[3]), round_, init)[0]
-    return states
+            jnp.zeros((L, N), jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((L, K + 2), i_first.dtype))
+    # At most K + 1 rounds: the first, then one per candidate.
+    out = jax.lax.while_loop(lambda c: (c[10] == 0) | jnp.any(c[3]), round_, init)
+    return _repair_entries(robot, lines, lam, out[0], out[11])
+
+
+#: Points per line and pass that :func:`_repair_entries` solves again from a converged neighbour:
+#: a walk enters the workspace at most twice per gap (once from each side).
+ENTRY_SLOTS = 4
+#: Its passes at most: each moves one grid point further from the converged ones.
+ENTRY_PASSES = 8
+
+
+def _repair_entries(robot: Robot, lines: Line, lam: jax.Array, states: PointState, origin: jax.Array) -> PointState:
+    """Points where a walk entered the workspace, solved again from the converged point after them.
+
+    A walk entering the workspace from beyond the reach (its start out of reach, a gap behind it)
+    carries a stale configuration: Newton from it can fail at the first points within reach,
+    converging only further in; the walk then leaves those points out of the GTL, and the GTL's end
+    is the first converged one, not the reach's edge (a line grazing the paper arm's reach, 40 mm
+    of GTL: its end 1.4 mm short on 2048 points, 2.2 mm on 8192). So a point no walk converged at,
+    next to a converged one that the walk which reached it came to later (farther from its start:
+    where a walk left the workspace it has tried this already), is solved from that neighbour one
+    grid step away, as a walk leaving the workspace would. A point solved so keeps the neighbour's
+    det J sign (else it is left: another branch) and takes its ``piece``; its own next point toward
+    the start is tried in the next pass (at most ``ENTRY_PASSES``; the first ``ENTRY_SLOTS`` such
+    points per line and pass). Where no walk entered the workspace nothing is solved.
+
+    Args:
+        robot: the arm (static).
+        lines: L paths (leading axis L).
+        lam: (N,) ascending positions [m].
+        states: PointState with (L, N) leaves, the walks' merged states.
+        origin: (L, R) grid index where each line's round-r walk started (its ``piece`` r).
+
+    Returns:
+        PointState with (L, N) leaves.
+    """
+    L, N = states.converged.shape
+    S = min(ENTRY_SLOTS, N)
+    rows = jnp.arange(L)[:, None]
+    no = jnp.zeros((L, 1), bool)
+    k = jnp.arange(N)
+    start = jnp.take_along_axis(origin, jnp.clip(states.piece, 0, origin.shape[1] - 1), axis=1)  # (L, N): the walk's start of each point
+
+    def entries(states, fresh):
+        """(L, N): not converged, with a newly converged neighbour reached later than it; and
+        whether that neighbour is the left one."""
+        # Neighbour i - 1 (i + 1) newly converged and farther from its walk's start than i.
+        left = jnp.concatenate([no, fresh[:, :-1] & (start[:, :-1] >= k[1:])], axis=1)
+        right = jnp.concatenate([fresh[:, 1:] & (start[:, 1:] <= k[:-1]), no], axis=1)
+        return ~states.converged & (left | right), left
+
+    def body(c):
+        states, todo, from_left, n = c
+        idx = jax.vmap(lambda t: jnp.nonzero(t, size=S, fill_value=N)[0])(todo)  # (L, S); N: none
+        real = idx < N
+        i = jnp.minimum(idx, N - 1)
+        nb = jnp.clip(jnp.where(from_left[rows, i], i - 1, i + 1), 0, N - 1)
+        st = jax.vmap(lambda ln, i_l, q_l: jax.vmap(lambda j, q: solve_point(robot, ln, lam[j], q))(i_l, q_l))(lines, i, states.q[rows, nb])
+        ok = real & st.converged & (st.sign == states.sign[rows, nb])
+        st = st._replace(piece=states.piece[rows, nb])
+        at = jnp.where(ok, i, N)  # index N: dropped by the scatter
+        states = jax.tree_util.tree_map(lambda x, y: x.at[rows, at].set(y, mode="drop"), states, st)
+        fresh = jnp.zeros((L, N), bool).at[rows, at].set(True, mode="drop")
+        return (states, *entries(states, fresh), n + 1)
+
+    init = (states, *entries(states, states.converged), jnp.asarray(0))
+    return jax.lax.while_loop(lambda c: jnp.any(c[1]) & (c[3] < ENTRY_PASSES), body, init)[0]
 
 
 #: Relative margin on the reach bound when a walk skips the points beyond it: they could only be

@@ -220,6 +220,39 @@ def test_a_line_grazing_the_workspace_has_its_short_gtl(tmp_path):
     np.testing.assert_allclose([a, b], [-half, half], atol=60 * GTL_TOL)
 
 
+#: A GTL end at the outer reach on a line 0.1 mm inside it: Newton's residual tolerance there
+#: (4.5e-10 m on the paper arm) along a line that meets the circle at a slope of lam / r ~ 0.01
+#: moves the end ~4.5e-8 m (measured 4.3e-8 m): 1e-7 m.
+GRAZE_TOL = 1e-7
+
+
+def test_a_belt_grazing_the_outer_reach_has_both_ends_at_it(paper_layout):
+    """The paper arm's belt 0.1 mm inside its 2 m reach: GTL = (-sqrt(4 - d^2), +sqrt(4 - d^2)),
+    40 mm (q2 near 0 but regular, q1 in range). No start candidate lies in it: the walk starts
+    beyond reach and enters it with a stale configuration, from which Newton failed at the first
+    grid points within reach; the upper end was 1.4 mm short on 2048 points and 2.2 mm on 8192
+    (the lower end right). The bundled SCARA's belt yawed 0.4 rad, 1 mm inside its 0.6 m reach,
+    lost 0.2-0.7 mm of one end the same way; against the closed form."""
+    d = 1.9999
+    half = np.sqrt(4 - d * d)
+    lay = paper_layout.with_conveyor(offset=d)
+    for grid in (2048, 8192):
+        (a, b), = dtl_jax.geometric_tracking_line(lay, grid=grid)
+        np.testing.assert_allclose([a, b], [-half, half], atol=GRAZE_TOL, err_msg=f"grid {grid}")
+    # A sweep's walks (``walk_lines``) too: its grid points in the GTL are those within reach.
+    lam = np.linspace(-0.03, 0.03, 61)  # 1 mm (this grid's walk got 19 mm before as well)
+    sw = dtl_jax.sweep(paper_layout, offsets=[d], lam=lam, progress=False)
+    np.testing.assert_array_equal(sw.in_gtl.reshape(-1), np.abs(lam) < half)
+    psi, d = 0.4, 0.599
+    b, n, o = np.array([-np.sin(psi), np.cos(psi), 0.0]), np.array([np.cos(psi), np.sin(psi), 0.0]), np.array([0.0, 0.0, 0.25])
+    lay = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").with_conveyor(offset=d, direction=b.tolist(), normal=n.tolist(), origin=o.tolist())
+    (ra, rb), = scara_gtl(lambda lam: o + d * n + lam[:, None] * b, *dtl_jax.search_range(lay))
+    for grid in (2048, 8192):
+        (a, b_), = dtl_jax.geometric_tracking_line(lay, grid=grid)
+        # The SCARA's circle is met at lam / r ~ 0.06: its fold tolerance, SCARA_END_TOL.
+        np.testing.assert_allclose([a, b_], [ra, rb], atol=2 * SCARA_END_TOL, err_msg=f"grid {grid}")
+
+
 def test_scara_gtl_is_the_seeds_elbow_alone_on_straight_lines():
     """The bundled SCARA's belt at offsets from 0.05 to 0.58 m (and behind the base): the GTL is
     the closed form's on the seed's elbow (J2 > 0) alone. At 0.05 m the belt touches the inner
