@@ -519,9 +519,12 @@ def _optimise(args) -> None:
     print(f"best: {params}; DTL({res.speed:.6g}) {[(round(a, 6), round(b, 6)) for a, b in res.dtl]} = {res.dtl_length:.6g} m{longest}; wrote {args.out}")
 
 
-#: Flags whose value may start with '-' (a negative range start or vector component), which
-#: argparse would otherwise take for an option: "--lam -2:2:201" is read as "--lam=-2:2:201".
-_SIGNED_VALUE_FLAGS = ("--offsets", "--lam", "--directions", "--origins")
+#: Flags whose value may start with '-' (a negative number, range start or vector component),
+#: which argparse would otherwise take for an option unless it looks like "-0.1" (not "-1e-1"):
+#: "--lam -2:2:201" is read as "--lam=-2:2:201". The numbers that must be positive are here too,
+#: so that a negative one gets its own message, not argparse's "expected one argument".
+_SIGNED_VALUE_FLAGS = ("--offsets", "--lam", "--directions", "--origins", "--offset", "--speed", "--window", "--chunk-points", "--points",
+                       "--starts", "--steps")
 
 
 def _join_signed_values(argv: list[str]) -> list[str]:

@@ -116,6 +116,10 @@ def test_values_starting_with_minus_need_no_equals_sign():
     args = cli._parser().parse_args(cli._join_signed_values(argv))
     assert (args.lam, args.offsets, args.directions, args.origins) == ("-2:2:201", "-.5:1:3", "-1,0,0", "0,0,0")
     assert cli._join_signed_values(["sweep", LAY, "--lam", "--out", "s.npz"]) == ["sweep", LAY, "--lam", "--out", "s.npz"]
+    # "-1e-1" does not look like a number to argparse (it refused it with its usage text): read
+    # as --offset=-1e-1; a negative speed reaches the CLI's own check.
+    args = cli._parser().parse_args(cli._join_signed_values(["dtl", LAY, "--offset", "-1e-1", "--speed", "-2E0"]))
+    assert (args.offset, args.speed) == (-0.1, -2.0)
 
 
 def test_layouts_lists_and_copies_the_bundled_ones(tmp_path, capsys):
