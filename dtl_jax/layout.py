@@ -347,6 +347,27 @@ def unheld_position_error(robot: _robot.Robot, what: str, point) -> str | None:
     return None
 
 
+def free_position_error(robot: _robot.Robot) -> str | None:
+    """What is wrong where ``robot.task`` leaves a position coordinate free that the joints move
+    (None if nothing): the analysis tracks the held coordinates only, so the tool would drift
+    along it, off the belt, and where the line lies along it would change nothing (the paper arm
+    holding x and rz: the same GTL for a belt 0.5 m or 50 m away). Allowed: every position
+    coordinate held, or fixed by a direction no joint moves the tool (``Robot.fixed_slabs``: a
+    planar arm's plane, tilted or not)."""
+    held = [i for i in range(3) if i in robot.task_rows]
+    A = np.vstack([np.eye(3)[held], robot.fixed_slabs[0]]) if held or len(robot.fixed_slabs[0]) else np.zeros((0, 3))
+    if len(A) and np.linalg.matrix_rank(A, tol=1e-6) == 3:
+        return None
+    # The coordinates whose axis is not in the span of the held axes and the fixed directions.
+    basis = np.linalg.svd(A)[2][: np.linalg.matrix_rank(A, tol=1e-6)] if len(A) else np.zeros((0, 3))
+    free = [_robot.TASK_COORDS[i] for i in range(3) if np.linalg.norm(np.eye(3)[i] - basis.T @ (basis @ np.eye(3)[i])) > 1e-6]
+    fixed = robot.fixed_slabs[0]
+    moved = [_robot.TASK_COORDS[i] for i in range(3) if not len(fixed) or np.linalg.norm(fixed @ np.eye(3)[i]) < 1 - 1e-6]
+    return (f"robot.task = {robot.task} does not hold {', '.join(free)}, which the joints move: the tool would drift along it, off the "
+            f"belt, and where the line lies along it would change nothing; allowed: a task that holds every position coordinate the "
+            f"joints move ({', '.join(moved)})")
+
+
 def unheld_rotation_error(robot: _robot.Robot, what: str, rot) -> str | None:
     """What is wrong where the tool orientation ``rot`` (3, 3) (world from site) turns a tool
     axis that no joint turns (``Robot.fixed_tool_cones``: a SCARA's quill stays vertical, to its
@@ -435,6 +456,7 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
                 raise LayoutError(source, "conveyor.tool_turns", f"the tool turning with the part about the axis {list(axis)} would turn its axis "
                                                                  f"along {_v(tilted[0])}, which no joint turns (robot.task = {robot.task}); "
                                                                  "allowed: tool_turns = false, or an axis along it")
+        _free_task(robot, source)
         return Conveyor(speed=speed, orientation=quat, path="arc", centre=centre, axis=axis, start=start, radius=radius, tool_turns=turns)
     origin = _vector(c, "origin", source, 3, where="conveyor", what="a point in m")
     b = _unit(c, "direction", source, "unit vector b along the belt")
@@ -451,7 +473,16 @@ def _conveyor(c: dict, source, robot: _robot.Robot) -> Conveyor:
         raise LayoutError(source, "conveyor.origin" if unheld_position_error(robot, "", origin) else "conveyor.normal", msg)
     _near("origin", float(np.linalg.norm(np.subtract(origin, robot.base))), "the distance of the origin from the robot's base", robot, source)
     _near("offset", abs(offset), "|offset|", robot, source)
+    _free_task(robot, source)
     return Conveyor(origin=origin, direction=b, normal=nrm, offset=offset, speed=speed, orientation=quat)
+
+
+def _free_task(robot: _robot.Robot, source) -> None:
+    """Refuse a task that leaves a moved position coordinate free (``free_position_error``);
+    after the conveyor's own checks, which name the conveyor's key where that is what is off."""
+    msg = free_position_error(robot)
+    if msg is not None:
+        raise LayoutError(source, "robot.task", msg)
 
 
 def _payload(p: Any, source) -> tuple:

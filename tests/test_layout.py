@@ -105,6 +105,9 @@ BAD = [
     # beyond reach, vbar = inf, rc 0, before).
     (lambda t: t.replace("direction = [1.0, 0.0, 0.0]", "direction = [0.0, 0.0, 1.0]"), "conveyor.direction", "the belt moves the part along z, which robot.task = ['x', 'y'] does not hold"),
     (lambda t: t.replace('task = ["x", "y"]', 'task = ["y", "rz"]'), "conveyor.direction", "along x, which robot.task = ['y', 'rz'] does not hold"),
+    # y free though the joints move it: the offset along y changed nothing (a belt 50 m away had
+    # the GTL of one 0.5 m away).
+    (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "rz"]'), "robot.task", "robot.task = ['x', 'rz'] does not hold y, which the joints move"),
     # A payload MuJoCo refuses (A + B < C) is the payload's error, not the robot file's.
     (lambda t: t.replace('task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1.0, inertia = [1.0, 1.0, 3.0] }'), "robot.payload", "could not add the payload"),
     # A task the joints cannot move (the planar arm has no z): every point was "singular", rc 0.
