@@ -186,15 +186,20 @@ def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion]
 
 def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
     """Contour map of vbar over (offset d, lam) (paper Fig. 4), labelled in m/s; where the arm
-    reaches the line but is out of the GTL, hatched by the reason (joint range, singular)."""
+    reaches the line but is out of the GTL, hatched by the reason (joint range, singular). On an
+    arc, over (radius r, lam), each circle once: lam beyond +-pi r (its circle again) is blank."""
     fig = Figure(figsize=(6.4, 5.2))
     ax = fig.subplots()
-    vb = np.where(cmap.in_gtl, cmap.vbar, 0.0).T
+    arc = cmap.path == "arc"
+    once = (np.abs(np.asarray(cmap.lam))[None, :] <= np.pi * np.asarray(cmap.offsets)[:, None]) if arc else True
+    vb = np.where(cmap.in_gtl & once, cmap.vbar, 0.0).T
     top = float(np.max(vb)) if np.any(vb > 0) else 1.0
     if levels is None:
         step = 0.1 if top <= 1.5 else float(np.round(top / 10, 1)) or 0.1
         levels = np.arange(step, top + 1e-9, step)
     D, Lm = np.meshgrid(cmap.offsets, cmap.lam)
+    if arc:  # blank (masked), not 0 m/s: the same points again
+        vb = np.ma.masked_where(~np.broadcast_to(once, cmap.vbar.shape).T, vb)
     cf = ax.contourf(D, Lm, vb, levels=np.concatenate([[0.0], levels, [max(top, levels[-1]) * 1.001]]), cmap="viridis", alpha=0.35)
     cs = ax.contour(D, Lm, vb, levels=levels, colors="k", linewidths=0.7)
     ax.clabel(cs, fmt="%.1f", fontsize=7)
@@ -204,15 +209,15 @@ def plot_contour(cmap: ContourMap, levels=None, title: str = "") -> Figure:
 
     hatched = []
     for code, hatch in _OUTSIDE_HATCHES:
-        mask = (np.asarray(cmap.outside) == code).T
+        mask = ((np.asarray(cmap.outside) == code) & once).T
         if mask.any():
             ax.contourf(D, Lm, mask.astype(float), levels=[0.5, 1.5], colors="none", hatches=[hatch])
             hatched.append(Patch(facecolor="none", edgecolor="k", hatch=hatch, label=f"out of the GTL: {OUTSIDE_NAMES[code]}"))
     if hatched:
         ax.legend(handles=hatched, loc="upper right", fontsize=7)
     fig.colorbar(cf, ax=ax, label=r"$\bar v$ [m/s]")
-    ax.set_xlabel("offset d [m]")
-    ax.set_ylabel(r"$\lambda$ [m]")
+    ax.set_xlabel("radius r [m]" if arc else "offset d [m]")
+    ax.set_ylabel(r"$\lambda$ [m]" + (" (arc length from start)" if arc else ""))
     ax.set_title(title)
     return fig
 

@@ -526,6 +526,8 @@ class ContourMap:
         in_gtl: (D, N) bool, inside the geometric tracking line.
         binding: (D, N) int, binding constraint (index into ``BINDING_NAMES``; -1 outside).
         outside: (D, N) int8, why a point is outside the GTL (index into ``OUTSIDE_NAMES``; 0 inside).
+        path: the conveyor's kind, "line" or "arc" (then ``offsets`` are radii, and lam beyond
+            +-pi r goes round its circle again).
     """
 
     offsets: np.ndarray
@@ -536,6 +538,7 @@ class ContourMap:
     in_gtl: np.ndarray
     binding: np.ndarray
     outside: np.ndarray
+    path: str = "line"
 
 
 def _lines(layout: Layout, offsets: np.ndarray, dtype):
@@ -576,7 +579,8 @@ def contour_map(layout: Layout, offsets, lam, **sweep_kw) -> ContourMap:
         ContourMap with (D, N) arrays.
     """
     s = sweep(layout, offsets=offsets, lam=lam, **sweep_kw)
-    return ContourMap(offsets=s.offsets, lam=s.lam, vbar=s.vbar[0, 0], vmin=s.vmin[0, 0], eps=s.eps[0, 0], in_gtl=s.in_gtl[0, 0], binding=s.binding[0, 0], outside=s.outside[0, 0])
+    return ContourMap(offsets=s.offsets, lam=s.lam, vbar=s.vbar[0, 0], vmin=s.vmin[0, 0], eps=s.eps[0, 0], in_gtl=s.in_gtl[0, 0], binding=s.binding[0, 0], outside=s.outside[0, 0],
+                      path=layout.conveyor.path)
 
 
 @dataclasses.dataclass(frozen=True)

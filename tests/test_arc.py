@@ -144,8 +144,11 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
     np.testing.assert_allclose(out["dtl"], dtl_jax.dynamic_tracking_line(lay), atol=1e-12)
     assert cli.main(["profile", str(lay.source), "--out", str(tmp_path / "p.png"), "--points", "64"]) == 0
     assert (tmp_path / "p.png").stat().st_size > 10_000
-    assert cli.main(["contour", str(lay.source), "--out", str(tmp_path / "m.png"), "--offsets", "0.3:0.7:5", "--lam", "-1:1:41"]) == 0
+    # The default lam: every circle once, +-pi r of the largest (it was +-pi r of the layout's
+    # 0.5 m circle: 0.7 m's covered to 71 %).
+    assert cli.main(["contour", str(lay.source), "--out", str(tmp_path / "m.png"), "--offsets", "0.3:0.7:5", "--npz", str(tmp_path / "m.npz")]) == 0
     assert (tmp_path / "m.png").stat().st_size > 10_000
+    np.testing.assert_allclose(np.load(tmp_path / "m.npz")["lam"][[0, -1]], [-np.pi * 0.7, np.pi * 0.7], rtol=1e-12)
     assert cli.main(["optimise", str(lay.source), "--starts", "1", "--steps", "2", "--out", str(tmp_path / "best.toml"), "--figure", str(tmp_path / "f.png")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 20_000
     assert dtl_jax.load_layout(tmp_path / "best.toml").conveyor.path == "arc"
@@ -342,6 +345,8 @@ def test_tracking_region_over_radii_is_each_arcs_dtl_and_draws(tmp_path):
         np.testing.assert_allclose(reg.length[i], sum(b - a for a, b in ref), atol=1e-9)
     np.testing.assert_allclose(reg.area, np.trapezoid(reg.length, radii), rtol=1e-12)
     cm = dtl_jax.contour_map(lay, radii, np.linspace(-2.2, 2.2, 65), progress=False)
+    assert cm.path == "arc"  # plot_contour draws each circle once (lam within +-pi r)
+    dtl_jax.save_figure(dtl_jax.plot_contour(cm), tmp_path / "contour.png")
     fig = dtl_jax.plot_regions(lay, cm, [reg])
     dtl_jax.save_figure(fig, tmp_path / "regions.png")
     assert (tmp_path / "regions.png").stat().st_size > 20_000
