@@ -384,7 +384,13 @@ def _note_empty(lay, gtl, prof=None, dtl=None) -> None:
             why = (f"no speed is feasible on the GTL: holding the arm against gravity needs more torque than a limit at every point "
                    f"(at best, lam = {float(prof.lam[k]):.4g} m, joint {lay.robot.joint_names[jj]!r} needs {abs(float(prof.g[k][jj])):.4g} of its {lay.torque[jj]:.4g} N m or N)")
         else:
-            why = "no speed is feasible on the GTL: at every point the speed needed against gravity (v_min) exceeds the largest one the limits allow (vbar)"
+            parts = {"velocity": prof.eps_velocity, "acceleration": prof.eps_acceleration, "torque": prof.eps_torque}
+            dead = [k for k, e in parts.items() if not np.isfinite(np.asarray(e)[inside]).any()]
+            if dead:  # eps = inf, not v_min > vbar: a limit so small that 1 / limit overflows
+                why = (f"no speed is feasible on the GTL: the {' and '.join(dead)} bound{'s' if len(dead) > 1 else ''} on eps "
+                       f"{'are' if len(dead) > 1 else 'is'} infinite at every point (vbar = 0): a limit too small for the float range")
+            else:
+                why = "no speed is feasible on the GTL: at every point the speed needed against gravity (v_min) exceeds the largest one the limits allow (vbar)"
     elif top < v:
         why = f"on the GTL vbar is at most {top:.4g} m/s (at lam = {float(prof.lam[i]):.4g} m)"
     elif v < low:

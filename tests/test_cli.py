@@ -244,6 +244,18 @@ def test_an_empty_dtl_says_how_fast_the_line_can_go(capsys):
     assert abs(float(m.group(1)) - vbar.max()) < 1e-3 and abs(float(m.group(2)) - lam[np.argmax(vbar)]) < 0.02, (m.groups(), vbar.max(), lam[np.argmax(vbar)])
 
 
+def test_an_empty_dtl_from_a_limit_too_small_for_floats_says_so(tmp_path, capsys):
+    """A velocity limit of 1e-308 rad/s on the horizontal paper arm (g = 0: nothing to hold):
+    |f_lam| / 1e-308 overflows, vbar = 0 everywhere. The note blamed v_min exceeding vbar."""
+    text = (LAYOUTS / "paper_2link.toml").read_text().replace('mjcf = "robots/', f'mjcf = "{(LAYOUTS / "robots").as_posix()}/')
+    assert "velocity = [0.8, 1.0]" in text
+    (tmp_path / "tiny.toml").write_text(text.replace("velocity = [0.8, 1.0]", "velocity = [1e-308, 1.0]"))
+    assert cli.main(["dtl", str(tmp_path / "tiny.toml")]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["dtl"] == [] and json.loads(out)["gtl"] != []
+    assert err.endswith("the velocity bound on eps is infinite at every point (vbar = 0): a limit too small for the float range\n"), err
+
+
 def test_a_flag_that_moves_the_line_off_the_arms_plane_is_blamed(tmp_path, capsys):
     """The layout (normal along z, offset 0: the line in the planar arm's plane) is valid; its
     --offset 0.5 would lift the line 0.5 m above the plane. The error names the flag, not the
