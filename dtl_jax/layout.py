@@ -33,6 +33,9 @@ NORMALISED_TOL = 1e-12
 #: Largest payload mass [kg] and principal inertia [kg m^2]: 1000 t, far above any arm's rating
 #: (MuJoCo's inertia solve fails long before 1e300, with a message naming neither).
 MAX_PAYLOAD = 1e6
+#: Farthest payload centre of mass from the site [m]: 1 km, far beyond any tool (1e200 m passed
+#: to MuJoCo and came back as "the task Jacobian is singular", blamed on robot.task).
+MAX_PAYLOAD_COM = 1e3
 
 #: Conveyor origins, offsets, arc centres and radii may be at most this many reaches from the
 #: robot's base: farther, the line's points lose the precision the interval search needs (float64
@@ -499,6 +502,10 @@ def _payload(p: Any, source) -> tuple:
     for key, value, unit in (("mass", mass, "kg"), ("inertia", max(inertia), "kg m^2")):
         if value > MAX_PAYLOAD:
             raise LayoutError(source, f"robot.payload.{key}", f"must be at most {MAX_PAYLOAD:g} {unit}, got {value:.6g} {unit}")
+    big = float(np.max(np.abs(com)))
+    dist = big * float(np.linalg.norm(np.asarray(com) / big)) if big > 0 else 0.0  # (no overflow of the squares)
+    if dist > MAX_PAYLOAD_COM:
+        raise LayoutError(source, "robot.payload.com", f"must be at most {MAX_PAYLOAD_COM:g} m from the site, got |com| = {dist:.6g} m")
     return (mass, com, inertia)
 
 

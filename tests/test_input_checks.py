@@ -485,3 +485,5 @@ def test_a_direction_within_the_unit_tolerance_is_normalised(write):
 def test_an_absurd_payload_is_refused_naming_the_key(write):
     """mass 1e300 gave MuJoCo's singular-inertia warning, then an unrelated error."""
     _refused(_edit(write, PAPER, 'task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1e300 }'), "robot.payload.mass", "must be at most 1e+06 kg, got 1e+300 kg")
+    _refused(_edit(write, PAPER, 'task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1.0, com = [1e200, 0.0, 0.0] }'), "robot.payload.com",
+             "must be at most 1000 m from the site, got |com| = 1e+200 m")
