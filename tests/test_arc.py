@@ -453,6 +453,27 @@ def test_scara_turntables_reaching_out_of_the_workspace_against_the_closed_form(
                 assert min(abs(a - ra) + abs(b - rb) for a, b in got) < 2 * SCARA_END_TOL, (r, got, ref)
 
 
+def test_a_sweep_over_scara_turntables_is_the_closed_form_at_every_grid_point(tmp_path):
+    """A sweep over turntable radii (centre 0.45 m out, the tool turning): at every grid point
+    within each circle, in the GTL exactly where the closed form is (points within 2 um of its
+    ends excepted). Before stray candidates were walked, points beside J1's range ends that no
+    candidate held were missing: here at r = 0.37 m; on 1024 points over +-0.6 pi m, 19 at
+    r = 0.26 m and 5 at 0.37 m, and 1-3 at five radii 0.40-0.45 m."""
+    lay = _turntable(tmp_path, True, "tt.toml", radius=0.39)
+    radii = np.array([0.26, 0.37, 0.45])
+    lam = np.linspace(-np.pi * 0.45, np.pi * 0.45, 1024)
+    got = dtl_jax.sweep(lay, offsets=radii, lam=lam, progress=False).in_gtl.reshape(len(radii), -1)
+    assert got.sum() > 200  # not vacuous
+    for r, row in zip(radii, got):
+        ref = scara_gtl(lambda x: np.stack([0.45 + r * np.cos(x / r), r * np.sin(x / r), 0.25 + 0 * x], 1), -np.pi * r, np.pi * r)
+        inside = np.zeros(lam.size, bool)
+        near = np.abs(lam) > np.pi * r  # beyond the circle: its points again
+        for a, b in ref:
+            inside |= (lam > a) & (lam < b)
+            near |= (np.abs(lam - a) < 2e-6) | (np.abs(lam - b) < 2e-6)
+        np.testing.assert_array_equal(row[~near], inside[~near], err_msg=f"r = {r}")
+
+
 #: A split at a singular point det J only touches: the rcond < 1e-6 band is +-3e-6 m about it
 #: (rcond ~ 0.35 |lam| per m here), and the GTL's ends stop within it or at its edge.
 TOUCH_TOL = 1e-5
