@@ -738,7 +738,8 @@ def _advance(robot: Robot, line, lam: jax.Array, loop: str, carry, idx, live):
     return nxt, st
 
 
-def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start: tuple[jax.Array, jax.Array] | None = None, newton: str | None = None) -> PointState:
+def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start: tuple[jax.Array, jax.Array] | None = None, newton: str | None = None,
+                  entries: bool = True) -> PointState:
     """IK at every lam of an ascending grid, on one branch, by continuation.
 
     Starts at the grid point nearest the seed's projection on the line (solved from the seed by
@@ -768,6 +769,10 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
             default: found here (``_start``).
         newton: each point's Newton loop (static; one of ``NEWTON_LOOPS``, the same q either
             way); default :func:`default_newton`.
+        entries: (static) repair where a walk entered the workspace (:func:`_repair_entries`);
+            the placement search's program leaves it out (its compile time: one Newton loop
+            less; its grid estimate may then lose a few grid points at a GTL end at the reach,
+            where vbar is near 0 anyway; the final answer is a fresh query).
 
     Returns:
         PointState with (N, ...) leaves.
@@ -781,7 +786,7 @@ def ik_along_line(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array, str
     def walk(starts):
         return jax.vmap(lambda ln, i, q: _walk_line(robot, ln, lam, s, loop, i, q))(lines, *starts)
 
-    states = walk_pieces(robot, lines, lam, seed, (jnp.asarray(i0)[None], q_first[None]), walk)
+    states = walk_pieces(robot, lines, lam, seed, (jnp.asarray(i0)[None], q_first[None]), walk, entries)
     return jax.tree_util.tree_map(lambda x: x[0], states)
 
 
@@ -887,7 +892,7 @@ def _stretches(broken: jax.Array, flips: jax.Array) -> jax.Array:
     return jnp.cumsum(broken | flips, axis=1, dtype=jnp.int32)
 
 
-def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, starts: tuple[jax.Array, jax.Array], walk: Callable) -> PointState:
+def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, starts: tuple[jax.Array, jax.Array], walk: Callable, entries: bool = True) -> PointState:
     """Walks of L lines from their starts, then from every further piece of the GTL they missed.
 
     A walk follows one branch; past a gap (a stretch out of range or beyond reach, a singular
@@ -918,6 +923,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
         seed: (n,) configuration on the wanted branch.
         starts: (L,) grid indices and (L, n) configurations of the first walks.
         walk: starts -> PointState with (L, N) leaves: one walk of every line.
+        entries: (static) then :func:`_repair_entries`.
 
     Returns:
         PointState with (L, N) leaves.
@@ -1025,7 +1031,7 @@ def walk_pieces(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array, star
             jnp.zeros((L, N), jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((L, K + 2), i_first.dtype))
     # At most K + 1 rounds: the first, then one per candidate.
     out = jax.lax.while_loop(lambda c: (c[10] == 0) | jnp.any(c[3]), round_, init)
-    return _repair_entries(robot, lines, lam, out[0], out[11])
+    return _repair_entries(robot, lines, lam, out[0], out[11]) if entries else out[0]
 
 
 #: Points per line and pass that :func:`_repair_entries` solves again from a converged neighbour:

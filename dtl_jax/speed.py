@@ -199,11 +199,13 @@ def point_speed_and_pose(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.
     return sp, q, jac6
 
 
-def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start=None, newton: str | None = None):
+def evaluate_line(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, stride: int | None = None, start=None, newton: str | None = None,
+                  entries: bool = True):
     """IK by continuation and speed quantities on an ascending grid (N,). Returns (states, speeds).
 
-    ``stride``, ``newton`` (static) and ``start`` are the continuation's, see ``ik.ik_along_line``."""
-    states = _ik.ik_along_line(robot, line, lam, seed, stride, start, newton)
+    ``stride``, ``newton``, ``entries`` (static) and ``start`` are the continuation's, see
+    ``ik.ik_along_line``."""
+    states = _ik.ik_along_line(robot, line, lam, seed, stride, start, newton, entries)
     speeds = jax.vmap(lambda l, s: point_speed(robot, limits, line, l, s, seed))(lam, states)
     return states, speeds
 

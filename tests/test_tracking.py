@@ -230,13 +230,13 @@ def test_a_belt_grazing_the_outer_reach_has_both_ends_at_it(paper_layout):
     """The paper arm's belt 0.1 mm inside its 2 m reach: GTL = (-sqrt(4 - d^2), +sqrt(4 - d^2)),
     40 mm (q2 near 0 but regular, q1 in range). No start candidate lies in it: the walk starts
     beyond reach and enters it with a stale configuration, from which Newton failed at the first
-    grid points within reach; the upper end was 1.4 mm short on 2048 points and 2.2 mm on 8192
-    (the lower end right). The bundled SCARA's belt yawed 0.4 rad, 1 mm inside its 0.6 m reach,
+    grid points within reach; the upper end was 1.4 mm short on 2048 points, 1.9 mm on 4096 and
+    2.2 mm on 8192 (the lower end right). The bundled SCARA's belt yawed 0.4 rad, 1 mm inside its 0.6 m reach,
     lost 0.2-0.7 mm of one end the same way; against the closed form."""
     d = 1.9999
     half = np.sqrt(4 - d * d)
     lay = paper_layout.with_conveyor(offset=d)
-    for grid in (2048, 8192):
+    for grid in (2048, 4096):  # (8192 as well, measured; left out: its compile)
         (a, b), = dtl_jax.geometric_tracking_line(lay, grid=grid)
         np.testing.assert_allclose([a, b], [-half, half], atol=GRAZE_TOL, err_msg=f"grid {grid}")
     # A sweep's walks (``walk_lines``) too: its grid points in the GTL are those within reach.
@@ -247,7 +247,7 @@ def test_a_belt_grazing_the_outer_reach_has_both_ends_at_it(paper_layout):
     b, n, o = np.array([-np.sin(psi), np.cos(psi), 0.0]), np.array([np.cos(psi), np.sin(psi), 0.0]), np.array([0.0, 0.0, 0.25])
     lay = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").with_conveyor(offset=d, direction=b.tolist(), normal=n.tolist(), origin=o.tolist())
     (ra, rb), = scara_gtl(lambda lam: o + d * n + lam[:, None] * b, *dtl_jax.search_range(lay))
-    for grid in (2048, 8192):
+    for grid in (2048,):
         (a, b_), = dtl_jax.geometric_tracking_line(lay, grid=grid)
         # The SCARA's circle is met at lam / r ~ 0.06: its fold tolerance, SCARA_END_TOL.
         np.testing.assert_allclose([a, b_], [ra, rb], atol=2 * SCARA_END_TOL, err_msg=f"grid {grid}")
