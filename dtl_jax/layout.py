@@ -357,15 +357,14 @@ def free_position_error(robot: _robot.Robot) -> str | None:
     holding x and rz: the same GTL for a belt 0.5 m or 50 m away). Allowed: every position
     coordinate held, or fixed by a direction no joint moves the tool (``Robot.fixed_slabs``: a
     planar arm's plane, tilted or not)."""
-    held = [i for i in range(3) if i in robot.task_rows]
-    A = np.vstack([np.eye(3)[held], robot.fixed_slabs[0]]) if held or len(robot.fixed_slabs[0]) else np.zeros((0, 3))
-    if len(A) and np.linalg.matrix_rank(A, tol=1e-6) == 3:
+    fixed = robot.fixed_slabs[0].reshape(-1, 3)
+    # An orthonormal basis of the held axes and the fixed directions: the coordinates they span.
+    _, sv, vt = np.linalg.svd(np.vstack([np.eye(3)[[i for i in range(3) if i in robot.task_rows]], fixed, np.zeros((1, 3))]))
+    basis = vt[: int(np.sum(sv > 1e-6))]
+    if len(basis) == 3:
         return None
-    # The coordinates whose axis is not in the span of the held axes and the fixed directions.
-    basis = np.linalg.svd(A)[2][: np.linalg.matrix_rank(A, tol=1e-6)] if len(A) else np.zeros((0, 3))
-    free = [_robot.TASK_COORDS[i] for i in range(3) if np.linalg.norm(np.eye(3)[i] - basis.T @ (basis @ np.eye(3)[i])) > 1e-6]
-    fixed = robot.fixed_slabs[0]
-    moved = [_robot.TASK_COORDS[i] for i in range(3) if not len(fixed) or np.linalg.norm(fixed @ np.eye(3)[i]) < 1 - 1e-6]
+    free = [_robot.TASK_COORDS[i] for i in range(3) if np.linalg.norm(basis[:, i]) < 1 - 1e-6]  # axis i not in the span
+    moved = [_robot.TASK_COORDS[i] for i in range(3) if np.linalg.norm(fixed[:, i]) < 1 - 1e-6]
     return (f"robot.task = {robot.task} does not hold {', '.join(free)}, which the joints move: the tool would drift along it, off the "
             f"belt, and where the line lies along it would change nothing; allowed: a task that holds every position coordinate the "
             f"joints move ({', '.join(moved)})")
@@ -502,8 +501,7 @@ def _payload(p: Any, source) -> tuple:
     for key, value, unit in (("mass", mass, "kg"), ("inertia", max(inertia), "kg m^2")):
         if value > MAX_PAYLOAD:
             raise LayoutError(source, f"robot.payload.{key}", f"must be at most {MAX_PAYLOAD:g} {unit}, got {value:.6g} {unit}")
-    big = float(np.max(np.abs(com)))
-    dist = big * float(np.linalg.norm(np.asarray(com) / big)) if big > 0 else 0.0  # (no overflow of the squares)
+    dist = float(np.hypot.reduce(com))  # (no overflow of the squares)
     if dist > MAX_PAYLOAD_COM:
         raise LayoutError(source, "robot.payload.com", f"must be at most {MAX_PAYLOAD_COM:g} m from the site, got |com| = {dist:.6g} m")
     return (mass, com, inertia)
