@@ -1073,7 +1073,7 @@ def _repair_entries(robot: Robot, lines: Line, lam: jax.Array, states: PointStat
     k = jnp.arange(N)
     start = jnp.take_along_axis(origin, jnp.clip(states.piece, 0, origin.shape[1] - 1), axis=1)  # (L, N): the walk's start of each point
 
-    def entries(states, fresh):
+    def to_repair(states, fresh):
         """(L, N): not converged, with a newly converged neighbour reached later than it; and
         whether that neighbour is the left one."""
         # Neighbour i - 1 (i + 1) newly converged and farther from its walk's start than i.
@@ -1093,9 +1093,9 @@ def _repair_entries(robot: Robot, lines: Line, lam: jax.Array, states: PointStat
         at = jnp.where(ok, i, N)  # index N: dropped by the scatter
         states = jax.tree_util.tree_map(lambda x, y: x.at[rows, at].set(y, mode="drop"), states, st)
         fresh = jnp.zeros((L, N), bool).at[rows, at].set(True, mode="drop")
-        return (states, *entries(states, fresh), n + 1)
+        return (states, *to_repair(states, fresh), n + 1)
 
-    init = (states, *entries(states, states.converged), jnp.asarray(0))
+    init = (states, *to_repair(states, states.converged), jnp.asarray(0))
     return jax.lax.while_loop(lambda c: jnp.any(c[1]) & (c[3] < ENTRY_PASSES), body, init)[0]
 
 
