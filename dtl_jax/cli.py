@@ -322,7 +322,6 @@ def _run(args) -> None:
         print(f"GTL {gtl}\nDTL({v:g}) {dtl}\nwrote {wrote}", flush=True)
         _note_empty(lay, gtl, prof, dtl)
     elif args.command == "contour":
-        lo, hi = dtl_jax.search_range(lay)
         c = lay.conveyor
         if args.offsets is not None:
             offsets = _axis(args.offsets, "offsets")
@@ -330,9 +329,10 @@ def _run(args) -> None:
             offsets = np.linspace(0.25 * c.radius, 2.0 * c.radius, 81)
         else:
             offsets = np.linspace(c.offset - lay.robot.reach, c.offset + lay.robot.reach, 81)
-        if args.lam is None and c.path == "arc":  # every circle once: +-pi r of the largest
-            lo, hi = dtl_jax.search_range(lay.with_conveyor(radius=float(np.max(offsets))))
-        lam = _axis(args.lam, "lam") if args.lam is not None else np.linspace(lo, hi, 201)
+        if args.lam is not None:
+            lam = _axis(args.lam, "lam")
+        else:  # a line's search range; on arcs every circle once: +-pi r of the largest
+            lam = np.linspace(*dtl_jax.search_range(lay.with_conveyor(radius=float(np.max(offsets))) if c.path == "arc" else lay), 201)
         cm = dtl_jax.contour_map(lay, offsets, lam)
         dtl_jax.save_figure(dtl_jax.plot_contour(cm, title=rf"{lay.name}: $\bar v$ [m/s]"), args.out)
         if args.npz:

@@ -277,8 +277,12 @@ def _line_measures_jvp(robot, n_iv, primals, tangents):
     lam_out, dlam_out = lam[::REACH_STRIDE][aux["i_out"]], dlam[::REACH_STRIDE][aux["i_out"]]
     pos, rot = _robot.site_pose(robot, aux["q_out"])
     de = jax.jvp(lambda pth, l: _ik.residual(robot, pos, rot, pth.point(l), pth.rotation(l)), (path, lam_out), (dpath, dlam_out))[1]
-    dr = jnp.dot(e, de) / jnp.where(r > 0, r, 1.0)
-    dm_out = jnp.where(r > 0, -dr, 0.0)
+    # Where the minimum reaches the target (r at the IK's convergence tolerance: a configuration
+    # within the ranges reaches it, on another branch than the seed's, or a singular one) e / r
+    # is a direction of rounding, not a derivative: r is 0 about the placement, and so is dr.
+    away = r > _ik.converge_tol(robot)
+    dr = jnp.dot(e, de) / jnp.where(away, r, 1.0)
+    dm_out = jnp.where(away, -dr, 0.0)
     d_sur = jnp.where(aux["use_in"], dm_in, dm_out)
     d_sur = jnp.where(jnp.isfinite(d_sur), d_sur, 0.0)
     return m, Measures(d_total, d_longest, d_sur, d_win)

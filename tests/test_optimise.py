@@ -15,7 +15,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 import dtl_jax
 from dtl_jax import optimise
 from twolink_reference import TwoLink
-from conftest import LAYOUTS
+from conftest import LAYOUTS, rrr_layout
 
 VARY = ("offset", "direction")
 #: (offset d [m], direction psi [rad], speed v [m/s]) for the derivative checks. Row 0: the GTL
@@ -361,6 +361,35 @@ def test_planar_3r_surrogate_beyond_reach_against_differences():
 GRID_FD_TOL = 2e-7
 
 
+def test_grid_motion_and_a_reached_target_in_the_gradients_on_the_rrr(tmp_path):
+    """The yaw-pitch-pitch RRR, all four placement parameters. Row 0: the line's search grid is
+    centred on the base's projection, so it moves with the height and pitch: the surrogate's best
+    grid point (DTL(5 m/s) empty, inside the GTL) and the window's slowest one move along the
+    line with it. Their derivatives must include that motion (left out: 1.9e-3 and 4.6e-3 off).
+    Row 1: a line the seed's branch reaches only out of q2's range (GTL empty) but the other
+    shoulder reaches within the ranges: the distance to the reachable set is 0 all about it,
+    the objective is -reach and flat, and its gradient must be 0 (it was e / r . de with r ~ 1e-17,
+    a rounding direction: -0.98 in the offset). Tolerance as GRID_FD_TOL."""
+    lay = rrr_layout(tmp_path)
+    vary = ("offset", "height", "direction", "pitch")
+    f = optimise.placement_objective(lay, vary)
+    theta = np.array([[-0.1, -0.1, 0.2, 0.2], [0.15, 0.1, 0.2, 0.1]])
+    for kw in (dict(speed=5.0), dict(speed=5.0, window=0.3)):
+        g, fd1, ev = _central(f, theta, 1e-4, **kw)
+        _, fd2, _ = _central(f, theta, 2e-4, **kw)
+        np.testing.assert_allclose(fd1, fd2, rtol=0, atol=GRID_FD_TOL)  # no kink within the steps
+        np.testing.assert_allclose(g, fd1, rtol=0, atol=GRID_FD_TOL)
+        row0, row1 = slice(0, 2 * len(vary) + 1), slice(2 * len(vary) + 1, None)
+        if "window" in kw:
+            assert np.all(ev.window_speed[row0] > 0.1)  # the window objective
+        else:
+            assert np.all(ev.length[row0] == 0) and np.all(ev.surrogate[row0] > -lay.robot.reach)  # the in-GTL surrogate
+        assert abs(g[0, 1]) > 1e-3 and abs(g[0, 3]) > 1e-2  # height and pitch matter
+        assert np.all(ev.length[row1] == 0) and np.all(ev.surrogate[row1] == -lay.robot.reach)
+        assert np.all(g[1] == 0)
+
+
+@pytest.mark.slow  # 2 min of compiling; test_grid_motion_and_a_reached_target_in_the_gradients_on_the_rrr covers the same code
 @pytest.mark.xdist_group("ur5e")
 def test_grid_motion_in_the_surrogate_and_window_gradients_on_the_ur5e():
     """The line's search grid is centred on the base's projection, so it moves with the height
