@@ -133,6 +133,7 @@ def test_arc_layouts_save_and_load_back_equal(tmp_path):
     assert lay.conveyor.tool_turns is True
 
 
+@pytest.mark.xdist_group("arc-placement")  # its optimise shares the arc searches' program (2 starts)
 def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, capsys):
     import json
 
@@ -149,7 +150,7 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
     assert cli.main(["contour", str(lay.source), "--out", str(tmp_path / "m.png"), "--offsets", "0.3:0.7:5", "--npz", str(tmp_path / "m.npz")]) == 0
     assert (tmp_path / "m.png").stat().st_size > 10_000
     np.testing.assert_allclose(np.load(tmp_path / "m.npz")["lam"][[0, -1]], [-np.pi * 0.7, np.pi * 0.7], rtol=1e-12)
-    assert cli.main(["optimise", str(lay.source), "--starts", "1", "--steps", "2", "--out", str(tmp_path / "best.toml"), "--figure", str(tmp_path / "f.png")]) == 0
+    assert cli.main(["optimise", str(lay.source), "--starts", "2", "--steps", "2", "--out", str(tmp_path / "best.toml"), "--figure", str(tmp_path / "f.png")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 20_000
     assert dtl_jax.load_layout(tmp_path / "best.toml").conveyor.path == "arc"
     capsys.readouterr()
@@ -275,35 +276,51 @@ def test_a_stretch_across_the_seam_of_the_circle_is_one_interval(tmp_path):
     assert abs(dtl_jax.dtl_length(lay.with_speed(1e-3)) - r * 4 * np.pi / 3) < 1e-8
 
 
+#: The arc placement tests' variables and batch: every call evaluates ARC_BATCH placements, so
+#: the two gradient tests share one compiled program (and the searches theirs: 2 starts).
+ARC_VARY = ("centre_u", "centre_v", "radius", "angle")
+ARC_BATCH = 18
+
+
+def _with_steps(theta, *hs):
+    """Rows: each row of theta, then it +- h along each variable for each h, padded with copies
+    of the first row to ARC_BATCH rows."""
+    P = theta.shape[1]
+    rows = [np.concatenate([t[None], *[t + s * h * np.eye(P) for h in hs for s in (1, -1)]]) for t in theta]
+    x = np.concatenate(rows)
+    assert len(x) <= ARC_BATCH
+    return np.concatenate([x, np.repeat(x[:1], ARC_BATCH - len(x), axis=0)])
+
+
+@pytest.mark.xdist_group("arc-placement")
 def test_placement_gradient_on_an_arc_against_central_differences(tmp_path):
     """d(DTL length)/d(centre_u, centre_v, radius, angle) on an arc, by the implicit function theorem at
     its roots (placement_objective), against central differences of the objective (h = 1e-5:
     truncation ~1e-10, the roots bisected to ~1e-12 m: ~1e-7 after dividing by 2h)."""
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5, speed=0.4)
-    vary = ("centre_u", "centre_v", "radius", "angle")
-    f = dtl_jax.placement_objective(lay, vary=vary)
+    f = dtl_jax.placement_objective(lay, vary=ARC_VARY)
     theta = np.array([[0.0, 0.0, 0.5, 0.0], [0.05, -0.1, 0.45, 0.3]])
-    ev = f(theta)
-    assert np.all(ev.length > 0.5) and np.all(np.isfinite(ev.gradient))
+    H = 1e-5
+    P = len(ARC_VARY)
+    ev = f(_with_steps(theta, H))
+    at = np.arange(2) * (2 * P + 1)  # the rows of theta
+    g, J = ev.gradient[at], ev.objective.reshape(-1)[: 2 * (2 * P + 1)].reshape(2, 2 * P + 1)
+    fd = (J[:, 1 : P + 1] - J[:, P + 1 :]) / (2 * H)
+    assert np.all(ev.length[at] > 0.5) and np.all(np.isfinite(ev.gradient))
     # The objective is the same DTL that dynamic_tracking_line finds (coarser grid, same roots).
     from dtl_jax.optimise import placement_layout
 
     for i in range(2):
-        moved = placement_layout(lay, dict(zip(vary, theta[i])))
-        np.testing.assert_allclose(ev.length[i], dtl_jax.dtl_length(moved), atol=1e-9)
-    H = 1e-5
-    fd = np.zeros_like(theta)
-    for k in range(4):
-        e = np.zeros_like(theta)
-        e[:, k] = H
-        fd[:, k] = (f(theta + e).objective - f(theta - e).objective) / (2 * H)
-    np.testing.assert_allclose(ev.gradient, fd, rtol=1e-5, atol=1e-6)
-    assert np.all(np.abs(ev.gradient[:, 2]) > 0.1)  # the radius matters
+        moved = placement_layout(lay, dict(zip(ARC_VARY, theta[i])))
+        np.testing.assert_allclose(ev.length[at[i]], dtl_jax.dtl_length(moved), atol=1e-9)
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6)
+    assert np.all(np.abs(g[:, 2]) > 0.1)  # the radius matters
     # The horizontal arm, the tool not held in rotation: turning the start only relabels lam.
-    np.testing.assert_allclose(ev.gradient[:, 3], 0.0, atol=1e-6)
-    np.testing.assert_allclose(ev.length[0], f(np.array([[0.0, 0.0, 0.5, 0.7]])).length[0], atol=1e-9)
+    np.testing.assert_allclose(g[:, 3], 0.0, atol=1e-6)
+    np.testing.assert_allclose(ev.length[0], f(np.repeat([[0.0, 0.0, 0.5, 0.7]], ARC_BATCH, axis=0)).length[0], atol=1e-9)
 
 
+@pytest.mark.xdist_group("arc-placement")
 def test_optimise_placement_on_an_arc_lengthens_the_dtl(tmp_path):
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5, speed=0.4)
     before = dtl_jax.dtl_length(lay)
@@ -313,6 +330,7 @@ def test_optimise_placement_on_an_arc_lengthens_the_dtl(tmp_path):
     np.testing.assert_allclose(res.dtl_length, dtl_jax.dtl_length(res.layout), atol=1e-9)
 
 
+@pytest.mark.xdist_group("arc-placement")
 def test_max_line_speed_on_an_arc(tmp_path):
     """The highest speed with a 0.5 m window over arc placements: exact (bisected) at the best
     placement, and at least the layout's own placement's."""
@@ -363,24 +381,20 @@ def test_tracking_region_over_radii_is_each_arcs_dtl_and_draws(tmp_path):
 ARC_SURROGATE_FD_TOL = 2e-7
 
 
+@pytest.mark.xdist_group("arc-placement")
 def test_arc_surrogate_gradient_includes_the_grid_moving_with_the_radius(tmp_path):
     """Where DTL(v) is empty the search follows the surrogate at grid points lam = r * half,
     which move along the circle as the radius changes: the radius component must include that
     motion (inside the GTL: the best point's speed margin; beyond reach: the distance of the
     nearest point). The circle about (0.3, 1.2) of radius 0.5 is inside the arm's reach; one
     about (2.6, 0.4) of radius 0.2 lies wholly beyond it (|p| >= 2.43 > 2)."""
-    vary = ("centre_u", "centre_v", "radius")
+    P = len(ARC_VARY)
     for centre, r, v, inside in (((0.3, 1.2, 0.0), 0.5, 50.0, True), ((2.6, 0.4, 0.0), 0.2, 0.4, False)):
         lay = _arc_layout(tmp_path, centre, r, speed=v, name=f"arc_{inside}.toml")
-        f = dtl_jax.placement_objective(lay, vary=vary)
-        theta = np.array([[0.01, -0.02, r * 1.03]])
-        P = len(vary)
-        for h in (1e-4, 2e-4):
-            steps = np.concatenate([np.zeros((1, P)), h * np.eye(P), -h * np.eye(P)])
-            ev = f(theta + steps)
-            fd = (ev.objective[1 : P + 1] - ev.objective[P + 1 :]) / (2 * h)
-            if h == 1e-4:
-                fd1, g = fd, ev.gradient[0]
+        f = dtl_jax.placement_objective(lay, vary=ARC_VARY)
+        ev = f(_with_steps(np.array([[0.01, -0.02, r * 1.03, 0.1]]), 1e-4, 2e-4))
+        J, g = ev.objective, ev.gradient[0]
+        fd1, fd = [(J[1 + 2 * P * i : 1 + 2 * P * i + P] - J[1 + 2 * P * i + P : 1 + 2 * P * (i + 1)]) / (2 * h) for i, h in enumerate((1e-4, 2e-4))]
         assert np.all(ev.length == 0)
         if inside:
             assert -lay.robot.reach < ev.objective[0] < 0  # the in-GTL surrogate

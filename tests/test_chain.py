@@ -142,19 +142,24 @@ def test_constants_snap_only_rounding():
     assert a[4] == 1e-14 and a[5] == 0.5
 
 
-def test_layouts_compute_the_same_profile_on_either_backend():
-    """Layout.with_backend: the UR5e cell's speed profile from MJX equals the chain backend's
+# The SCARA (a slide joint, gravity, n = 4: the array-step eliminations) in the default run; the
+# UR5e's MJX profile costs a minute and a half of compiling, and test_six_axis holds MJX's UR5e
+# path terms to MuJoCo C's in the default run (pytest -m slow runs this one on the UR5e too).
+@pytest.mark.parametrize("layout", ["scara_conveyor.toml", pytest.param("ur5e_conveyor.toml", marks=pytest.mark.slow)])
+def test_layouts_compute_the_same_profile_on_either_backend(layout):
+    """Layout.with_backend: a shipped cell's speed profile from MJX equals the chain backend's
     (both exact rigid-body algorithms in float64; the IK walks stop at 64 eps residual)."""
     from pathlib import Path
 
     import dtl_jax
 
-    lay = dtl_jax.load_layout(Path(__file__).resolve().parent.parent / "layouts" / "ur5e_conveyor.toml")
+    lay = dtl_jax.load_layout(Path(__file__).resolve().parent.parent / "layouts" / layout)
     lam = np.linspace(-0.5, 0.5, 41)
     a = dtl_jax.speed_profile(lay, lam)
     b = dtl_jax.speed_profile(lay.with_backend("mjx"), lam)
     assert lay.robot.backend == "chain" and lay.with_backend("mjx").robot.backend == "mjx"
     np.testing.assert_array_equal(a.in_gtl, b.in_gtl)
+    assert a.in_gtl.sum() >= 20  # the SCARA's GTL is |lam| < 0.33 m
     np.testing.assert_allclose(a.eps[a.in_gtl], b.eps[b.in_gtl], rtol=1e-9)
     with pytest.raises(ValueError, match="backend must be one of"):
         lay.with_backend("warp")
