@@ -11,17 +11,13 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false --xla_ba
 # as CI does from an empty cache; tests/test_cache.py turns it on in its own folders.
 os.environ["DTL_JAX_CACHE_DIR"] = "off"
 
-# The suite is compile-bound and its pytest-xdist workers compile many of the same functions: a
-# persistent compilation cache shared by the workers, and (through the environment) by the
-# processes tests start (the CLI, an installed wheel). Test-only; the library sets nothing.
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".pytest_cache", "jax"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "2.0")
-
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+# The suite is compile-bound and its pytest-xdist workers compile many of the same functions: a
+# persistent compilation cache shared by the workers (test-only; the library sets nothing).
+jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "jax"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 import dataclasses  # noqa: E402
 

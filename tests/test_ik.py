@@ -166,7 +166,9 @@ def test_the_walks_static_choices_per_platform(paper_layout):
     walk = jax.jit(lambda stride, newton: ik.ik_along_line(rob, line, lam, seed, stride, newton=newton), static_argnums=(0, 1))
     ref = walk(1, "while")
     assert 50 < int(ref.valid.sum()) < 301  # the line leaves the workspace: both kinds of point
-    for stride, newton in [(1, "fixed"), (17, "while"), (17, "fixed")]:
+    # Both choices at once (each alone: test_unrolled_newton_gives_the_while_loops_solutions and
+    # test_sweep's strided walk): two walks compiled, not four.
+    for stride, newton in [(17, "fixed")]:
         got = walk(stride, newton)
         np.testing.assert_array_equal(np.asarray(got.valid), np.asarray(ref.valid))
         np.testing.assert_allclose(np.asarray(got.q)[ref.valid], np.asarray(ref.q)[ref.valid], rtol=0, atol=Q_TOL)

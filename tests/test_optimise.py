@@ -279,7 +279,9 @@ def test_the_longest_interval_objective_against_the_closed_form(paper_layout, ob
     from twolink_reference import dtl_reference
 
     longest = optimise.placement_objective(paper_layout, VARY, bounds={"offset": (-2.5, 2.5)}, objective="longest")
-    theta, v = np.array([CASES[3][:2]]), CASES[3][2]
+    v = CASES[3][2]
+    # Rows: the case, then +-H in the offset, then copies: the module's 8 placements (its program).
+    theta = np.array([CASES[3][:2]] * len(CASES)) + np.array([[0.0, 0.0], [H, 0.0], [-H, 0.0]] + [[0.0, 0.0]] * (len(CASES) - 3))
     ref = dtl_reference(TwoLink(), CASES[3][0], v)
     assert len(ref) == 2
     ev, tot = longest(theta, v), objective(theta, v)
@@ -288,9 +290,8 @@ def test_the_longest_interval_objective_against_the_closed_form(paper_layout, ob
     np.testing.assert_allclose(ev.objective[0], max(b - a for a, b in ref), atol=1e-9)
     np.testing.assert_allclose(tot.objective[0], sum(b - a for a, b in ref), atol=1e-9)
     assert ev.objective[0] == ev.longest[0] < ev.length[0]
-    e = np.array([[H, 0.0]])
-    fd = (longest(theta + e, v).objective - longest(theta - e, v).objective) / (2 * H)
-    assert abs(ev.gradient[0, 0] - fd[0]) < 1e-6 and abs(ev.gradient[0, 0]) > 0.1
+    fd = (ev.objective[1] - ev.objective[2]) / (2 * H)
+    assert abs(ev.gradient[0, 0] - fd) < 1e-6 and abs(ev.gradient[0, 0]) > 0.1
     with pytest.raises(ValueError, match="objective: expected one of"):
         optimise.placement_objective(paper_layout, VARY, objective="mean")
 
@@ -301,8 +302,8 @@ def test_bounds_for_parameters_not_varied_are_accepted_by_the_api(paper_layout):
     a parameter not in --vary: there it can only be a slip)."""
     b = optimise.default_bounds(paper_layout)
     b["offset"] = (0.5, 2.0)
-    f = optimise.placement_objective(paper_layout, ("offset",), bounds=b)
-    assert np.isfinite(f(np.array([[1.3]]), 0.4).objective[0])
+    f = optimise.placement_objective(paper_layout, VARY, bounds=b)  # height and pitch not varied
+    assert np.all(np.isfinite(f(np.array([[1.3, 0.0]] * len(CASES)), 0.4).objective))  # 8 rows: the module's program
 
 
 @pytest.mark.xdist_group("scara")  # one worker compiles the SCARA's programs
