@@ -198,8 +198,12 @@ def test_a_second_process_loads_and_gives_the_same_numbers(tmp_path):
     """The real entry points (the IK walk, eps, the root refinement) across processes: the second
     traces and compiles nothing and its tracking lines equal the first's bit for bit."""
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    run = lambda: json.loads(subprocess.run([sys.executable, "-c", QUERY, str(tmp_path / "c"), str(LAYOUTS / "paper_2link.toml")],  # noqa: E731
-                                            capture_output=True, text=True, env=env, check=True).stdout.strip().splitlines()[-1])
+
+    def run():
+        proc = subprocess.run([sys.executable, "-c", QUERY, str(tmp_path / "c"), str(LAYOUTS / "paper_2link.toml")], capture_output=True, text=True, env=env)
+        assert proc.returncode == 0, proc.stderr[-4000:]  # why, when it fails
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+
     first, second = run(), run()
     assert (first["compiled"], first["loaded"]) == (2, 0)
     assert (second["compiled"], second["loaded"]) == (0, 2)
