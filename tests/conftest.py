@@ -7,9 +7,21 @@ import os
 # no fast-math either way). Test-only: the library and the CLI leave LLVM at its default.
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0")
 
-# dtl_jax's program cache stays off (the CLI would turn it on): every test compiles what it runs,
-# as CI does from an empty cache; tests/test_cache.py turns it on in its own folders.
-os.environ["DTL_JAX_CACHE_DIR"] = "off"
+# dtl_jax's program cache: one empty folder per test run, made by the process that starts the
+# run and shared by its pytest-xdist workers (which inherit the environment) and every process
+# the tests start (the CLI's), so that a program is traced and compiled once per run, not once
+# per worker and process, and nothing outlives the run (pytest_unconfigure removes the folder).
+# Tests that count compilations turn it off for themselves (fixture ``no_program_cache``);
+# tests/test_cache.py uses folders of its own.
+_RUN_CACHE = "DTL_JAX_TEST_PROGRAMS"
+if _RUN_CACHE not in os.environ:
+    import tempfile
+
+    os.environ[_RUN_CACHE] = tempfile.mkdtemp(prefix="dtl_jax-test-programs-")
+    _OWN_RUN_CACHE = True
+else:
+    _OWN_RUN_CACHE = False
+os.environ["DTL_JAX_CACHE_DIR"] = os.environ[_RUN_CACHE]
 
 import jax  # noqa: E402
 
@@ -27,6 +39,34 @@ from pathlib import Path  # noqa: E402
 import pytest  # noqa: E402
 
 import dtl_jax  # noqa: E402
+
+dtl_jax.enable_cache(os.environ[_RUN_CACHE])
+
+
+def pytest_unconfigure(config):
+    if _OWN_RUN_CACHE:
+        import shutil
+
+        shutil.rmtree(os.environ[_RUN_CACHE], ignore_errors=True)
+
+
+@pytest.fixture(autouse=True)
+def _program_cache_restored():
+    """The program cache's folder as the run set it, after every test (``cli.main(["--no-cache",
+    ...])`` turns it off for the rest of its process, as a CLI run would)."""
+    from dtl_jax import cache
+
+    before = cache.cache_dir()
+    yield
+    cache._dir = before
+
+
+@pytest.fixture
+def no_program_cache(monkeypatch):
+    """The program cache off for one test (one that counts what it compiles)."""
+    from dtl_jax import cache
+
+    monkeypatch.setattr(cache, "_dir", None)
 
 ROOT = Path(__file__).resolve().parent.parent
 LAYOUTS = ROOT / "layouts"

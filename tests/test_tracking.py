@@ -142,7 +142,7 @@ def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout)
     assert float(lam[k - 1]) <= two[0][1] <= two[1][0] <= float(lam[k])  # split between them, disjoint
 
 
-def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout):
+def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout, no_program_cache):
     """The refinement is compiled in a second thread while the evaluation compiles, from
     stand-ins shaped like the evaluation's outputs: their signature is the call's, so each
     program compiles once (a stand-in of another shape, dtype or weak type would compile the
@@ -162,7 +162,7 @@ def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout):
     assert got == tracking.tracking_lines(paper_layout, 0.4)
 
 
-def test_prepare_queries_leaves_nothing_to_compile(tmp_path, paper_layout):
+def test_prepare_queries_leaves_nothing_to_compile(tmp_path, paper_layout, no_program_cache):
     """``prepare_queries`` (run by the placement search beside its own compilation) compiles
     both programs of a GTL/DTL query, so that the query itself compiles nothing."""
     import shutil
