@@ -422,7 +422,8 @@ def test_dtl_intervals_past_the_seam_are_in_the_numbers_of_their_gtl_interval(tm
     r = 0.3
     (g0, g1), = dtl_jax.geometric_tracking_line(lay)
     assert g0 < np.pi * r < g1
-    lam = np.linspace(g0, g1, 4001)
+    lam = np.linspace(g0, g1, 2048)  # the queries' grid size: the profile runs their program
+    step = lam[1] - lam[0]
     prof = dtl_jax.speed_profile(lay, lam)
     for v in (0.2, 0.3):
         dtl = dtl_jax.dynamic_tracking_line(lay, v)
@@ -434,7 +435,7 @@ def test_dtl_intervals_past_the_seam_are_in_the_numbers_of_their_gtl_interval(tm
         inside = np.zeros(lam.size, bool)
         for a, b in dtl:
             inside |= (lam > a) & (lam < b)
-            near |= (np.abs(lam - a) < 1e-3) | (np.abs(lam - b) < 1e-3)
+            near |= (np.abs(lam - a) < 1.5 * step) | (np.abs(lam - b) < 1.5 * step)
         feasible = prof.in_gtl & (prof.vbar >= v) & (prof.vmin <= v)
         np.testing.assert_array_equal(feasible[~near], inside[~near])
         reg = dtl_jax.tracking_region(lay, [0.25, r], v)

@@ -192,7 +192,7 @@ def test_walk_lines_skips_only_points_beyond_reach_and_gives_the_walks_states(pa
     lines = _lines(paper_layout, offsets)
     lam = jnp.linspace(-2.6, 2.6, 241)
     seed = speed.seed_of(paper_layout, rob)
-    starts = ik.walk_starts(rob, lines, lam, seed)
+    starts = jax.jit(lambda ls: ik.walk_starts(rob, ls, lam, seed))(lines)
     each = lambda ln, l, st: (st.q, st.converged, st.valid, st.sign, jnp.asarray(True))  # noqa: E731
     fill = (jnp.full(rob.n, jnp.nan), jnp.asarray(False), jnp.asarray(False), jnp.asarray(0.0), jnp.asarray(False))
     q, conv, valid, sign, visited = jax.jit(lambda ls, st: ik.walk_lines(rob, ls, lam, seed, st, each, fill))(lines, starts)
@@ -219,12 +219,12 @@ def test_walk_lines_on_arcs_walks_the_whole_grid(paper_layout):
                   radius=radii, rot=jnp.tile(jnp.eye(3), (3, 1, 1)), turns=jnp.zeros(3))
     lam = jnp.linspace(-3.0, 3.0, 97).astype(dtype)
     seed = speed.seed_of(paper_layout, rob)
-    starts = ik.walk_starts(rob, arcs, lam, seed)
+    starts = jax.jit(lambda ls: ik.walk_starts(rob, ls, lam, seed))(arcs)
     a, b = jax.vmap(lambda ln: ik.reach_interval(rob, ln, lam))(arcs)
     assert np.all(np.asarray(a) == 0) and np.all(np.asarray(b) == 96)
     each = lambda ln, l, st: (st.q, st.valid)  # noqa: E731
     q, valid = ik.walk_lines(rob, arcs, lam, seed, starts, each, (jnp.zeros(rob.n), jnp.asarray(False)))
-    ref = jax.vmap(lambda ln, st: ik.ik_along_line(rob, ln, lam, seed, 1, st))(arcs, starts)
+    ref = jax.jit(jax.vmap(lambda ln, st: ik.ik_along_line(rob, ln, lam, seed, 1, st)))(arcs, starts)
     np.testing.assert_array_equal(np.asarray(valid), np.asarray(ref.valid))
     assert np.asarray(valid).sum() > 100
     ok = np.asarray(ref.valid)

@@ -133,7 +133,7 @@ def test_a_short_profile_through_a_singular_point_keeps_the_branch(tmp_path):
     inside = prof.in_gtl
     # IK to rounding (Newton converged); v-bar the dense profile's at the same points.
     np.testing.assert_allclose(prof.q[inside], np.array([_rrr_ik(x) for x in lam[inside]]), atol=1e-10)
-    dense = dtl_jax.speed_profile(lay, np.union1d(lam, np.linspace(-0.3, 0.3, 4001)))
+    dense = dtl_jax.speed_profile(lay, np.union1d(lam, np.linspace(-0.3, 0.3, 2001)))  # <= 2048 points: the same program
     np.testing.assert_allclose(prof.vbar[inside], dense.vbar[np.searchsorted(dense.lam, lam[inside])], rtol=1e-10)
     # A 201-point grid (lam = 0 on it): in the GTL exactly where the GTL query says.
     gtl = dtl_jax.geometric_tracking_line(lay)

@@ -118,8 +118,8 @@ def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout)
     rob, dtype = lay.robot, jnp.float64
     lim, line = speed.limits_of(lay, dtype), speed.line_of(lay, dtype)
     lam = jnp.linspace(-2.0, 2.0, 401)
-    up = speed.evaluate_line(rob, lim, line, lam, jnp.asarray([0.7, 1.7]))
-    down = speed.evaluate_line(rob, lim, line, lam, jnp.asarray([2.4, -1.7]))
+    up = speed.evaluate_line_jit(rob, lim, line, lam, jnp.asarray([0.7, 1.7]))
+    down = speed.evaluate_line_jit(rob, lim, line, lam, jnp.asarray([2.4, -1.7]))
     assert np.all(np.asarray(up[0].q[:, 1])[np.asarray(up[0].valid)] > 0) and np.all(np.asarray(down[0].q[:, 1])[np.asarray(down[0].valid)] < 0)
     right = np.asarray(lam) > 0
 
@@ -133,8 +133,8 @@ def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout)
 
     half = np.sqrt(4 - 1.3**2)
     seed = jnp.asarray([0.7, 1.7])
-    two = tracking.refine_intervals(rob, lim, line, lam, seed, *splice(up, down), jnp.asarray(0.0)).as_list()
-    one = tracking.refine_intervals(rob, lim, line, lam, seed, *splice(up, up), jnp.asarray(0.0)).as_list()
+    two = tracking._refine_jit(rob, lim, line, lam, seed, *splice(up, down), jnp.asarray(0.0)).as_list()
+    one = tracking._refine_jit(rob, lim, line, lam, seed, *splice(up, up), jnp.asarray(0.0)).as_list()
     assert len(two) == 2 and len(one) == 1, (two, one)
     for iv in (two, one):
         assert abs(iv[0][0] + half) < GTL_TOL and abs(iv[-1][1] - half) < GTL_TOL
