@@ -158,3 +158,31 @@ def scara_gtl(point, lo: float, hi: float, elbow: float = 1.0, step: float = 1e-
 
     bounds = ([lo] if ok[0] else []) + [end(i) for i in edges] + ([hi] if ok[-1] else [])
     return list(zip(bounds[::2], bounds[1::2]))
+
+
+def central_differences(f, theta, hs, rows: int | None = None, **kw):
+    """A placement objective's forward-mode gradient, and central differences of the objective,
+    at each row of theta (S, P) for each step h in ``hs``, from one call of ``f``
+    (``placement_objective``'s function; one batch shape: one compiled program).
+
+    The call's rows: for each row t of theta, t, then t +- h e_k for each h and k (a block of
+    1 + 2 P len(hs) rows), padded with copies of the first row to ``rows`` rows where given (a
+    batch size that other tests' calls share).
+
+    Returns:
+        g: (S, P) the gradient at theta's rows; fds: for each h, (S, P) differences; ev: the
+        Evaluation of every row; blocks: each theta row's slice of ev's rows.
+    """
+    theta = np.asarray(theta, float)
+    S, P = theta.shape
+    steps = np.concatenate([np.zeros((1, P))] + [s * h * np.eye(P) for h in hs for s in (1, -1)])
+    B = len(steps)
+    x = (theta[:, None, :] + steps[None]).reshape(-1, P)
+    if rows is not None:
+        assert len(x) <= rows
+        x = np.concatenate([x, np.repeat(x[:1], rows - len(x), axis=0)])
+    ev = f(x, **kw)
+    J = ev.objective[: S * B].reshape(S, B)
+    g = ev.gradient[: S * B].reshape(S, B, P)[:, 0]
+    fds = [(J[:, 1 + 2 * P * i : 1 + P * (2 * i + 1)] - J[:, 1 + P * (2 * i + 1) : 1 + 2 * P * (i + 1)]) / (2 * h) for i, h in enumerate(hs)]
+    return g, fds, ev, [slice(i * B, (i + 1) * B) for i in range(S)]

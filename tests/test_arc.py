@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import dtl_jax
-from conftest import LAYOUTS, SCARA_END_TOL, scara_gtl
+from conftest import LAYOUTS, SCARA_END_TOL, central_differences, scara_gtl
 from twolink_reference import TwoLink, bisect
 
 #: eps from two exact evaluations (closed form, float64; dtl_jax's IK converged to ~1e-13 m):
@@ -282,16 +282,6 @@ ARC_VARY = ("centre_u", "centre_v", "radius", "angle")
 ARC_BATCH = 18
 
 
-def _with_steps(theta, *hs):
-    """Rows: each row of theta, then it +- h along each variable for each h, padded with copies
-    of the first row to ARC_BATCH rows."""
-    P = theta.shape[1]
-    rows = [np.concatenate([t[None], *[t + s * h * np.eye(P) for h in hs for s in (1, -1)]]) for t in theta]
-    x = np.concatenate(rows)
-    assert len(x) <= ARC_BATCH
-    return np.concatenate([x, np.repeat(x[:1], ARC_BATCH - len(x), axis=0)])
-
-
 @pytest.mark.xdist_group("arc-placement")
 def test_placement_gradient_on_an_arc_against_central_differences(tmp_path):
     """d(DTL length)/d(centre_u, centre_v, radius, angle) on an arc, by the implicit function theorem at
@@ -301,11 +291,8 @@ def test_placement_gradient_on_an_arc_against_central_differences(tmp_path):
     f = dtl_jax.placement_objective(lay, vary=ARC_VARY)
     theta = np.array([[0.0, 0.0, 0.5, 0.0], [0.05, -0.1, 0.45, 0.3]])
     H = 1e-5
-    P = len(ARC_VARY)
-    ev = f(_with_steps(theta, H))
-    at = np.arange(2) * (2 * P + 1)  # the rows of theta
-    g, J = ev.gradient[at], ev.objective.reshape(-1)[: 2 * (2 * P + 1)].reshape(2, 2 * P + 1)
-    fd = (J[:, 1 : P + 1] - J[:, P + 1 :]) / (2 * H)
+    g, (fd,), ev, blocks = central_differences(f, theta, (H,), rows=ARC_BATCH)
+    at = [b.start for b in blocks]  # the rows of theta
     assert np.all(ev.length[at] > 0.5) and np.all(np.isfinite(ev.gradient))
     # The objective is the same DTL that dynamic_tracking_line finds (coarser grid, same roots).
     from dtl_jax.optimise import placement_layout
@@ -388,13 +375,11 @@ def test_arc_surrogate_gradient_includes_the_grid_moving_with_the_radius(tmp_pat
     motion (inside the GTL: the best point's speed margin; beyond reach: the distance of the
     nearest point). The circle about (0.3, 1.2) of radius 0.5 is inside the arm's reach; one
     about (2.6, 0.4) of radius 0.2 lies wholly beyond it (|p| >= 2.43 > 2)."""
-    P = len(ARC_VARY)
     for centre, r, v, inside in (((0.3, 1.2, 0.0), 0.5, 50.0, True), ((2.6, 0.4, 0.0), 0.2, 0.4, False)):
         lay = _arc_layout(tmp_path, centre, r, speed=v, name=f"arc_{inside}.toml")
         f = dtl_jax.placement_objective(lay, vary=ARC_VARY)
-        ev = f(_with_steps(np.array([[0.01, -0.02, r * 1.03, 0.1]]), 1e-4, 2e-4))
-        J, g = ev.objective, ev.gradient[0]
-        fd1, fd = [(J[1 + 2 * P * i : 1 + 2 * P * i + P] - J[1 + 2 * P * i + P : 1 + 2 * P * (i + 1)]) / (2 * h) for i, h in enumerate((1e-4, 2e-4))]
+        g, (fd1, fd), ev, _ = central_differences(f, np.array([[0.01, -0.02, r * 1.03, 0.1]]), (1e-4, 2e-4), rows=ARC_BATCH)
+        g, fd1, fd = g[0], fd1[0], fd[0]
         assert np.all(ev.length == 0)
         if inside:
             assert -lay.robot.reach < ev.objective[0] < 0  # the in-GTL surrogate

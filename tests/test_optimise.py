@@ -15,7 +15,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 import dtl_jax
 from dtl_jax import optimise
 from twolink_reference import TwoLink
-from conftest import LAYOUTS, rrr_layout
+from conftest import LAYOUTS, central_differences, rrr_layout
 
 VARY = ("offset", "direction")
 #: (offset d [m], direction psi [rad], speed v [m/s]) for the derivative checks. Row 0: the GTL
@@ -330,17 +330,6 @@ def test_scara_gradient_against_differences_of_the_dtl():
     assert np.all(np.abs(ev.gradient[:, 0]) > 0.4)  # not trivially zero
 
 
-def _central(f, theta, h, **kw):
-    """Central differences of f(...).objective at each row of theta (S, P), step h, in one call
-    (one batch shape: one compiled program)."""
-    S, P = theta.shape
-    steps = np.concatenate([np.zeros((1, P)), h * np.eye(P), -h * np.eye(P)])
-    ev = f((theta[:, None, :] + steps[None]).reshape(-1, P), **kw)
-    J = ev.objective.reshape(S, 2 * P + 1)
-    g = ev.gradient.reshape(S, 2 * P + 1, P)[:, 0]
-    return g, (J[:, 1 : P + 1] - J[:, P + 1 :]) / (2 * h), ev
-
-
 @pytest.mark.xdist_group("planar3r")
 def test_planar_3r_surrogate_beyond_reach_against_differences():
     """The UR5e's planar 3R (task x, y, rz): beyond reach the gradient equals central
@@ -349,7 +338,7 @@ def test_planar_3r_surrogate_beyond_reach_against_differences():
     lay = dtl_jax.load_layout(LAYOUTS / "ur5e_planar3r_conveyor.toml")
     f = optimise.placement_objective(lay, VARY)
     theta = np.array([[1.1, 0.0], [1.05, 0.4], [-1.2, 0.3], [1.3, -0.7]])
-    g, fd, ev = _central(f, theta, H, speed=0.25)
+    g, (fd,), ev, _ = central_differences(f, theta, (H,), speed=0.25)
     assert np.all(ev.length == 0) and np.all(ev.objective < -lay.robot.reach)
     np.testing.assert_allclose(g, fd, rtol=0, atol=SURROGATE_GRAD_TOL)
 
@@ -376,11 +365,12 @@ def test_grid_motion_and_a_reached_target_in_the_gradients_on_the_rrr(tmp_path):
     f = optimise.placement_objective(lay, vary)
     theta = np.array([[-0.1, -0.1, 0.2, 0.2], [0.15, 0.1, 0.2, 0.1]])
     for kw in (dict(speed=5.0), dict(speed=5.0, window=0.3)):
-        g, fd1, ev = _central(f, theta, 1e-4, **kw)
-        _, fd2, _ = _central(f, theta, 2e-4, **kw)
+        # One h per call: the 18-row program of both (and of both objectives).
+        g, (fd1,), ev, blocks = central_differences(f, theta, (1e-4,), **kw)
+        _, (fd2,), _, _ = central_differences(f, theta, (2e-4,), **kw)
         np.testing.assert_allclose(fd1, fd2, rtol=0, atol=GRID_FD_TOL)  # no kink within the steps
         np.testing.assert_allclose(g, fd1, rtol=0, atol=GRID_FD_TOL)
-        row0, row1 = slice(0, 2 * len(vary) + 1), slice(2 * len(vary) + 1, None)
+        row0, row1 = blocks
         if "window" in kw:
             assert np.all(ev.window_speed[row0] > 0.1)  # the window objective
         else:
@@ -402,8 +392,9 @@ def test_grid_motion_in_the_surrogate_and_window_gradients_on_the_ur5e():
     f = optimise.placement_objective(lay, vary)
     theta = np.array([[0.45, 0.1, 0.2, 0.1]])  # the verifier's (asymmetric; kinks lie close by elsewhere)
     for kw in (dict(speed=5.0), dict(speed=5.0, window=0.3)):
-        g, fd1, ev = _central(f, theta, 1e-4, **kw)
-        _, fd2, _ = _central(f, theta, 2e-4, **kw)
+        # One h per call: the 18-row program of both (and of both objectives).
+        g, (fd1,), ev, blocks = central_differences(f, theta, (1e-4,), **kw)
+        _, (fd2,), _, _ = central_differences(f, theta, (2e-4,), **kw)
         if "window" in kw:
             assert np.all(ev.window_speed[:: 2 * len(vary) + 1] > 0)  # the window objective
         else:
