@@ -588,7 +588,10 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
             return _vector(lim, key, source, n, where="limits", what=per_joint + ", " + unit, positive=True)
         missing = [name for name, v in zip(rob.joint_names, from_file) if not np.isfinite(v)]
         if missing:
-            raise LayoutError(source, f"limits.{key}", f"missing key, and {mjcf.name} states none for joints {missing}: give {per_joint}, {unit}")
+            # Where the file has a limit that does not bound a joint, why (robotfile.mjcf_limits).
+            why = [f"{name}: {src}" for name, v, src in zip(rob.joint_names, from_file, file_sources) if not np.isfinite(v) and src]
+            why = f" ({'; '.join(why)})" if why else ""
+            raise LayoutError(source, f"limits.{key}", f"missing key, and {mjcf.name} states none for joints {missing}{why}: give {per_joint}, {unit}")
         sources.append((key, tuple(file_sources)))
         return tuple(float(v) for v in from_file)
 

@@ -314,18 +314,36 @@ def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
     clamped ``ctrlrange`` x gain), and the joint's ``actuatorfrcrange`` clamps the total; the
     bound is the smaller magnitude of the ends (symmetric here). An actuator on the joint
     without a force bound leaves the sum unbounded (then only actuatorfrcrange bounds it).
-    MJCF has no joint velocity limits."""
+    MJCF has no joint velocity limits.
+
+    An actuator with another transmission (a tendon, a site, a slider-crank) adds its force to
+    the joints it moves through moment arms that change with the configuration: the file then
+    bounds none of those joints' torques (a fixed tendon's joints; any other such transmission:
+    every joint), and their entry is (nan, why) so that the layout must give them."""
     torque = {}
     acts: dict[int, list] = {}
+    moved_by_other: dict[int, str] = {}
     for a in range(m.nu):
+        trn = int(m.actuator_trntype[a])
+        act_name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"
+        if trn not in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT), int(mujoco.mjtTrn.mjTRN_BODY)):
+            # (A body transmission is adhesion: a force through contacts, on no joint.)
+            kind = {int(mujoco.mjtTrn.mjTRN_TENDON): "a tendon", int(mujoco.mjtTrn.mjTRN_SITE): "a site",
+                    int(mujoco.mjtTrn.mjTRN_SLIDERCRANK): "a slider-crank"}.get(trn, "a non-joint transmission")
+            for j in _joints_moved(m, a):
+                moved_by_other.setdefault(j, f"actuator {act_name!r} also drives it, through {kind}, which the file's limits do not bound")
+            continue
         # jointinparent differs from joint only for ball and free joints, which are refused.
-        if int(m.actuator_trntype[a]) in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT)):
+        if trn in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT)):
             g = float(m.actuator_gear[a][0])
             f_lo, f_hi, what = _actuator_force_range(m, a)
             lo, hi = sorted((g * f_lo, g * f_hi)) if g else (0.0, 0.0)
-            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}", what))
+            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, act_name, what))
     for j in range(m.njnt):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+        if j in moved_by_other:
+            torque[name] = (float("nan"), moved_by_other[j])
+            continue
         found = []
         if j in acts:
             lo, hi = sum(x[0] for x in acts[j]), sum(x[1] for x in acts[j])
@@ -344,6 +362,18 @@ def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
             v, src = min(found, key=lambda x: x[0])
             torque[name] = (float(v), src)
     return FileLimits({}, torque)
+
+
+def _joints_moved(m: mujoco.MjModel, a: int) -> list[int]:
+    """The joints actuator ``a`` (a tendon, site or slider-crank transmission) can exert force
+    on: a fixed tendon's joints (those of nonzero coefficient), else, conservatively, all."""
+    if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_TENDON):
+        t = int(m.actuator_trnid[a][0])
+        adr, num = int(m.tendon_adr[t]), int(m.tendon_num[t])
+        wraps = range(adr, adr + num)
+        if all(int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT) for w in wraps):  # a fixed tendon
+            return sorted({int(m.wrap_objid[w]) for w in wraps if m.wrap_prm[w] != 0})
+    return list(range(m.njnt))
 
 
 def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = (), files: list | None = None) -> tuple[mujoco.MjSpec, FileLimits | None, list[str]]:

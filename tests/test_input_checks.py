@@ -435,6 +435,30 @@ def test_motors_on_one_joint_add_and_actuatorfrcrange_clamps_the_sum(write):
     assert dict(lay.limit_sources)["torque"] == ("MJCF joint actuatorfrcrange",) * 2
 
 
+def test_an_actuator_through_a_tendon_or_site_leaves_its_joints_unbounded_by_the_file(write):
+    """Joint motors of +-1 N m on q1 and q2 and a motor on a fixed tendon q1 + 0 q2 (forcerange
+    +-2): MuJoCo applies up to 3 N m on q1 (checked with mj_forward), so the motors' 1 N m is no
+    bound on q1. q1 states none then (the layout must give it, and the error says why); q2 keeps
+    its motor's. A site transmission's moment arms reach every joint above the site: none is
+    bounded."""
+    motors = '<motor name="m1" joint="q1" forcerange="-1 1"/><motor name="m2" joint="q2" forcerange="-1 1"/>'
+    tendon = '<tendon><fixed name="t"><joint joint="q1" coef="1"/><joint joint="q2" coef="0"/></fixed></tendon>'
+    acts = tendon + f'<actuator>{motors}<motor name="mt" tendon="t" forcerange="-2 2"/></actuator>'
+    text = _actuated(write, "tendon", acts)
+    m = mujoco.MjModel.from_xml_path(str(write("tendon_c.xml", PLANAR.replace("</worldbody>", "</worldbody>" + acts))))
+    d = mujoco.MjData(m)
+    d.ctrl[:] = 1e6
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qfrc_actuator, (3.0, 1.0), rtol=1e-12)
+    msg = _refused(write("tendon.toml", text), "limits.torque", "states none for joints ['q1'] (q1: actuator 'mt' also drives it, through a tendon")
+    assert "q2" not in msg.split("states none")[1].split(":")[0]
+    lay = dtl_jax.load_layout(write("given.toml", text.replace("[limits]\n", "[limits]\ntorque = [3.0, 1.0]\n")))
+    assert lay.torque == (3.0, 1.0) and dict(lay.limit_sources)["torque"] == ("layout", "layout")
+    site = PLANAR.replace('<site name="tool" pos="1 0 0"/>', '<site name="tool" pos="1 0 0"/><site name="push" pos="0.5 0 0"/>')
+    text = _actuated(write, "site", f'<actuator>{motors}<general name="ms" site="push" gear="1 0 0 0 0 0" forcerange="-1 1" forcelimited="true"/></actuator>', site)
+    _refused(write("site.toml", text), "limits.torque", "states none for joints ['q1', 'q2'] (q1: actuator 'ms' also drives it, through a site")
+
+
 def test_a_plain_motor_is_bounded_by_its_ctrlrange_as_mujoco_clamps_it(write):
     """A motor without forcerange whose ctrlrange is clamped gives at most gear x gain x ctrl; it
     was taken as unbounded (the layout had to restate it). A position servo's force depends on the
