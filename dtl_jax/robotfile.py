@@ -314,35 +314,52 @@ def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
     clamped ``ctrlrange`` x gain), and the joint's ``actuatorfrcrange`` clamps the total; the
     bound is the smaller magnitude of the ends (symmetric here). An actuator on the joint
     without a force bound leaves the sum unbounded (then only actuatorfrcrange bounds it).
-    MJCF has no joint velocity limits.
+    Actuators in a group that ``<option actuatorgroupdisable>`` turns off apply nothing and
+    count for nothing. MJCF has no joint velocity limits.
 
-    An actuator with another transmission (a tendon, a site, a slider-crank) adds its force to
-    the joints it moves through moment arms that change with the configuration: the file then
-    bounds none of those joints' torques (a fixed tendon's joints; any other such transmission:
-    every joint), and their entry is (nan, why) so that the layout must give them."""
+    A fixed tendon on one joint acts as a joint actuator of gear x coefficient. An actuator that
+    couples joints (a fixed tendon on several, a spatial tendon, a site or a slider-crank
+    transmission) gives those joints torques that are not independent: no per-joint bound holds
+    for any demand (a box of the actuators' sums would promise torque combinations it cannot
+    give), so the joints it moves (every joint, but for a fixed tendon's) state none, as do all
+    joints when ``<flag actuation="disable">`` turns actuation off. Their entry is (nan, why),
+    and the layout must give them."""
     torque = {}
     acts: dict[int, list] = {}
-    moved_by_other: dict[int, str] = {}
-    for a in range(m.nu):
+    unbounded: dict[int, str] = {}
+    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ACTUATION:
+        unbounded = dict.fromkeys(range(m.njnt), "the file disables actuation (<flag actuation=\"disable\">)")
+    for a in range(m.nu if not unbounded else 0):
+        if (int(m.opt.disableactuator) >> int(m.actuator_group[a])) & 1:
+            continue  # its group is disabled: MuJoCo applies no force
         trn = int(m.actuator_trntype[a])
         act_name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}"
-        if trn not in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT), int(mujoco.mjtTrn.mjTRN_BODY)):
-            # (A body transmission is adhesion: a force through contacts, on no joint.)
-            kind = {int(mujoco.mjtTrn.mjTRN_TENDON): "a tendon", int(mujoco.mjtTrn.mjTRN_SITE): "a site",
-                    int(mujoco.mjtTrn.mjTRN_SLIDERCRANK): "a slider-crank"}.get(trn, "a non-joint transmission")
-            for j in _joints_moved(m, a):
-                moved_by_other.setdefault(j, f"actuator {act_name!r} also drives it, through {kind}, which the file's limits do not bound")
+        if trn == int(mujoco.mjtTrn.mjTRN_BODY):
+            # Adhesion: a force on the body pulling it onto what it touches, balanced there by
+            # the contact force; it drives no joint.
             continue
+        g = float(m.actuator_gear[a][0])
         # jointinparent differs from joint only for ball and free joints, which are refused.
         if trn in (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT)):
-            g = float(m.actuator_gear[a][0])
-            f_lo, f_hi, what = _actuator_force_range(m, a)
-            lo, hi = sorted((g * f_lo, g * f_hi)) if g else (0.0, 0.0)
-            acts.setdefault(int(m.actuator_trnid[a][0]), []).append((lo, hi, act_name, what))
+            j = int(m.actuator_trnid[a][0])
+        else:
+            moved = _fixed_tendon_joints(m, a) if trn == int(mujoco.mjtTrn.mjTRN_TENDON) else None
+            if moved is not None and len(moved) == 1:
+                (j, coef), = moved.items()
+                g *= coef
+            else:
+                kind = {int(mujoco.mjtTrn.mjTRN_TENDON): "a tendon", int(mujoco.mjtTrn.mjTRN_SITE): "a site",
+                        int(mujoco.mjtTrn.mjTRN_SLIDERCRANK): "a slider-crank"}.get(trn, "a non-joint transmission")
+                for j in (moved if moved is not None else range(m.njnt)):
+                    unbounded.setdefault(j, f"actuator {act_name!r} couples it with other joints through {kind}: no per-joint bound")
+                continue
+        f_lo, f_hi, what = _actuator_force_range(m, a)
+        lo, hi = sorted((g * f_lo, g * f_hi)) if g else (0.0, 0.0)
+        acts.setdefault(j, []).append((lo, hi, act_name, what))
     for j in range(m.njnt):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
-        if j in moved_by_other:
-            torque[name] = (float("nan"), moved_by_other[j])
+        if j in unbounded:
+            torque[name] = (float("nan"), unbounded[j])
             continue
         found = []
         if j in acts:
@@ -364,16 +381,17 @@ def mjcf_limits(m: mujoco.MjModel) -> FileLimits:
     return FileLimits({}, torque)
 
 
-def _joints_moved(m: mujoco.MjModel, a: int) -> list[int]:
-    """The joints actuator ``a`` (a tendon, site or slider-crank transmission) can exert force
-    on: a fixed tendon's joints (those of nonzero coefficient), else, conservatively, all."""
-    if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_TENDON):
-        t = int(m.actuator_trnid[a][0])
-        adr, num = int(m.tendon_adr[t]), int(m.tendon_num[t])
-        wraps = range(adr, adr + num)
-        if all(int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT) for w in wraps):  # a fixed tendon
-            return sorted({int(m.wrap_objid[w]) for w in wraps if m.wrap_prm[w] != 0})
-    return list(range(m.njnt))
+def _fixed_tendon_joints(m: mujoco.MjModel, a: int) -> dict[int, float] | None:
+    """{joint: coefficient} (nonzero ones) of actuator ``a``'s tendon if it is a fixed tendon
+    (every wrap a joint), else None (a spatial tendon)."""
+    t = int(m.actuator_trnid[a][0])
+    wraps = range(int(m.tendon_adr[t]), int(m.tendon_adr[t]) + int(m.tendon_num[t]))
+    if not all(int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT) for w in wraps):
+        return None
+    out: dict[int, float] = {}
+    for w in wraps:  # a joint listed twice: its coefficients add (MuJoCo sums the terms)
+        out[int(m.wrap_objid[w])] = out.get(int(m.wrap_objid[w]), 0.0) + float(m.wrap_prm[w])
+    return {j: c for j, c in out.items() if c != 0}
 
 
 def read_spec(path: str | os.PathLike, fmt: str = "mjcf", xacro_args: tuple = (), files: list | None = None) -> tuple[mujoco.MjSpec, FileLimits | None, list[str]]:

@@ -435,28 +435,55 @@ def test_motors_on_one_joint_add_and_actuatorfrcrange_clamps_the_sum(write):
     assert dict(lay.limit_sources)["torque"] == ("MJCF joint actuatorfrcrange",) * 2
 
 
-def test_an_actuator_through_a_tendon_or_site_leaves_its_joints_unbounded_by_the_file(write):
-    """Joint motors of +-1 N m on q1 and q2 and a motor on a fixed tendon q1 + 0 q2 (forcerange
-    +-2): MuJoCo applies up to 3 N m on q1 (checked with mj_forward), so the motors' 1 N m is no
-    bound on q1. q1 states none then (the layout must give it, and the error says why); q2 keeps
-    its motor's. A site transmission's moment arms reach every joint above the site: none is
-    bounded."""
-    motors = '<motor name="m1" joint="q1" forcerange="-1 1"/><motor name="m2" joint="q2" forcerange="-1 1"/>'
-    tendon = '<tendon><fixed name="t"><joint joint="q1" coef="1"/><joint joint="q2" coef="0"/></fixed></tendon>'
-    acts = tendon + f'<actuator>{motors}<motor name="mt" tendon="t" forcerange="-2 2"/></actuator>'
-    text = _actuated(write, "tendon", acts)
-    m = mujoco.MjModel.from_xml_path(str(write("tendon_c.xml", PLANAR.replace("</worldbody>", "</worldbody>" + acts))))
+def _saturated_joint_forces(write, name, xml):
+    """MuJoCo's joint actuator forces (qfrc_actuator) at every control +1e6, then -1e6."""
+    m = mujoco.MjModel.from_xml_path(str(write(name, xml)))
     d = mujoco.MjData(m)
-    d.ctrl[:] = 1e6
-    mujoco.mj_forward(m, d)
-    np.testing.assert_allclose(d.qfrc_actuator, (3.0, 1.0), rtol=1e-12)
-    msg = _refused(write("tendon.toml", text), "limits.torque", "states none for joints ['q1'] (q1: actuator 'mt' also drives it, through a tendon")
-    assert "q2" not in msg.split("states none")[1].split(":")[0]
+    out = []
+    for sign in (1, -1):
+        d.ctrl[:] = sign * 1e6
+        mujoco.mj_forward(m, d)
+        out.append(d.qfrc_actuator.copy())
+    return np.abs(out).max(axis=0)
+
+
+def test_tendon_site_and_disabled_actuators_count_as_mujoco_applies_them(write):
+    """Joint motors of +-1 N m on q1 and q2, and (a) a motor of +-2 on a fixed tendon q1 + 0 q2:
+    MuJoCo applies up to 3 N m on q1 (mj_forward at saturated controls), which was taken as the
+    motor's 1 N m; the tendon is a joint actuator of gear x coefficient. (b) q1's
+    actuatorfrcrange +-1.5 clamps that. (c) A tendon q1 + 0.5 q2 couples the joints (the torques
+    it gives them are not independent: no per-joint bound) and a site transmission reaches
+    every joint: those state none, and the layout error says why. (d) A motor in a group that
+    actuatorgroupdisable turns off applies nothing; actuation disabled: no joint is bounded."""
+    motors = '<motor name="m1" joint="q1" forcerange="-1 1"/><motor name="m2" joint="q2" forcerange="-1 1"/>'
+
+    def tendon(coef2, xml=PLANAR):
+        acts = (f'<tendon><fixed name="t"><joint joint="q1" coef="1"/><joint joint="q2" coef="{coef2}"/></fixed></tendon>'
+                f'<actuator>{motors}<motor name="mt" tendon="t" forcerange="-2 2"/></actuator>')
+        return acts, xml.replace("</worldbody>", "</worldbody>" + acts)
+
+    acts, xml = tendon(0)
+    np.testing.assert_allclose(_saturated_joint_forces(write, "a_c.xml", xml), (3.0, 1.0), rtol=1e-12)
+    lay = dtl_jax.load_layout(write("a.toml", _actuated(write, "a", acts)))
+    assert lay.torque == (3.0, 1.0) and dict(lay.limit_sources)["torque"][0] == "MJCF actuators 'm1' + 'mt' forcerange x gear, summed"
+    clamped = PLANAR.replace('range="-0.5235987755982988 3.665191429188092"', 'range="-0.5235987755982988 3.665191429188092" actuatorfrcrange="-1.5 1.5"')
+    acts, xml = tendon(0, clamped)
+    np.testing.assert_allclose(_saturated_joint_forces(write, "b_c.xml", xml), (1.5, 1.0), rtol=1e-12)
+    assert dtl_jax.load_layout(write("b.toml", _actuated(write, "b", acts, clamped))).torque == (1.5, 1.0)
+    acts, _ = tendon(0.5)
+    text = _actuated(write, "c", acts)
+    _refused(write("c.toml", text), "limits.torque", "states none for joints ['q1', 'q2'] (q1: actuator 'mt' couples it with other joints through a tendon")
     lay = dtl_jax.load_layout(write("given.toml", text.replace("[limits]\n", "[limits]\ntorque = [3.0, 1.0]\n")))
     assert lay.torque == (3.0, 1.0) and dict(lay.limit_sources)["torque"] == ("layout", "layout")
     site = PLANAR.replace('<site name="tool" pos="1 0 0"/>', '<site name="tool" pos="1 0 0"/><site name="push" pos="0.5 0 0"/>')
     text = _actuated(write, "site", f'<actuator>{motors}<general name="ms" site="push" gear="1 0 0 0 0 0" forcerange="-1 1" forcelimited="true"/></actuator>', site)
-    _refused(write("site.toml", text), "limits.torque", "states none for joints ['q1', 'q2'] (q1: actuator 'ms' also drives it, through a site")
+    _refused(write("site.toml", text), "limits.torque", "states none for joints ['q1', 'q2'] (q1: actuator 'ms' couples it with other joints through a site")
+    off = PLANAR.replace("<worldbody>", '<option actuatorgroupdisable="3"/>\n  <worldbody>', 1)
+    acts = f'<actuator>{motors}<motor name="m3" joint="q1" group="3" forcerange="-1 1"/></actuator>'
+    np.testing.assert_allclose(_saturated_joint_forces(write, "d_c.xml", off.replace("</worldbody>", "</worldbody>" + acts)), (1.0, 1.0), rtol=1e-12)
+    assert dtl_jax.load_layout(write("d.toml", _actuated(write, "d", acts, off))).torque == (1.0, 1.0)
+    none = PLANAR.replace("<worldbody>", '<option><flag actuation="disable"/></option>\n  <worldbody>', 1)
+    _refused(write("e.toml", _actuated(write, "e", f"<actuator>{motors}</actuator>", none)), "limits.torque", "(q1: the file disables actuation")
 
 
 def test_a_plain_motor_is_bounded_by_its_ctrlrange_as_mujoco_clamps_it(write):
