@@ -8,20 +8,16 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0")
 
 # dtl_jax's program cache: one empty folder per test run, made by the process that starts the
-# run and shared by its pytest-xdist workers (which inherit the environment) and every process
-# the tests start (the CLI's), so that a program is traced and compiled once per run, not once
-# per worker and process, and nothing outlives the run (pytest_unconfigure removes the folder).
-# Tests that count compilations turn it off for themselves (fixture ``no_program_cache``);
-# tests/test_cache.py uses folders of its own.
+# run (pytest_configure, before pytest-xdist starts its workers, which inherit the environment)
+# and shared by the workers and every process the tests start (the CLI's), so that a program is
+# traced and compiled once per run, not once per worker and process. pytest_unconfigure removes
+# it; a run that never got there (killed, or stopped by a bad argument) leaves a folder named by
+# its pid, which the next run removes. Until pytest_configure the cache is off. Tests that count
+# compilations turn it off for themselves (fixture ``no_program_cache``); tests/test_cache.py
+# uses folders of its own.
 _RUN_CACHE = "DTL_JAX_TEST_PROGRAMS"
-if _RUN_CACHE not in os.environ:
-    import tempfile
-
-    os.environ[_RUN_CACHE] = tempfile.mkdtemp(prefix="dtl_jax-test-programs-")
-    _OWN_RUN_CACHE = True
-else:
-    _OWN_RUN_CACHE = False
-os.environ["DTL_JAX_CACHE_DIR"] = os.environ[_RUN_CACHE]
+os.environ["DTL_JAX_CACHE_DIR"] = os.environ.get(_RUN_CACHE, "off")
+_own_run_cache: list = []
 
 import jax  # noqa: E402
 
@@ -40,14 +36,39 @@ import pytest  # noqa: E402
 
 import dtl_jax  # noqa: E402
 
-dtl_jax.enable_cache(os.environ[_RUN_CACHE])
+
+def _remove_stale_run_caches(parent: Path) -> None:
+    """Remove the folders of runs whose process is gone (named "<pid>-...")."""
+    import shutil
+
+    for d in parent.glob("*-*"):
+        try:
+            os.kill(int(d.name.split("-")[0]), 0)
+        except ProcessLookupError:
+            shutil.rmtree(d, ignore_errors=True)
+        except (ValueError, OSError):  # not a run's folder, or another user's live process
+            pass
+
+
+def pytest_configure(config):
+    if _RUN_CACHE not in os.environ:  # the process that starts the run
+        import tempfile
+
+        parent = Path(tempfile.gettempdir()) / "dtl_jax-test-programs"
+        parent.mkdir(exist_ok=True)
+        _remove_stale_run_caches(parent)
+        os.environ[_RUN_CACHE] = tempfile.mkdtemp(prefix=f"{os.getpid()}-", dir=parent)
+        _own_run_cache.append(os.environ[_RUN_CACHE])
+    os.environ["DTL_JAX_CACHE_DIR"] = os.environ[_RUN_CACHE]
+    dtl_jax.enable_cache(os.environ[_RUN_CACHE])
 
 
 def pytest_unconfigure(config):
-    if _OWN_RUN_CACHE:
+    if _own_run_cache:
         import shutil
 
-        shutil.rmtree(os.environ[_RUN_CACHE], ignore_errors=True)
+        shutil.rmtree(_own_run_cache.pop(), ignore_errors=True)
+        del os.environ[_RUN_CACHE]
 
 
 @pytest.fixture(autouse=True)
