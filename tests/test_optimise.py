@@ -392,11 +392,11 @@ def test_grid_motion_in_the_surrogate_and_window_gradients_on_the_ur5e():
     f = optimise.placement_objective(lay, vary)
     theta = np.array([[0.45, 0.1, 0.2, 0.1]])  # the verifier's (asymmetric; kinks lie close by elsewhere)
     for kw in (dict(speed=5.0), dict(speed=5.0, window=0.3)):
-        # One h per call: the 18-row program of both (and of both objectives).
+        # One h per call: the 9-row program of both (and of both objectives).
         g, (fd1,), ev, blocks = central_differences(f, theta, (1e-4,), **kw)
         _, (fd2,), _, _ = central_differences(f, theta, (2e-4,), **kw)
         if "window" in kw:
-            assert np.all(ev.window_speed[:: 2 * len(vary) + 1] > 0)  # the window objective
+            assert np.all(ev.window_speed[[b.start for b in blocks]] > 0)  # the window objective, at theta's rows
         else:
             assert np.all(ev.length == 0) and np.all(ev.objective > -lay.robot.reach)  # the in-GTL surrogate
         np.testing.assert_allclose(fd1, fd2, rtol=0, atol=GRID_FD_TOL)  # no kink within the steps
