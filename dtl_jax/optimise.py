@@ -504,7 +504,9 @@ class PlacementResult:
             (a fresh query at the best placement, on the default grid: the number to use).
         vary: the parameter names, in the order of the last axis of history["params"].
         bounds: {name: (lo, hi)} used.
-        best: (start, step) where the best was seen.
+        best: (start, step) of the placement returned: of each start's best by the search grid,
+            the one whose fresh DTL query is longest (``optimise_placement``) or whose exact
+            speed is highest (``max_line_speed``).
         line_evaluations: lines evaluated (with their derivatives) during the search.
         seconds: wall time of the search [s].
         window: the tracking window [m] (``max_line_speed``), else None.
@@ -751,7 +753,8 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
             part over one interval only).
 
     Returns:
-        PlacementResult; ``.dtl`` is recomputed on the best layout with the default grid.
+        PlacementResult; ``.dtl`` is recomputed on the best layout with the default grid, and the
+        best is chosen by that fresh query among each start's best by the search grid.
     """
     v = layout.conveyor.speed if speed is None else speed
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
@@ -762,9 +765,29 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
     # speed-up only: its failure costs no result; the final query reports any real error).
     with _cache.in_background(_tracking.prepare_queries, layout, quiet=True):
         res = _search(layout, float(v), None, vary, bounds, starts, steps, optimizer, progress, objective)
-    best = placement_layout(layout, res["params"]).with_speed(float(v))
-    dtl = _tracking.dynamic_tracking_line(best)
+    best, dtl = _fresh_choice(layout, res, float(v), objective)
     return PlacementResult(layout=best, speed=float(v), dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)
+
+
+def _fresh_choice(layout, res, speed, objective):
+    """The best placement by a fresh DTL query (default grid) among each start's best by the
+    search grid, which can miss a gap of a few mm and so rank two placements wrongly. Updates
+    res's "params" and "best" to the one chosen; returns (its layout, its DTL). Costs one query
+    per start that found a DTL."""
+    J = res["history"]["objective"]
+    steps = np.argmax(J, axis=1)
+    cands = [(s, int(t)) for s, t in enumerate(steps) if J[s, t] > 0] or [res["best"]]
+    cands.sort(key=lambda st: -J[st])  # ties in the fresh value go to the higher grid value
+    vary, chosen = res["vary"], None
+    for s, t in cands:
+        params = {k: float(res["history"]["params"][s, t, i]) for i, k in enumerate(vary)}
+        lay = placement_layout(layout, params).with_speed(speed)
+        dtl = _tracking.dynamic_tracking_line(lay)
+        value = max((b - a for a, b in dtl), default=0.0) if objective == "longest" else sum(b - a for a, b in dtl)
+        if chosen is None or value > chosen[0]:
+            chosen = (value, (s, t), params, lay, dtl)
+    _, res["best"], res["params"], lay, dtl = chosen
+    return lay, dtl
 
 
 def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts=8, steps: int = 200,
@@ -774,8 +797,10 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     The search maximises, per placement, the grid estimate of that speed: the best window of the
     line's grid by its slowest point (its derivative is that point's, the envelope theorem);
     placements without such a window score by how short their longest GTL interval falls (or by
-    the surrogate). At the best placement the speed is then found exactly, by bisection on v of
-    "DTL(v) has an interval >= window" with ``dynamic_tracking_line``.
+    the surrogate). At each start's best placement the speed is then found exactly, by bisection
+    on v of "DTL(v) has an interval >= window" with ``dynamic_tracking_line`` (at the search
+    grid's best; at the others only where they have a window above the speed found: one query
+    each, as DTL(v) only shrinks as v grows), and the fastest is returned.
 
     Args:
         window: the tracking window the process needs [m].
@@ -791,16 +816,42 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     _check_search(layout, vary, bounds, steps)
     with _cache.in_background(_tracking.prepare_queries, layout, quiet=True):  # as in optimise_placement
         res = _search(layout, 0.0, float(window), vary, bounds, starts, steps, optimizer, progress)
-    best = placement_layout(layout, res["params"])
+    # Each start's best by the search grid, best first; the speed is found exactly at the first,
+    # and another start's replaces it only where it has a window above that speed (one query
+    # each): DTL(v) only shrinks as v grows, so that test decides which is faster.
+    J = res["history"]["objective"]
+    cands = sorted(((s, int(t)) for s, t in enumerate(np.argmax(J, axis=1))), key=lambda st: -J[st])
+    v, chosen = 0.0, None
+    for s, t in cands:
+        params = {k: float(res["history"]["params"][s, t, i]) for i, k in enumerate(res["vary"])}
+        lay = placement_layout(layout, params)
+        found = _window_speed(lay, float(window), rtol, float(res["history"]["value"][s, t]), v)
+        if found > v or chosen is None:
+            v, chosen = max(found, v), ((s, t), params, lay)
+    res["best"], res["params"], best = chosen
+    if v <= 0:
+        return PlacementResult(layout=best, speed=0.0, dtl=[], dtl_length=0.0, **res)
+    best = best.with_speed(v)
+    dtl = _tracking.dynamic_tracking_line(best)
+    return PlacementResult(layout=best, speed=v, dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)
+
+
+def _window_speed(layout, window, rtol, v_grid, floor):
+    """The highest speed [m/s] (to rtol) at which the layout's DTL has an interval >= window,
+    by doubling and bisection from the grid estimate v_grid; 0 where it is not above floor
+    (then one query) or no GTL interval is that long."""
 
     def has_window(v):
-        return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(best, v))
+        return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(layout, v))
 
-    gtl = _tracking.geometric_tracking_line(best)
-    if not any(b - a >= window for a, b in gtl):
-        return PlacementResult(layout=best, speed=0.0, dtl=[], dtl_length=0.0, **res)
-    v_grid = float(res["history"]["value"][res["best"]])
-    lo = v_grid if v_grid > 0 and has_window(v_grid) else 0.0
+    if floor > 0:
+        lo = floor * (1 + rtol)
+        if not has_window(lo):
+            return 0.0
+    elif not any(b - a >= window for a, b in _tracking.geometric_tracking_line(layout)):
+        return 0.0
+    else:
+        lo = v_grid if v_grid > 0 and has_window(v_grid) else 0.0
     hi = max(2 * lo, 1e-3)
     while has_window(hi):
         lo, hi = hi, 2 * hi
@@ -809,9 +860,4 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if (mid > 0 and has_window(mid)) else (lo, mid)
-    v = lo
-    if v <= 0:
-        return PlacementResult(layout=best, speed=0.0, dtl=[], dtl_length=0.0, **res)
-    best = best.with_speed(v)
-    dtl = _tracking.dynamic_tracking_line(best)
-    return PlacementResult(layout=best, speed=v, dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)
+    return lo

@@ -164,6 +164,12 @@ def test_optimise_placement_reaches_dense_grid_optimum(paper_layout, dense, tmp_
     assert res.history["objective"].shape == (8, 61) and res.line_evaluations == 8 * 61
     lo, hi = res.bounds["offset"]
     assert np.all((res.history["params"][..., 0] >= lo) & (res.history["params"][..., 0] <= hi))
+    # The result is the longest by a fresh query among each start's best by the search grid
+    # (which can miss a gap): none of them is longer, and res.best names the one returned.
+    fresh = [dtl_jax.dtl_length(optimise.placement_layout(paper_layout, dict(zip(res.vary, res.history["params"][s, t]))), SPEED)
+             for s, t in enumerate(np.argmax(res.history["objective"], axis=1))]
+    assert res.dtl_length == max(fresh), (res.dtl_length, fresh)
+    assert dict(zip(res.vary, res.history["params"][res.best])) == res.params
     # The result's layout is the placement: its DTL is the result's, and it survives TOML.
     assert dtl_jax.dynamic_tracking_line(res.layout) == res.dtl
     path = dtl_jax.save_layout(res.layout, tmp_path / "best.toml")
@@ -189,6 +195,11 @@ def test_max_line_speed_against_dense_grid(paper_layout, dense):
     assert max(b - a for a, b in res.dtl) >= WINDOW
     above = dtl_jax.dynamic_tracking_line(res.layout, res.speed * (1 + 1e-4))
     assert all(b - a < WINDOW for a, b in above)
+    # The fastest of each start's best: none of them has a window just above the speed.
+    for s, t in enumerate(np.argmax(res.history["objective"], axis=1)):
+        other = optimise.placement_layout(paper_layout, dict(zip(res.vary, res.history["params"][s, t])))
+        assert all(b - a < WINDOW for a, b in dtl_jax.dynamic_tracking_line(other, res.speed * (1 + 1e-4))), s
+    assert dict(zip(res.vary, res.history["params"][res.best])) == res.params
 
 
 def test_bad_arguments(paper_layout):
