@@ -17,6 +17,12 @@ next process loads it instead of tracing and compiling again.
   and MJX versions, the backend and devices, and ``XLA_FLAGS``.
 - Every entry carries its key and a SHA-256 of its contents: a stale, truncated, corrupt or
   foreign entry is detected (a :class:`CacheWarning`), rebuilt and replaced, never used.
+- An entry that loads but whose program cannot run (its serialized code lacks functions: seen
+  with jaxlib 0.10.2 on CPU for some programs, "Function broadcast_multiply_fusion.7 not found"
+  at dispatch, in every process that loads it) is caught on its first run, which waits for the
+  result: the call is compiled and run afresh, with a :class:`CacheWarning`, and the entry is
+  replaced by a marker that this program is compiled in each process (no later process loads
+  it). A result is never lost to a bad entry.
 - Entries are written to a temporary file and renamed into place, so processes writing the same
   folder at once never see or leave a partial entry. A folder that cannot be written (read-only,
   full) gives one :class:`CacheWarning` and the answer as without the cache.
@@ -48,6 +54,8 @@ ENV_DIR = "DTL_JAX_CACHE_DIR"
 #: File name suffix of entries (``clear_cache`` removes only these).
 SUFFIX = ".dtlx"
 _MAGIC = b"DTLJAX-PROGRAM-1"
+#: The payload's first item in place of an entry whose program loaded but could not run.
+_UNRUNNABLE = "unrunnable"
 _HEADER = struct.Struct(f"<{len(_MAGIC)}s32s32sQ")  # magic, sha256(key), sha256(payload), payload length
 
 
@@ -323,6 +331,13 @@ def _read(path: Path, key_digest: bytes):
     return payload
 
 
+def _missing_function(exc: Exception) -> bool:
+    """Whether a runtime error is a loaded executable's missing code ("Function
+    broadcast_multiply_fusion.7 not found (type id: 1)"), not the program's own failure."""
+    msg = str(exc)
+    return "Function " in msg and " not found" in msg
+
+
 def _entry_path(folder: Path, key: str) -> tuple[bytes, Path]:
     """An entry's key digest and file."""
     kd = hashlib.sha256(key.encode()).digest()
@@ -355,6 +370,7 @@ class Stats:
     compiled: int = 0  # traced and compiled here (with the cache on or off)
     loaded: int = 0  # loaded from the cache folder
     rebuilt: int = 0  # entries found corrupt or foreign and replaced
+    unrunnable: int = 0  # entries that loaded but could not run (marked, compiled afresh)
     write_failed: int = 0
 
 
@@ -400,6 +416,7 @@ class Program:
         self._signature = inspect.signature(fun)
         self.stats = Stats()
         self._first = threading.RLock()  # held while a new signature is compiled
+        self._unchecked: set = set()  # ids of executables loaded from the folder, not yet run
         functools.update_wrapper(self, fun)
 
     @property
@@ -441,7 +458,45 @@ class Program:
             return self._inner(*args)  # inside another transformation: part of its program
         if call[5] is None:
             return self.jit(*args)
-        return self._executable(call)(*call[2])
+        compiled = self._executable(call)
+        if id(compiled) in self._unchecked:
+            return self._first_run(call, compiled)
+        return compiled(*call[2])
+
+    def _first_run(self, call, compiled):
+        """The first run of an executable loaded from the cache folder, waited for: where its
+        code is incomplete (:func:`_missing_function`) the call is compiled and run afresh, and
+        its entry is replaced by an :data:`_UNRUNNABLE` marker."""
+        args, statics, dynamic, treedef, sig, mem_key = call
+        try:
+            out = jax.block_until_ready(compiled(*dynamic))
+        except jax.errors.JaxRuntimeError as exc:
+            if not _missing_function(exc):
+                raise
+            error = exc
+        else:
+            self._unchecked.discard(id(compiled))
+            return out
+        with self._first:
+            hit = self._recall(mem_key, statics)
+            if hit is not None and hit is not compiled:  # another thread replaced it already
+                return hit(*dynamic)
+            fresh = self._compile_trace(args)
+            with _lock:
+                self._memory[mem_key] = (statics, fresh)
+            self._unchecked.discard(id(compiled))
+            self.stats.unrunnable += 1
+            folder, key = _dir, self._disk_key(statics, treedef, sig)
+            path = None
+            if folder is not None and key is not None:
+                kd, path = _entry_path(folder, key)
+                try:
+                    _write(path, kd, pickle.dumps((_UNRUNNABLE, str(error)), protocol=pickle.HIGHEST_PROTOCOL))
+                except OSError:
+                    pass
+            warnings.warn(f"dtl_jax: program cache entry {path} of {self.name} loaded but could not run ({error}); "
+                          f"compiled afresh, and compiled in each process from now on", CacheWarning, stacklevel=3)
+        return fresh(*dynamic)
 
     def prepare(self, *args) -> None:
         """Make the executable for a call with ``args`` ready (loaded from the cache folder, or
@@ -555,9 +610,13 @@ class Program:
         try:
             payload = _read(path, kd) if payload is None else payload
             if payload is not None:
-                blob, in_tree, out_tree, _, device_ids = pickle.loads(payload)
+                entry = pickle.loads(payload)
+                if entry[0] == _UNRUNNABLE:  # this program's entries load but cannot run
+                    return self._compile_trace(args, lowered)
+                blob, in_tree, out_tree, _, device_ids = entry
                 compiled = se.deserialize_and_load(blob, in_tree, out_tree, execution_devices=_devices_of(device_ids))
                 self.stats.loaded += 1
+                self._unchecked.add(id(compiled))  # its first run is checked (_first_run)
                 return compiled
         except OSError as exc:  # e.g. a folder we may not read
             _warn_once(str(folder), f"dtl_jax: cannot use the program cache in {folder} ({exc}); continuing without it")

@@ -507,3 +507,30 @@ def test_an_arc_tangent_to_the_reach_circle_splits_the_gtl_and_dtl_there(tmp_pat
     assert len(dtl) == 2, dtl
     np.testing.assert_allclose([dtl[0][0], dtl[1][1]], edges, atol=ROOT_TOL)
     assert -1e-4 < dtl[0][1] < 0 < dtl[1][0] < 1e-4, dtl
+
+
+def test_the_turntables_query_programs_reloaded_from_the_cache_give_the_same_gtl(tmp_path):
+    """The SCARA turntable's query programs, loaded back from the program cache (as a second
+    process would): with jaxlib 0.10.2 on CPU their entries loaded, then failed to run with
+    "Function broadcast_multiply_fusion.7 not found" (the serialized code lacked it: 5 of 5
+    tries). The cache must answer as without it (dtl_jax.cache: such an entry is compiled
+    afresh and marked)."""
+    from dtl_jax import cache, speed, tracking
+
+    lay = _turntable(tmp_path, False, "tt.toml", radius=0.39)
+    folder = tmp_path / "programs"
+    before = cache.cache_dir()
+    try:
+        cache.enable_cache(folder)
+        first = dtl_jax.geometric_tracking_line(lay)
+        for program in (speed.evaluate_line_jit, tracking._refine_jit):
+            program._memory.clear()  # the next call loads from the folder
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", cache.CacheWarning)
+            again = dtl_jax.geometric_tracking_line(lay)
+    finally:
+        cache._dir = before
+    assert cache.cache_info(folder).entries >= 2
+    assert first and again == first

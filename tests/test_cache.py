@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -117,6 +118,51 @@ def test_a_damaged_entry_is_rebuilt_never_used(folder, damage):
     q = _program()  # the rebuilt entry is good again
     _same(q(3, X), ref)
     assert (q.stats.compiled, q.stats.loaded) == (0, 1)
+
+
+def _unrunnable_loads(monkeypatch, message):
+    """Executables loaded from the folder raise ``message`` when run, as jaxlib 0.10.2's CPU
+    executables do whose serialized code lacks a function."""
+    from jax.experimental import serialize_executable as se
+
+    real = se.deserialize_and_load
+
+    def load(*args, **kwargs):
+        real(*args, **kwargs)  # a real load: only running fails
+
+        def run(*a):
+            raise jax.errors.JaxRuntimeError(message)
+
+        return run
+
+    monkeypatch.setattr(se, "deserialize_and_load", load)
+
+
+def test_an_entry_that_loads_but_cannot_run_is_compiled_afresh_and_marked(folder, monkeypatch):
+    ref = _f(3, X)
+    _same(_program()(3, X), ref)  # writes the entry
+    with monkeypatch.context() as m:
+        _unrunnable_loads(m, "NOT_FOUND: Function broadcast_multiply_fusion.7 not found (type id: 1)")
+        q = _program()
+        with pytest.warns(cache.CacheWarning, match="loaded but could not run"):
+            _same(q(3, X), ref)
+        assert (q.stats.loaded, q.stats.unrunnable, q.stats.compiled) == (1, 1, 1)
+        _same(q(3, X), ref)  # the fresh executable, from memory
+        assert q.stats.compiled == 1
+        # The entry is now a marker: a later process compiles, loads nothing, and is not warned.
+        r = _program()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            _same(r(3, X), ref)
+        assert (r.stats.loaded, r.stats.compiled, r.stats.unrunnable) == (0, 1, 0)
+    assert cache.cache_info(folder).entries == 1
+
+
+def test_a_loaded_programs_own_runtime_error_is_raised(folder, monkeypatch):
+    _program()(3, X)
+    _unrunnable_loads(monkeypatch, "INTERNAL: something else failed")
+    with pytest.raises(jax.errors.JaxRuntimeError, match="something else"):
+        _program()(3, X)
 
 
 def test_an_unwritable_folder_warns_once_and_answers(tmp_path, monkeypatch):
