@@ -18,11 +18,11 @@ next process loads it instead of tracing and compiling again.
 - Every entry carries its key and a SHA-256 of its contents: a stale, truncated, corrupt or
   foreign entry is detected (a :class:`CacheWarning`), rebuilt and replaced, never used.
 - An entry that loads but whose program cannot run (its serialized code lacks functions: seen
-  with jaxlib 0.10.2 on CPU for some programs, "Function broadcast_multiply_fusion.7 not found"
-  at dispatch, in every process that loads it) is caught on its first run, which waits for the
-  result: the call is compiled and run afresh, with a :class:`CacheWarning`, and the entry is
-  replaced by a marker that this program is compiled in each process (no later process loads
-  it). A result is never lost to a bad entry.
+  with jaxlib 0.10.2 on CPU, "Function broadcast_multiply_fusion.7 not found" at dispatch, in
+  every process that loads it, for entries written by a process that had compiled other
+  programs first with ``XLA_FLAGS`` set, as the test suite's do) is caught on its first run,
+  which waits for the result: the call is compiled and run afresh, with a :class:`CacheWarning`,
+  and the entry rewritten from the fresh executable. A result is never lost to a bad entry.
 - Entries are written to a temporary file and renamed into place, so processes writing the same
   folder at once never see or leave a partial entry. A folder that cannot be written (read-only,
   full) gives one :class:`CacheWarning` and the answer as without the cache.
@@ -54,8 +54,6 @@ ENV_DIR = "DTL_JAX_CACHE_DIR"
 #: File name suffix of entries (``clear_cache`` removes only these).
 SUFFIX = ".dtlx"
 _MAGIC = b"DTLJAX-PROGRAM-1"
-#: The payload's first item in place of an entry whose program loaded but could not run.
-_UNRUNNABLE = "unrunnable"
 _HEADER = struct.Struct(f"<{len(_MAGIC)}s32s32sQ")  # magic, sha256(key), sha256(payload), payload length
 
 
@@ -370,7 +368,7 @@ class Stats:
     compiled: int = 0  # traced and compiled here (with the cache on or off)
     loaded: int = 0  # loaded from the cache folder
     rebuilt: int = 0  # entries found corrupt or foreign and replaced
-    unrunnable: int = 0  # entries that loaded but could not run (marked, compiled afresh)
+    unrunnable: int = 0  # entries that loaded but could not run (compiled afresh, rewritten)
     write_failed: int = 0
 
 
@@ -466,7 +464,7 @@ class Program:
     def _first_run(self, call, compiled):
         """The first run of an executable loaded from the cache folder, waited for: where its
         code is incomplete (:func:`_missing_function`) the call is compiled and run afresh, and
-        its entry is replaced by an :data:`_UNRUNNABLE` marker."""
+        its entry is rewritten from the fresh executable."""
         args, statics, dynamic, treedef, sig, mem_key = call
         try:
             out = jax.block_until_ready(compiled(*dynamic))
@@ -490,12 +488,9 @@ class Program:
             path = None
             if folder is not None and key is not None:
                 kd, path = _entry_path(folder, key)
-                try:
-                    _write(path, kd, pickle.dumps((_UNRUNNABLE, str(error)), protocol=pickle.HIGHEST_PROTOCOL))
-                except OSError:
-                    pass
+                self._store(folder, path, kd, fresh)
             warnings.warn(f"dtl_jax: program cache entry {path} of {self.name} loaded but could not run ({error}); "
-                          f"compiled afresh, and compiled in each process from now on", CacheWarning, stacklevel=3)
+                          f"compiled afresh and rewritten", CacheWarning, stacklevel=3)
         return fresh(*dynamic)
 
     def prepare(self, *args) -> None:
@@ -610,10 +605,7 @@ class Program:
         try:
             payload = _read(path, kd) if payload is None else payload
             if payload is not None:
-                entry = pickle.loads(payload)
-                if entry[0] == _UNRUNNABLE:  # this program's entries load but cannot run
-                    return self._compile_trace(args, lowered)
-                blob, in_tree, out_tree, _, device_ids = entry
+                blob, in_tree, out_tree, _, device_ids = pickle.loads(payload)
                 compiled = se.deserialize_and_load(blob, in_tree, out_tree, execution_devices=_devices_of(device_ids))
                 self.stats.loaded += 1
                 self._unchecked.add(id(compiled))  # its first run is checked (_first_run)
@@ -624,6 +616,14 @@ class Program:
             self.stats.rebuilt += 1
             warnings.warn(f"dtl_jax: program cache entry {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
         compiled = self._compile_trace(args, lowered)
+        self._store(folder, path, kd, compiled)
+        return compiled
+
+    def _store(self, folder: Path, path: Path, kd: bytes, compiled) -> None:
+        """Write ``compiled`` as the entry ``path`` (key digest ``kd``); an unwritable folder
+        warns once."""
+        from jax.experimental import serialize_executable as se
+
         try:
             blob, in_tree, out_tree = se.serialize(compiled)
             # The outputs' shapes and dtypes too: ``out_shapes`` reads them without loading.
@@ -635,4 +635,3 @@ class Program:
         except OSError as exc:
             self.stats.write_failed += 1
             _warn_once(str(folder), f"dtl_jax: cannot use the program cache in {folder} ({exc}); continuing without it")
-        return compiled

@@ -514,7 +514,7 @@ def test_the_turntables_query_programs_reloaded_from_the_cache_give_the_same_gtl
     process would): with jaxlib 0.10.2 on CPU their entries loaded, then failed to run with
     "Function broadcast_multiply_fusion.7 not found" (the serialized code lacked it: 5 of 5
     tries). The cache must answer as without it (dtl_jax.cache: such an entry is compiled
-    afresh and marked)."""
+    afresh and rewritten)."""
     from dtl_jax import cache, speed, tracking
 
     lay = _turntable(tmp_path, False, "tt.toml", radius=0.39)

@@ -138,7 +138,7 @@ def _unrunnable_loads(monkeypatch, message):
     monkeypatch.setattr(se, "deserialize_and_load", load)
 
 
-def test_an_entry_that_loads_but_cannot_run_is_compiled_afresh_and_marked(folder, monkeypatch):
+def test_an_entry_that_loads_but_cannot_run_is_compiled_afresh_and_rewritten(folder, monkeypatch):
     ref = _f(3, X)
     _same(_program()(3, X), ref)  # writes the entry
     with monkeypatch.context() as m:
@@ -149,12 +149,13 @@ def test_an_entry_that_loads_but_cannot_run_is_compiled_afresh_and_marked(folder
         assert (q.stats.loaded, q.stats.unrunnable, q.stats.compiled) == (1, 1, 1)
         _same(q(3, X), ref)  # the fresh executable, from memory
         assert q.stats.compiled == 1
-        # The entry is now a marker: a later process compiles, loads nothing, and is not warned.
-        r = _program()
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            _same(r(3, X), ref)
-        assert (r.stats.loaded, r.stats.compiled, r.stats.unrunnable) == (0, 1, 0)
+    # The entry was rewritten from the fresh executable: a later process loads and runs it,
+    # unwarned.
+    r = _program()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _same(r(3, X), ref)
+    assert (r.stats.loaded, r.stats.compiled, r.stats.unrunnable) == (1, 0, 0)
     assert cache.cache_info(folder).entries == 1
 
 
