@@ -516,7 +516,7 @@ def _optimise(args) -> None:
             "units": {"speed": "m/s", "dtl": "m", "dtl_length": "m", "window": "m"} | {k: dtl_jax.optimise.UNITS[k] for k in res.vary},
             "speed": res.speed, "window": args.window, "objective": None if args.window is not None else args.objective, "params": res.params, "bounds": {k: list(v) for k, v in res.bounds.items()},
             "dtl": [list(i) for i in res.dtl], "dtl_length": res.dtl_length, "best": {"start": res.best[0], "step": res.best[1]},
-            "line_evaluations": res.line_evaluations, "seconds": res.seconds, "out": str(args.out),
+            "line_evaluations": res.line_evaluations, "restarts": res.restarts, "seconds": res.seconds, "out": str(args.out),
             "history": {"vary": list(res.vary), "params": np.asarray(res.history["params"]).tolist(), "value": np.asarray(res.history["value"]).tolist()},
         })
     params = ", ".join(f"{k} {v:.6g} {dtl_jax.optimise.UNITS[k]}" for k, v in res.params.items())

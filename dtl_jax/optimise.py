@@ -311,6 +311,12 @@ SEARCH_INTERVALS = 8
 SEARCH_BISECT = 32
 #: Adam's initial step, as a fraction of each bound's span (cosine-decayed to 1% of it).
 DEFAULT_STEP = 0.03
+#: A start outside the DTL (objective <= 0) whose objective has not risen in this many steps is
+#: restarted at a new random placement in the bounds (seed ``RESTART_SEED``), its optimizer
+#: moments reset: where the surrogate is flat (only another branch reaches the line) it would
+#: otherwise stay where it is to the end. Not in the last STALL_STEPS steps.
+STALL_STEPS = 10
+RESTART_SEED = 1
 
 
 class Frame(NamedTuple):
@@ -510,6 +516,8 @@ class PlacementResult:
         line_evaluations: lines evaluated (with their derivatives) during the search.
         seconds: wall time of the search [s].
         window: the tracking window [m] (``max_line_speed``), else None.
+        restarts: starts restarted at a new random placement (``STALL_STEPS``: no progress
+            outside the DTL); history["params"] jumps where a start was.
     """
 
     layout: Layout
@@ -524,6 +532,7 @@ class PlacementResult:
     line_evaluations: int
     seconds: float
     window: float | None = None
+    restarts: int = 0
 
 
 def _check_vary(layout, vary, bounds):
@@ -689,6 +698,10 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
     state = opt.init(u)
     update = jax.jit(opt.update)
     hist_theta, hist_J, hist_val = [], [], []
+    rng = np.random.default_rng(RESTART_SEED)
+    S = theta0.shape[0]
+    since = np.zeros(S, int)  # the step each start began (its last restart)
+    restarts = 0
     t0 = time.perf_counter()
     bar = _progress(steps + 1, progress)
     for it in range(steps + 1):
@@ -701,6 +714,11 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
             g = jnp.where(jnp.isfinite(dJ), -dJ, 0.0)
             upd, state = update(g, state, u)
             u = jnp.clip(optax.apply_updates(u, upd), 0.0, 1.0)
+            stalled = _stalled(np.stack(hist_J[-STALL_STEPS - 1:], 1), it - since) if it + 1 < steps - STALL_STEPS else np.zeros(S, bool)
+            if stalled.any():
+                u, state = _restart(u, state, stalled, rng)
+                since[stalled] = it + 1
+                restarts += int(stalled.sum())
         if bar is not None:
             bar.update(1)
             bar.set_postfix(best=f"{max(float(np.max(h)) for h in hist_J):.4g}")
@@ -710,8 +728,37 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
     history = {"params": np.stack(hist_theta, axis=1), "objective": np.stack(hist_J, axis=1), "value": np.stack(hist_val, axis=1)}
     s, t = np.unravel_index(np.argmax(history["objective"]), history["objective"].shape)
     params = {k: float(history["params"][s, t, i]) for i, k in enumerate(vary)}
-    return dict(params=params, history=history, vary=vary, bounds=bounds, best=(int(s), int(t)),
-                line_evaluations=int(theta0.shape[0] * (steps + 1)), seconds=seconds, window=window)
+    out = dict(params=params, history=history, vary=vary, bounds=bounds, best=(int(s), int(t)),
+               line_evaluations=int(S * (steps + 1)), seconds=seconds, window=window, restarts=restarts)
+    if window is not None:
+        # The objective's gradient [per parameter unit] at each start's best (one more batch, the
+        # same program), for max_line_speed's push to the window's edge.
+        th = history["params"][np.arange(S), np.argmax(history["objective"], axis=1)]
+        _, dJ, _, _ = _objective_batch(rob, vary, *args, jnp.asarray((th - lo) / (hi - lo), u.dtype))
+        out["_grads"] = np.where(np.isfinite(np.asarray(dJ)), np.asarray(dJ), 0.0) / (hi - lo)
+    return out
+
+
+def _stalled(J, age):
+    """Starts to restart: outside the DTL (objective <= 0 throughout) for the last STALL_STEPS
+    steps of their own (age: steps since each began), without the objective rising over them.
+
+    Args:
+        J: (S, STALL_STEPS + 1) or fewer columns: the last objectives, oldest first.
+        age: (S,) steps since each start began.
+    """
+    if J.shape[1] < STALL_STEPS + 1:
+        return np.zeros(J.shape[0], bool)
+    return (age >= STALL_STEPS) & np.all(J <= 0, axis=1) & (J[:, 1:].max(axis=1) <= J[:, 0])
+
+
+def _restart(u, state, rows, rng):
+    """u (S, P) in the unit cube with the rows ``rows`` (S,) drawn afresh (uniform, rng), and the
+    optimizer state's per-start leaves (those shaped as u: Adam's moments) zeroed on them."""
+    new = jnp.asarray(rng.uniform(size=u.shape), u.dtype)
+    mask = jnp.asarray(rows)[:, None]
+    reset = jax.tree_util.tree_map(lambda x: jnp.where(mask, jnp.zeros_like(x), x) if getattr(x, "shape", None) == u.shape else x, state)
+    return jnp.where(mask, new, u), reset
 
 
 def _progress(total, progress):
@@ -800,7 +847,10 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     the surrogate). At each start's best placement the speed is then found exactly, by bisection
     on v of "DTL(v) has an interval >= window" with ``dynamic_tracking_line`` (at the search
     grid's best; at the others only where they have a window above the speed found: one query
-    each, as DTL(v) only shrinks as v grows), and the fastest is returned.
+    each, as DTL(v) only shrinks as v grows), and the fastest is then pushed along the
+    objective's gradient to where the window stops fitting (:func:`_push_to_edge`: the search
+    grid's window is up to a cell longer than ``window``, so a search whose best is where a
+    window just fits stops short of it).
 
     Args:
         window: the tracking window the process needs [m].
@@ -819,6 +869,7 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     # Each start's best by the search grid, best first; the speed is found exactly at the first,
     # and another start's replaces it only where it has a window above that speed (one query
     # each): DTL(v) only shrinks as v grows, so that test decides which is faster.
+    grads = res.pop("_grads")
     J = res["history"]["objective"]
     cands = sorted(((s, int(t)) for s, t in enumerate(np.argmax(J, axis=1))), key=lambda st: -J[st])
     v, chosen = 0.0, None
@@ -827,13 +878,72 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
         lay = placement_layout(layout, params)
         found = _window_speed(lay, float(window), rtol, float(res["history"]["value"][s, t]), v)
         if found > v or chosen is None:
-            v, chosen = max(found, v), ((s, t), params, lay)
-    res["best"], res["params"], best = chosen
+            v, chosen = max(found, v), ((s, t), params, lay, grads[s])
+    res["best"], res["params"], best, grad = chosen
+    if v > 0:
+        pushed = _push_to_edge(layout, res["vary"], res["bounds"], res["params"], grad, v, float(window), rtol)
+        if pushed is not None:
+            v, res["params"], best = pushed
     if v <= 0:
         return PlacementResult(layout=best, speed=0.0, dtl=[], dtl_length=0.0, **res)
     best = best.with_speed(v)
     dtl = _tracking.dynamic_tracking_line(best)
     return PlacementResult(layout=best, speed=v, dtl=dtl, dtl_length=float(sum(b - a for a, b in dtl)), **res)
+
+
+#: max_line_speed's push to the window's edge: how far [search grid cells] the placement moves
+#: along the objective's gradient per try, at most how many tries, and the bisections that place
+#: the edge within a try.
+PUSH_CELLS, PUSH_TRIES, PUSH_BISECT = 2.0, 4, 20
+
+
+def _push_to_edge(layout, vary, bounds, params, grad, v, window, rtol):
+    """The search grid's window is a whole number of cells, up to one cell longer than the window
+    itself, so where the best placement is where a window just fits (its speed rising until the
+    GTL piece becomes too short) the search stops up to a cell short of it: 0.6 % of the speed on
+    the RRR. This moves the placement along the objective's gradient (lengths in m, angles as
+    arcs at the arm's reach) while DTL(v (1 + rtol)) still has a window: PUSH_CELLS cells a try,
+    bisecting where a try loses it, then finds the speed there exactly.
+
+    Returns:
+        (speed [m/s], params, layout) where faster than v, else None.
+    """
+    reach = layout.robot.reach
+    arc = layout.conveyor.path == "arc"
+    scale = np.array([reach if UNITS[k] == "rad" else 1.0 for k in vary])  # metres per unit
+    step = np.asarray(grad, float) / scale
+    if not np.all(np.isfinite(step)) or not np.any(step != 0):
+        return None
+    step = step / np.linalg.norm(step) / scale  # per metre of motion, in parameter units
+    cell = (2 * np.pi * params.get("radius", layout.conveyor.radius or 0.0) if arc else 2 * _tracking.search_half_width(layout.robot)) / (SEARCH_GRID - 1)
+    lo = np.array([bounds[k][0] for k in vary])
+    hi = np.array([bounds[k][1] for k in vary])
+    theta0 = np.array([params[k] for k in vary])
+
+    def at(t):
+        theta = np.clip(theta0 + t * step, lo, hi)
+        p = {k: float(x) for k, x in zip(vary, theta)}
+        return p, placement_layout(layout, p)
+
+    def holds(t):
+        return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(at(t)[1], v * (1 + rtol)))
+
+    T = PUSH_CELLS * cell
+    t_ok, t_bad = 0.0, None
+    for _ in range(PUSH_TRIES):
+        if not holds(t_ok + T):
+            t_bad = t_ok + T
+            break
+        t_ok += T
+    if t_bad is not None:
+        for _ in range(PUSH_BISECT):
+            mid = 0.5 * (t_ok + t_bad)
+            t_ok, t_bad = (mid, t_bad) if holds(mid) else (t_ok, mid)
+    if t_ok == 0:
+        return None
+    p, lay = at(t_ok)
+    found = _window_speed(lay, window, rtol, 0.0, v)
+    return (found, p, lay) if found > v else None
 
 
 def _window_speed(layout, window, rtol, v_grid, floor):

@@ -391,6 +391,45 @@ def test_grid_motion_and_a_reached_target_in_the_gradients_on_the_rrr(tmp_path):
         assert np.all(g[1] == 0)
 
 
+#: The RRR's flat starts (vary offset, direction 0, window 0.3 m): the seed's shoulder reaches
+#: these lines only with q2 past its range, the other within it, so the objective is -reach - window
+#: and its gradient 0 there (test_grid_motion_and_a_reached_target_in_the_gradients_on_the_rrr).
+RRR_FLAT_STARTS = [[0.3], [0.45], [0.6]]
+
+
+@pytest.mark.xdist_group("rrr-restarts")
+def test_stalled_starts_restart_and_reach_the_dense_grid_optimum_on_the_rrr(tmp_path, monkeypatch):
+    """Every start on the RRR's flat surrogate: without restarts the search stays there (speed
+    0); with them, starts that made no progress for STALL_STEPS steps are redrawn, and the
+    result is at least the best window speed of a dense offset grid (the exact speed, bisected
+    with dynamic_tracking_line, at the grid's best offset: a feasible placement, so a lower bound
+    of the optimum). The grid leaves out offset 0: that line meets joint 1's axis, a singular
+    point no grid point lands on, so the grid's windows across it are not real."""
+    lay = rrr_layout(tmp_path)
+    kw = dict(vary=("offset",), starts=np.array(RRR_FLAT_STARTS), steps=60, progress=False)
+    monkeypatch.setattr(optimise, "STALL_STEPS", 10**6)
+    stuck = dtl_jax.max_line_speed(lay, 0.3, **kw)
+    assert stuck.restarts == 0 and stuck.speed == 0.0
+    assert np.all(stuck.history["objective"] == stuck.history["objective"][:, :1])  # flat: no start moved
+    monkeypatch.undo()
+    res = dtl_jax.max_line_speed(lay, 0.3, **kw)
+    assert res.restarts > 0
+    offsets = np.linspace(-0.8, 0.8, 321)
+    offsets = offsets[np.abs(offsets) > 1e-9]
+    lam = np.linspace(*dtl_jax.search_range(lay), 2048)
+    sw = dtl_jax.sweep(lay, offsets=offsets, lam=lam, progress=False)
+    vbar = np.where(sw.in_gtl, sw.vbar, 0.0)[0, 0]  # (offsets, lam)
+    vmin = np.where(sw.in_gtl, sw.vmin, np.inf)[0, 0]
+    k = int(np.ceil(0.3 / (lam[1] - lam[0])))
+    lo, hi = sliding_window_view(vbar, k + 1, axis=-1).min(-1), sliding_window_view(vmin, k + 1, axis=-1).max(-1)
+    grid = np.where(hi <= lo, lo, 0.0).max(-1)  # each offset's best window by its slowest point
+    best = optimise.placement_layout(lay, {"offset": float(offsets[np.argmax(grid)])})
+    ref = optimise._window_speed(best, 0.3, 1e-6, float(grid.max()), 0.0)
+    assert ref > 0.2, ref  # the reference found a window
+    assert res.speed >= ref, (res.speed, ref, res.params)
+    assert max(b - a for a, b in res.dtl) >= 0.3
+
+
 @pytest.mark.slow  # 2 min of compiling; test_grid_motion_and_a_reached_target_in_the_gradients_on_the_rrr covers the same code
 @pytest.mark.xdist_group("ur5e")
 def test_grid_motion_in_the_surrogate_and_window_gradients_on_the_ur5e():
