@@ -403,23 +403,25 @@ def test_stalled_starts_restart_and_reach_the_dense_grid_optimum_on_the_rrr(tmp_
     0); with them, starts that made no progress for STALL_STEPS steps are redrawn, and the
     result is at least the best window speed of a dense offset grid (the exact speed, bisected
     with dynamic_tracking_line, at the grid's best offset: a feasible placement, so a lower bound
-    of the optimum). The grid leaves out offset 0: that line meets joint 1's axis, a singular
-    point no grid point lands on, so the grid's windows across it are not real."""
+    of the optimum). (A grid must leave out offset 0: that line meets joint 1's axis, a singular
+    point no grid point lands on, so the grid's windows across it read 0.300 m/s where none
+    exists.)"""
     lay = rrr_layout(tmp_path)
-    kw = dict(vary=("offset",), starts=np.array(RRR_FLAT_STARTS), steps=60, progress=False)
+    kw = dict(vary=("offset",), starts=np.array(RRR_FLAT_STARTS), progress=False)
     monkeypatch.setattr(optimise, "STALL_STEPS", 10**6)
-    stuck = dtl_jax.max_line_speed(lay, 0.3, **kw)
+    stuck = dtl_jax.max_line_speed(lay, 0.3, steps=15, **kw)  # the same program, fewer steps
     assert stuck.restarts == 0 and stuck.speed == 0.0
     assert np.all(stuck.history["objective"] == stuck.history["objective"][:, :1])  # flat: no start moved
     monkeypatch.undo()
-    res = dtl_jax.max_line_speed(lay, 0.3, **kw)
+    res = dtl_jax.max_line_speed(lay, 0.3, steps=40, **kw)
     assert res.restarts > 0
-    offsets = np.linspace(-0.8, 0.8, 321)
-    offsets = offsets[np.abs(offsets) > 1e-9]
-    lam = np.linspace(*dtl_jax.search_range(lay), 2048)
-    sw = dtl_jax.sweep(lay, offsets=offsets, lam=lam, progress=False)
-    vbar = np.where(sw.in_gtl, sw.vbar, 0.0)[0, 0]  # (offsets, lam)
-    vmin = np.where(sw.in_gtl, sw.vmin, np.inf)[0, 0]
+    # The dense grid over the offsets about the best (a lower bound of the optimum whatever its
+    # span; the whole bounds, -0.8 to 0.8 m, found its best there too).
+    offsets = np.linspace(-0.2, -0.05, 31)
+    lam = np.linspace(*dtl_jax.search_range(lay), 2048)  # the queries' grid size: their program
+    profs = [dtl_jax.speed_profile(optimise.placement_layout(lay, {"offset": float(o)}), lam) for o in offsets]
+    vbar = np.array([np.where(p.in_gtl, p.vbar, 0.0) for p in profs])  # (offsets, lam)
+    vmin = np.array([np.where(p.in_gtl, p.vmin, np.inf) for p in profs])
     k = int(np.ceil(0.3 / (lam[1] - lam[0])))
     lo, hi = sliding_window_view(vbar, k + 1, axis=-1).min(-1), sliding_window_view(vmin, k + 1, axis=-1).max(-1)
     grid = np.where(hi <= lo, lo, 0.0).max(-1)  # each offset's best window by its slowest point
