@@ -697,7 +697,7 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
     opt = optimizer if optimizer is not None else optax.adam(optax.cosine_decay_schedule(DEFAULT_STEP, max(steps, 1), alpha=0.01))
     state = opt.init(u)
     update = jax.jit(opt.update)
-    hist_theta, hist_J, hist_val = [], [], []
+    hist_theta, hist_J, hist_val, hist_dJ = [], [], [], []
     rng = np.random.default_rng(RESTART_SEED)
     S = theta0.shape[0]
     since = np.zeros(S, int)  # the step each start began (its last restart)
@@ -709,6 +709,7 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
         hist_theta.append(np.asarray(theta))
         hist_J.append(np.asarray(J))
         hist_val.append(np.asarray(m.window_speed if window is not None else m.longest if objective == "longest" else m.total))
+        hist_dJ.append(np.asarray(dJ))
         if it < steps:
             # optax minimises: the negated objective's gradient (0 where not finite).
             g = jnp.where(jnp.isfinite(dJ), -dJ, 0.0)
@@ -731,12 +732,23 @@ def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progr
     out = dict(params=params, history=history, vary=vary, bounds=bounds, best=(int(s), int(t)),
                line_evaluations=int(S * (steps + 1)), seconds=seconds, window=window, restarts=restarts)
     if window is not None:
-        # The objective's gradient [per parameter unit] at each start's best (one more batch, the
-        # same program), for max_line_speed's push to the window's edge.
-        th = history["params"][np.arange(S), np.argmax(history["objective"], axis=1)]
-        _, dJ, _, _ = _objective_batch(rob, vary, *args, jnp.asarray((th - lo) / (hi - lo), u.dtype))
-        out["_grads"] = np.where(np.isfinite(np.asarray(dJ)), np.asarray(dJ), 0.0) / (hi - lo)
+        # The objective's gradient [per parameter unit] at each start's best, as evaluated there
+        # (0 where not finite), for max_line_speed's push to the window's edge.
+        dJ = np.stack(hist_dJ, axis=1)[np.arange(S), np.argmax(history["objective"], axis=1)]
+        out["_grads"] = np.where(np.isfinite(dJ), dJ, 0.0) / (hi - lo)
     return out
+
+
+def _start_bests(res) -> list[tuple[tuple[int, int], dict]]:
+    """Each start's best step of a search by its objective: [((start, step), {name: value})]."""
+    h = res["history"]
+    return [((s, int(t)), {k: float(h["params"][s, t, i]) for i, k in enumerate(res["vary"])})
+            for s, t in enumerate(np.argmax(h["objective"], axis=1))]
+
+
+def _has_window(layout, window, v) -> bool:
+    """Whether DTL(v) of the layout has an interval at least ``window`` [m] long."""
+    return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(layout, v))
 
 
 def _stalled(J, age):
@@ -822,17 +834,15 @@ def _fresh_choice(layout, res, speed, objective):
     res's "params" and "best" to the one chosen; returns (its layout, its DTL). Costs one query
     per start that found a DTL."""
     J = res["history"]["objective"]
-    steps = np.argmax(J, axis=1)
-    cands = [(s, int(t)) for s, t in enumerate(steps) if J[s, t] > 0] or [res["best"]]
-    cands.sort(key=lambda st: -J[st])  # ties in the fresh value go to the higher grid value
-    vary, chosen = res["vary"], None
-    for s, t in cands:
-        params = {k: float(res["history"]["params"][s, t, i]) for i, k in enumerate(vary)}
+    cands = [c for c in _start_bests(res) if J[c[0]] > 0] or [(res["best"], res["params"])]
+    cands.sort(key=lambda c: -J[c[0]])  # ties in the fresh value go to the higher grid value
+    chosen = None
+    for st, params in cands:
         lay = placement_layout(layout, params).with_speed(speed)
         dtl = _tracking.dynamic_tracking_line(lay)
         value = max((b - a for a, b in dtl), default=0.0) if objective == "longest" else sum(b - a for a, b in dtl)
         if chosen is None or value > chosen[0]:
-            chosen = (value, (s, t), params, lay, dtl)
+            chosen = (value, st, params, lay, dtl)
     _, res["best"], res["params"], lay, dtl = chosen
     return lay, dtl
 
@@ -871,10 +881,8 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     # each): DTL(v) only shrinks as v grows, so that test decides which is faster.
     grads = res.pop("_grads")
     J = res["history"]["objective"]
-    cands = sorted(((s, int(t)) for s, t in enumerate(np.argmax(J, axis=1))), key=lambda st: -J[st])
     v, chosen = 0.0, None
-    for s, t in cands:
-        params = {k: float(res["history"]["params"][s, t, i]) for i, k in enumerate(res["vary"])}
+    for (s, t), params in sorted(_start_bests(res), key=lambda c: -J[c[0]]):
         lay = placement_layout(layout, params)
         found = _window_speed(lay, float(window), rtol, float(res["history"]["value"][s, t]), v)
         if found > v or chosen is None:
@@ -926,7 +934,7 @@ def _push_to_edge(layout, vary, bounds, params, grad, v, window, rtol):
         return p, placement_layout(layout, p)
 
     def holds(t):
-        return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(at(t)[1], v * (1 + rtol)))
+        return _has_window(at(t)[1], window, v * (1 + rtol))
 
     T = PUSH_CELLS * cell
     t_ok, t_bad = 0.0, None
@@ -952,7 +960,7 @@ def _window_speed(layout, window, rtol, v_grid, floor):
     (then one query) or no GTL interval is that long."""
 
     def has_window(v):
-        return any(b - a >= window for a, b in _tracking.dynamic_tracking_line(layout, v))
+        return _has_window(layout, window, v)
 
     if floor > 0:
         lo = floor * (1 + rtol)

@@ -515,22 +515,18 @@ def test_the_turntables_query_programs_reloaded_from_the_cache_give_the_same_gtl
     "Function broadcast_multiply_fusion.7 not found" (the serialized code lacked it: 5 of 5
     tries). The cache must answer as without it (dtl_jax.cache: such an entry is compiled
     afresh and rewritten)."""
+    import warnings
+
     from dtl_jax import cache, speed, tracking
 
     lay = _turntable(tmp_path, False, "tt.toml", radius=0.39)
     folder = tmp_path / "programs"
-    before = cache.cache_dir()
-    try:
-        cache.enable_cache(folder)
-        first = dtl_jax.geometric_tracking_line(lay)
-        for program in (speed.evaluate_line_jit, tracking._refine_jit):
-            program._memory.clear()  # the next call loads from the folder
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", cache.CacheWarning)
-            again = dtl_jax.geometric_tracking_line(lay)
-    finally:
-        cache._dir = before
+    cache.enable_cache(folder)  # for this test only (conftest's _program_cache_restored)
+    first = dtl_jax.geometric_tracking_line(lay)
+    for program in (speed.evaluate_line_jit, tracking._refine_jit):
+        program._memory.clear()  # the next call loads from the folder
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", cache.CacheWarning)
+        again = dtl_jax.geometric_tracking_line(lay)
     assert cache.cache_info(folder).entries >= 2
     assert first and again == first
