@@ -17,7 +17,9 @@ CLOSED_FORM_REL = 1e-9
 
 @pytest.mark.parametrize("layout, peers", [
     ("paper_2link.toml", ("mujoco-c-loop", "pinocchio-loop", "mujoco-batch", "numpy-closed-form")),
-    ("ur5e_conveyor.toml", ("mujoco-c-loop", "mujoco-batch")),
+    # 55 s of compiling the UR5e's sweep; the two-link case runs the same bench code and peers, and
+    # test_six_axis.py holds the UR5e's path terms to MuJoCo C's differences in the default run.
+    pytest.param("ur5e_conveyor.toml", ("mujoco-c-loop", "mujoco-batch"), marks=pytest.mark.slow),
 ], ids=["two-link", "ur5e"])
 def test_every_peer_computes_dtl_jaxs_eps(layout, peers, tmp_path):
     out = tmp_path / "table.md"

@@ -341,6 +341,10 @@ def test_scara_gradient_against_differences_of_the_dtl():
     assert np.all(np.abs(ev.gradient[:, 0]) > 0.4)  # not trivially zero
 
 
+# 50 s of compiling; the same code in the default run: the minimiser at targets beyond the 3R's
+# reach (test_ik.py::test_nearest_reachable_on_a_planar_3r_against_an_independent_minimiser) and
+# the envelope gradient built on it (test_surrogate_beyond_reach_is_the_distance_and_its_derivative).
+@pytest.mark.slow
 @pytest.mark.xdist_group("planar3r")
 def test_planar_3r_surrogate_beyond_reach_against_differences():
     """The UR5e's planar 3R (task x, y, rz): beyond reach the gradient equals central

@@ -43,9 +43,10 @@ def test_an_installed_wheel_reproduces_the_paper_outside_the_source_tree(wheel, 
                    check=True, capture_output=True, text=True)
     work = tmp_path / "work"
     work.mkdir()
-    # A program cache of its own, empty: the installed copy traces and compiles what it runs (the
-    # run's shared cache would hand it this tree's programs: the same source, the same keys).
-    env = dict(os.environ, PYTHONPATH=str(site), DTL_JAX_CACHE_DIR=str(tmp_path / "programs"))
+    # The run's program cache (inherited): the installed copy has this tree's source, so its keys
+    # are this tree's and it shares test_paper's programs; what it runs comes from its own files
+    # (the assertion below), and a program is only ever what that source traces and compiles.
+    env = dict(os.environ, PYTHONPATH=str(site))
     where = subprocess.run([sys.executable, "-c", "import dtl_jax; print(dtl_jax.__file__)"], cwd=work, env=env, capture_output=True, text=True, check=True)
     assert Path(where.stdout.strip()).is_relative_to(site)  # the installed copy, not this tree
     run = subprocess.run([sys.executable, "-m", "dtl_jax.cli", "reproduce-paper", "--out", "results"], cwd=work, env=env, capture_output=True, text=True)
