@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 import jax
+import numpy as np
 
 __all__ = ["CacheInfo", "CacheWarning", "Program", "cache_dir", "cache_info", "clear_cache", "default_cache_dir", "disable_cache", "enable_cache"]
 
@@ -372,15 +373,28 @@ class Stats:
     write_failed: int = 0
 
 
+@functools.cache
+def _takes_option(name: str, value) -> bool:
+    """Whether this jaxlib's CPU compiler takes the XLA option: one trivial compile with it,
+    once per process. jaxlib 0.11 has no ``xla_cpu_use_fusion_emitters`` (its CPU compiler
+    dropped them) and fails every compile given it: "No such compile option"."""
+    try:
+        jax.jit(lambda x: x + 1, compiler_options={name: value}).lower(np.float32(0)).compile()
+    except Exception:  # noqa: BLE001 - an option that fails a trivial compile would fail ours
+        return False
+    return True
+
+
 def compiler_options(cpu: dict | None = None) -> dict:
     """XLA options for dtl_jax's programs on the current backend: on CPU, no fusion emitters
     (MJX's programs compile about a third faster and run 10-15% faster so; measured in
-    BENCHMARKS.md) and a program's own ``cpu`` options, each unless ``XLA_FLAGS`` sets it.
-    Per program: nothing global."""
+    BENCHMARKS.md) and a program's own ``cpu`` options, each unless ``XLA_FLAGS`` sets it or
+    this jaxlib's compiler does not know it. Per program: nothing global."""
     if jax.default_backend() != "cpu":
         return {}
     flags = os.environ.get("XLA_FLAGS", "")
-    return {k: v for k, v in ({"xla_cpu_use_fusion_emitters": False} | (cpu or {})).items() if k not in flags}
+    opts = {"xla_cpu_use_fusion_emitters": False} | (cpu or {})
+    return {k: v for k, v in opts.items() if k not in flags and _takes_option(k, v)}
 
 
 class Program:

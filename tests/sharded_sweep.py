@@ -8,7 +8,10 @@ both with float64 sweeps).
 import os, sys, json
 # LLVM at its default level here (not the suite's -O0): at -O0 the sharded and the one-device
 # programs round differently (seen: "same" false), at -O2 they agree bit for bit.
-os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false"
+# (jaxlib 0.11 has no fusion emitters' flag, and XLA aborts on a flag it does not know.)
+import importlib.metadata
+_old = tuple(int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2]) < (0, 11)
+os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4" + (" --xla_cpu_use_fusion_emitters=false" if _old else "")
 import jax
 import numpy as np
 import dtl_jax

@@ -295,18 +295,30 @@ def test_default_folder_follows_the_platform(monkeypatch, tmp_path):
 
 def test_cpu_compiler_options_are_per_program_and_yield_to_xla_flags(monkeypatch):
     """On CPU every program gets no fusion emitters, plus its own options (here LLVM -O0); a
-    flag named in XLA_FLAGS is the user's and is left out (no global setting is ever changed)."""
+    flag named in XLA_FLAGS is the user's and is left out (no global setting is ever changed),
+    and so is an option this jaxlib's compiler does not know: jaxlib 0.11 dropped the fusion
+    emitters' option (seen: 0.11.2 fails every compile given it, "No such compile option";
+    0.10.2 takes it)."""
+    import jaxlib
+
     o0 = {"xla_backend_optimization_level": 0}
     assert jax.default_backend() == "cpu"
     monkeypatch.setenv("XLA_FLAGS", "")
-    assert cache.compiler_options() == {"xla_cpu_use_fusion_emitters": False}
-    assert cache.compiler_options(o0) == {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 0}
+    has_emitters = tuple(int(x) for x in jaxlib.__version__.split(".")[:2]) < (0, 11)
+    assert cache._takes_option("xla_cpu_use_fusion_emitters", False) == has_emitters
+    emitters = {"xla_cpu_use_fusion_emitters": False} if has_emitters else {}
+    assert cache.compiler_options() == emitters
+    assert cache.compiler_options(o0) == emitters | {"xla_backend_optimization_level": 0}
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true --xla_backend_optimization_level=2")
     assert cache.compiler_options(o0) == {}
-    # The options reach the compiled program: its result is the plain function's.
+    # The options reach the compiled program: its result is the plain function's; an unknown
+    # option is left out, so the program still compiles.
     monkeypatch.setenv("XLA_FLAGS", "")
-    p = cache.Program(_f, static_argnums=(0,), name="tests.toy", cpu_options=o0)
-    _same(p(3, X), _f(3, X))
+    unknown = {"xla_dtl_jax_no_such_option": True}
+    assert cache.compiler_options(unknown) == emitters
+    for opts in (o0, unknown):
+        p = cache.Program(_f, static_argnums=(0,), name="tests.toy", cpu_options=opts)
+        _same(p(3, X), _f(3, X))
 
 
 @pytest.mark.parametrize("on", [False, True])
