@@ -959,9 +959,7 @@ def _window_speed(layout, window, rtol, v_grid, floor):
     by doubling and bisection from the grid estimate v_grid; 0 where it is not above floor
     (then one query) or no GTL interval is that long."""
 
-    def has_window(v):
-        return _has_window(layout, window, v)
-
+    has_window = functools.partial(_has_window, layout, window)
     if floor > 0:
         lo = floor * (1 + rtol)
         if not has_window(lo):

@@ -8,8 +8,9 @@ import os
 # jaxlib 0.11 dropped the emitters' flag, and XLA aborts at start on a flag it does not know.
 import importlib.metadata  # noqa: E402
 
-_jaxlib = tuple(int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2])
-os.environ.setdefault("XLA_FLAGS", ("--xla_cpu_use_fusion_emitters=false " if _jaxlib < (0, 11) else "") + "--xla_backend_optimization_level=0")
+#: jaxlib's (major, minor) version.
+JAXLIB = tuple(int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2])
+os.environ.setdefault("XLA_FLAGS", ("--xla_cpu_use_fusion_emitters=false " if JAXLIB < (0, 11) else "") + "--xla_backend_optimization_level=0")
 
 # dtl_jax's program cache: one empty folder per test run, made by the process that starts the
 # run (pytest_configure, before pytest-xdist starts its workers, which inherit the environment)

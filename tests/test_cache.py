@@ -299,12 +299,12 @@ def test_cpu_compiler_options_are_per_program_and_yield_to_xla_flags(monkeypatch
     and so is an option this jaxlib's compiler does not know: jaxlib 0.11 dropped the fusion
     emitters' option (seen: 0.11.2 fails every compile given it, "No such compile option";
     0.10.2 takes it)."""
-    import jaxlib
+    from conftest import JAXLIB
 
     o0 = {"xla_backend_optimization_level": 0}
     assert jax.default_backend() == "cpu"
     monkeypatch.setenv("XLA_FLAGS", "")
-    has_emitters = tuple(int(x) for x in jaxlib.__version__.split(".")[:2]) < (0, 11)
+    has_emitters = JAXLIB < (0, 11)
     assert cache._takes_option("xla_cpu_use_fusion_emitters", False) == has_emitters
     emitters = {"xla_cpu_use_fusion_emitters": False} if has_emitters else {}
     assert cache.compiler_options() == emitters
