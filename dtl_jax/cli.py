@@ -33,8 +33,24 @@ class Terminated(KeyboardInterrupt):
     finished chunks are kept in the checkpoint."""
 
 
-def _on_sigterm(signum, frame):
-    raise Terminated
+class _StopOnSignal:
+    """The sweep's signal handlers: each records its signal in ``stop`` (the sweep's stop flag)
+    before raising, so that a stop whose exception is lost still stops the sweep at its next
+    chunk. Python loses an exception raised by a handler that runs inside a garbage collector
+    callback (JAX registers one): it prints "Exception ignored in gc callback" and goes on."""
+
+    def __init__(self):
+        import threading
+
+        self.stop = threading.Event()
+        self.signum = None
+
+    def __call__(self, signum, frame):
+        import signal
+
+        self.signum = signum
+        self.stop.set()
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
 
 class UsageError(ValueError):
@@ -463,16 +479,20 @@ def _sweep(args) -> None:
     # SIGTERM as Ctrl-C: the sweep writes its checkpoint (else only the periodic one survives).
     # Python takes signals in its main thread only (main() called from another keeps its own).
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    handler = _StopOnSignal()
+    signums = (signal.SIGTERM, signal.SIGINT)
+    previous = {n: signal.signal(n, handler) for n in signums} if main_thread else {}
     try:
-        s = dtl_jax.sweep(lay, checkpoint=partial, resume=args.resume, **kw)
+        s = dtl_jax.sweep(lay, checkpoint=partial, resume=args.resume, stop=handler.stop, **kw)
     except KeyboardInterrupt as exc:
-        how = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        terminated = isinstance(exc, Terminated) or handler.signum == signal.SIGTERM
+        how = "terminated" if terminated else "interrupted"
         print(f"dtl-jax: {how}; the finished chunks are in {partial}: run the same command with --resume to continue", file=sys.stderr)
-        raise SystemExit(143 if isinstance(exc, Terminated) else 130) from None
+        raise SystemExit(143 if terminated else 130) from None
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        for n, h in previous.items():
+            if h is not None:  # None: a handler set outside Python, which cannot be put back
+                signal.signal(n, h)
     s.save(args.out)
     partial.unlink(missing_ok=True)
     print(f"wrote {args.out}: {'x'.join(map(str, s.shape))} points (origins x directions x offsets x lam)")

@@ -179,6 +179,7 @@ def sweep(
     resume: bool = False,
     stride: int | None = None,
     newton: str | None = None,
+    stop=None,
 ) -> Sweep:
     """eps, vbar, v_min and the binding constraint over a product of conveyor lines and positions.
 
@@ -213,6 +214,11 @@ def sweep(
             about sqrt(N) on accelerators.
         newton: the continuation's Newton loop (``ik.NEWTON_LOOPS``; the same values either
             way); default ``ik.default_newton`` for the devices' platform.
+        stop: a ``threading.Event`` (anything with ``is_set()``), looked at before each chunk is
+            dispatched (or, on CPU, waited for): once set, the sweep stops as on Ctrl-C
+            (checkpoint written, KeyboardInterrupt raised). A signal handler that sets it stops
+            the sweep even where the exception it raises is lost (raised inside a garbage
+            collector callback, such as JAX's, Python only prints it).
 
     Returns:
         Sweep in the JAX default float dtype (float32 unless the caller enabled x64).
@@ -326,6 +332,10 @@ def sweep(
             save_checkpoint(n_done)
             last_save = time.monotonic()
 
+    def check_stop():
+        if stop is not None and stop.is_set():
+            raise KeyboardInterrupt("stop requested")
+
     workers = _host_workers(devices, n_chunks - done)
     with tqdm(total=L * N, unit="pt", unit_scale=True, disable=not show, desc=layout.name) as bar:
         bar.update(min(L, done * lines_per_chunk) * N)
@@ -333,13 +343,14 @@ def sweep(
             pending = None
             try:
                 for i in range(done, n_chunks):
+                    check_stop()
                     out = dispatch(i)  # async dispatch
                     if pending is not None:
                         done = collect(*pending, bar)
                         saved(done)
                     pending = (i, out)
                 if pending is not None:
-                    done = collect(*pending, bar)
+                    done = collect(*pending, bar)  # (a stop set now: the sweep is complete, nothing to keep)
             except KeyboardInterrupt:
                 if checkpoint is not None:
                     if pending is not None and pending[0] == done:  # dispatched before the interrupt: keep it
@@ -363,6 +374,7 @@ def sweep(
             futures = {i: pool.submit(run, i) for i in range(done, min(n_chunks, done + 2 * workers))}
             try:
                 for i in range(done, n_chunks):
+                    check_stop()
                     out = futures[i].result()
                     del futures[i]
                     nxt = i + 2 * workers

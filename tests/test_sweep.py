@@ -310,6 +310,56 @@ def test_interrupted_sweep_resumes_to_the_same_arrays(paper_layout, tmp_path, mo
         dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **dict(kw, offsets=np.linspace(0.8, 1.6, 9)))
 
 
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
+@pytest.mark.parametrize("workers", [1, 3])
+def test_stop_flag_stops_the_sweep_as_ctrl_c_does(paper_layout, tmp_path, monkeypatch, workers):
+    """A ``stop`` event set while a sweep runs stops it before its next chunk, as Ctrl-C does:
+    the chunks finished are in the checkpoint, KeyboardInterrupt is raised, and resuming gives
+    the uninterrupted sweep's arrays. Set only once the last chunk is collected, it changes
+    nothing: the sweep is complete."""
+    import importlib
+    import threading
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")
+    kw = dict(offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2.0, 2.0, 301), chunk_points=3 * 301, progress=False)
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: min(workers, n))
+    full = dtl_jax.sweep(paper_layout, **kw)  # 3 chunks of 3 lines
+    real, calls, stop = sweep_mod._sweep_jit, [], threading.Event()
+
+    def first_then_stop(*a):  # a stop requested while the first chunk runs
+        calls.append(1)
+        if len(calls) == 1:
+            stop.set()
+        return real(*a)
+
+    ck = tmp_path / "s.partial.npz"
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", first_then_stop)
+    with pytest.raises(KeyboardInterrupt, match="stop requested"):
+        dtl_jax.sweep(paper_layout, checkpoint=ck, stop=stop, **kw)
+    with np.load(ck) as z:
+        # One after another: chunk 0 was dispatched when the stop came, and is kept. In threads,
+        # up to all 3 were submitted; those finished in order are kept, at most 3 and not
+        # necessarily any (the stop is seen before chunk 0 is waited for).
+        kept = int(z["done"])
+        assert kept == 1 if workers == 1 else 0 <= kept <= 3
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", real)
+    back = dtl_jax.sweep(paper_layout, checkpoint=ck, resume=True, **kw)
+    np.testing.assert_array_equal(back.eps, full.eps)
+    np.testing.assert_array_equal(back.outside, full.outside)
+    calls.clear()
+
+    def last_then_stop(*a):
+        calls.append(1)
+        if len(calls) == 3:
+            stop.set()
+        return real(*a)
+
+    if workers == 1:  # one after another: the stop comes during the last chunk, seen after it
+        stop.clear()
+        monkeypatch.setattr(sweep_mod, "_sweep_jit", last_then_stop)
+        np.testing.assert_array_equal(dtl_jax.sweep(paper_layout, stop=stop, **kw).eps, full.eps)
+
+
 def test_checkpoint_key_follows_the_robot_file_and_the_limits(tmp_path):
     """A checkpoint is of the same sweep only where the values would be the same: the key changes
     when the robot file the layout names is edited (here its link masses, the layout file
@@ -446,5 +496,49 @@ def test_cli_sweep_stopped_by_sigterm_keeps_its_finished_chunks(paper_layout, tm
         assert int(z["done"]) >= 2  # chunks 0 and 1 at least (the last one was dispatched when the signal came)
     monkeypatch.setattr(sweep_mod, "_sweep_jit", real)
     assert cli.main(args + ["--resume"]) == 0 and not (tmp_path / "s.npz.partial.npz").exists()
+    ref = dtl_jax.sweep(paper_layout, offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2, 2, 301), chunk_points=3 * 301, progress=False)
+    np.testing.assert_array_equal(dtl_jax.load_sweep(out).eps, ref.eps)
+
+
+@pytest.mark.xdist_group("sweep-301")  # one worker: one compiled chunk shape
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_cli_sweep_stops_even_where_the_signals_exception_is_lost(paper_layout, tmp_path, capsys, monkeypatch, signame):
+    """A signal whose handler runs inside a garbage collector callback (JAX registers one) has
+    its exception printed and dropped by Python; the CLI's handler also sets the sweep's stop
+    flag, so the sweep still stops at its next chunk with the finished chunks kept (before, it
+    ran to the end, or to the next signal). Here the handler is called as gc would, its
+    exception swallowed, during the first of 3 chunks."""
+    import importlib
+    import signal
+
+    from dtl_jax import cli
+
+    sweep_mod = importlib.import_module("dtl_jax.sweep")
+    monkeypatch.setattr(sweep_mod, "_host_workers", lambda devices, n: 1)  # chunks in order
+    real, calls = sweep_mod._sweep_jit, []
+    signum = getattr(signal, signame)
+
+    def lost(*a):
+        calls.append(1)
+        if len(calls) == 1:
+            try:
+                signal.getsignal(signum)(signum, None)
+            except KeyboardInterrupt:
+                pass  # what Python does with an exception raised in a gc callback
+        return real(*a)
+
+    out = tmp_path / "s.npz"
+    args = ["sweep", str(paper_layout.source), "--offsets", "0.8:1.6:8", "--lam=-2:2:301", "--chunk-points", str(3 * 301), "--out", str(out)]
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", lost)
+    before = signal.getsignal(signum)
+    with pytest.raises(SystemExit) as stop:
+        cli.main(args)
+    assert stop.value.code == (143 if signame == "SIGTERM" else 130) and signal.getsignal(signum) is before
+    assert ("terminated" if signame == "SIGTERM" else "interrupted") + "; the finished chunks are in" in capsys.readouterr().err
+    assert len(calls) == 1  # stopped before the second chunk
+    with np.load(tmp_path / "s.npz.partial.npz") as z:
+        assert int(z["done"]) == 1
+    monkeypatch.setattr(sweep_mod, "_sweep_jit", real)
+    assert cli.main(args + ["--resume"]) == 0
     ref = dtl_jax.sweep(paper_layout, offsets=np.linspace(0.8, 1.6, 8), lam=np.linspace(-2, 2, 301), chunk_points=3 * 301, progress=False)
     np.testing.assert_array_equal(dtl_jax.load_sweep(out).eps, ref.eps)
