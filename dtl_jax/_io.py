@@ -42,7 +42,10 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], Any]) -> 
     (with the replaced file's permissions, or the umask's for a new file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # The temporary name: the target's, cut short so that it fits where the target's own name
+    # does (255 bytes on most file systems) with mkstemp's 8 characters and the suffix.
+    stem = path.name.encode()[:200].decode(errors="ignore")
+    fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -61,11 +64,14 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], Any]) -> 
 
 def metadata(layout) -> dict:
     """Metadata every JSON/NPZ output carries: layout name, file and SHA-256, the robot file and a
-    hash of its compiled model, version, dtype, the joint limits' sources, date."""
+    hash of its compiled model, the dtl_jax, JAX and MuJoCo versions, dtype, the joint limits'
+    sources, date."""
     import datetime
     import hashlib
 
+    import jax
     import jax.numpy as jnp
+    import mujoco
 
     import dtl_jax
 
@@ -79,6 +85,9 @@ def metadata(layout) -> dict:
         "robot_file": str(layout.mjcf),
         "robot_sha256": layout.robot.cache_fingerprint(),
         "dtl_jax_version": dtl_jax.__version__,
+        # The numbers follow JAX's and MuJoCo's versions too (XLA's rounding, the model compiler).
+        "jax_version": jax.__version__,
+        "mujoco_version": mujoco.__version__,
         "dtype": str(jnp.result_type(float)),
         # Where each joint limit came from: "layout", or the robot file's element.
         "limit_sources": {k: list(v) for k, v in getattr(layout, "limit_sources", ())},

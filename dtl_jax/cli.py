@@ -59,6 +59,8 @@ class UsageError(ValueError):
 
 #: Most points on one --offsets/--lam axis: 10^8 points of results alone take about 1 GB.
 MAX_AXIS_POINTS = 10**8
+#: Most optimiser starts (searched at once, each with its grid of 512 points and its gradient).
+MAX_STARTS = 10**4
 #: The file each output flag writes, by its suffix (figures: plots.FIGURE_FORMATS).
 DATA_SUFFIXES = {("sweep", "out"): ".npz", ("optimise", "out"): ".toml", ("contour", "npz"): ".npz"}
 
@@ -167,6 +169,13 @@ def _writable(path: Path | None, flag: str, *, directory: bool = False) -> None:
     at writing time), so that a long run never ends without its result."""
     if path is None:
         return
+    try:
+        _check_writable(path, flag, directory)
+    except OSError as exc:  # a name the file system refuses even to look up (too long, say)
+        raise UsageError(f"{flag} {path}: {exc.strerror or exc}") from None
+
+
+def _check_writable(path: Path, flag: str, directory: bool) -> None:
     if not directory and path.is_dir():
         raise UsageError(f"{flag} {path}: is a directory; give a file name")
     if directory and path.exists() and not path.is_dir():
@@ -298,6 +307,8 @@ def _run(args) -> None:
         raise UsageError(f"--json {json_path}: give a name ending in .json")
     if args.command == "reproduce-paper":
         _writable(args.out, "--out", directory=True)
+        for name in ("fig2.png", "fig3.png", "fig4.png", "paper.json"):  # the files it writes
+            _writable(args.out / name, "--out")
         res = dtl_jax.reproduce_paper(args.out, args.layout)
         print(f"wrote {args.out}/fig2.png fig3.png fig4.png paper.json")
         print(f"GTL {res['gtl']}  DTL(0.4) {res['dtl_0.4']}  DTL(0.7) {res['dtl_0.7']}  max vbar {res['max_vbar_at_d_1.3']:.4f} m/s")
@@ -316,8 +327,8 @@ def _run(args) -> None:
         print(f"wrote {args.out}")
         return
     if args.command == "profile":
-        if args.points < 2:
-            raise UsageError("--points must be >= 2")
+        if not 2 <= args.points <= MAX_AXIS_POINTS:
+            raise UsageError(f"--points {args.points}: from 2 to {MAX_AXIS_POINTS:.0e}")
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
         lo, hi = (gtl[0][0], gtl[-1][1]) if gtl else dtl_jax.search_range(lay)
         pad = 0.03 * (hi - lo)
@@ -506,8 +517,8 @@ def _optimise(args) -> None:
 
     _finite(args.speed, "--speed", "m/s", positive=True)
     _finite(args.window, "--window", "m", positive=True)
-    if args.starts < 1 or args.steps < 0:
-        raise UsageError("--starts must be >= 1 and --steps >= 0")
+    if not 1 <= args.starts <= MAX_STARTS or args.steps < 0:
+        raise UsageError(f"--starts must be from 1 to {MAX_STARTS} and --steps >= 0")
     lay = dtl_jax.load_layout(args.layout)
     vary = None if args.vary is None else tuple(x.strip() for x in args.vary.split(",") if x.strip())
     kw = dict(vary=vary, bounds=_bounds(args.bounds), starts=args.starts, steps=args.steps)
@@ -559,7 +570,7 @@ def _join_signed_values(argv: list[str]) -> list[str]:
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
-        if a in _SIGNED_VALUE_FLAGS and i + 1 < len(argv) and re.match(r"-[\d.]", argv[i + 1]):
+        if a in _SIGNED_VALUE_FLAGS and i + 1 < len(argv) and re.match(r"-([\d.]|inf|nan)", argv[i + 1], re.IGNORECASE):
             out.append(f"{a}={argv[i + 1]}")
             i += 2
         else:
@@ -602,6 +613,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"dtl-jax: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:  # a run too large for this machine (numpy names the size)
+        if args.debug:
+            raise
+        print(f"dtl-jax: error: not enough memory for this run ({exc}); use fewer points, lines or starts", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         if args.debug:

@@ -43,6 +43,12 @@ MAX_PAYLOAD_COM = 1e3
 #: modelled as an arc of radius 1e4 m (tests/test_arc.py).
 FAR_REACHES = 1e5
 
+#: Coarsest spacing [m] of the floating-point numbers at a conveyor's positions (its points and
+#: lam) that a computation accepts: in float32 the spacing is 1.2e-7 of the value, 0.1 mm at
+#: 839 m (an origin 1.9e5 m away along the belt put the GTL's ends 1-2 cm off, with pieces of
+#: zero length); in float64 it is never reached within ``FAR_REACHES``.
+MAX_POSITION_SPACING = 1e-4
+
 #: Largest |ik.seed| [rad] of a hinge: up to here wrapping by 2 pi keeps the angle to 1e-10 rad
 #: (float64 spacing); at 1e300 nothing of it is left.
 MAX_SEED_ANGLE = 1e6
@@ -135,8 +141,9 @@ class Layout:
         tcp: (body, pos (3,) [m], quat (4,) w x y z): the end effector as a site made on that body
             (URDF link), instead of ``site``; None when ``site`` names one.
         xacro_args: ((name, value), ...) passed to xacro.
-        limit_sources: ((velocity sources), (torque sources)) per joint: ``"layout"`` or where the
-            robot file states it (e.g. ``"URDF <limit effort>"``). Accelerations are always the layout's.
+        limit_sources: (("velocity", (n,) sources), ("acceleration", (n,)), ("torque", (n,))): per
+            joint, ``"layout"`` or where the robot file states it (e.g. ``"URDF <limit effort>"``);
+            accelerations are always the layout's.
         backend: where kinematics and dynamics come from, ``"chain"`` (default) or ``"mjx"``
             (``robot.BACKENDS``; the same numbers): a computation choice, not written to TOML.
         robot_stamps: the robot's ``Robot.file_stamps`` when the layout was loaded (() when built
@@ -219,7 +226,12 @@ def _plain(value: Any) -> Any:
 
 
 def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    if not isinstance(x, (int, float)) or isinstance(x, bool):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # a TOML integer beyond float's range (10**400)
+        return False
 
 
 def _number(section: dict, key: str, source, *, positive: bool = False, where: str) -> float:
@@ -261,6 +273,17 @@ def _normalised(v: tuple[float, ...]) -> tuple[float, ...]:
     make lam 1e-6 off metres); as given otherwise, so that saved values load back equal."""
     norm = float(np.linalg.norm(v))
     return v if abs(norm - 1.0) <= NORMALISED_TOL else tuple(float(x) / norm for x in v)
+
+
+def precision_error(dtype, what: str, value: float) -> str | None:
+    """What is wrong with computing at a position of magnitude ``value`` [m] in ``dtype`` (None if
+    nothing): its numbers there are more than ``MAX_POSITION_SPACING`` apart."""
+    spacing = float(np.spacing(np.asarray(abs(value), dtype)))
+    if spacing <= MAX_POSITION_SPACING:
+        return None
+    return (f"{what} is {value:.6g} m, where {np.dtype(dtype).name} numbers are {spacing:.3g} m apart (more than "
+            f"{MAX_POSITION_SPACING:g} m): compute in float64 (jax_enable_x64; the CLI does without --float32), or put the "
+            "conveyor's origin (or centre) near the robot")
 
 
 def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
@@ -551,8 +574,14 @@ def parse_layout(data: dict, source: str | os.PathLike | None = None, base_dir: 
     if not isinstance(task, list) or not task or not all(t in _robot.TASK_COORDS for t in task) or len(set(task)) != len(task):
         raise LayoutError(source, "robot.task", f"expected a list of distinct task coordinates from {list(_robot.TASK_COORDS)}, got {task!r}")
     base = Path(base_dir) if base_dir is not None else (Path(source).parent if source is not None else Path.cwd())
-    mjcf = (base / r[fmt]).resolve()
-    if not mjcf.is_file():
+    if "\x00" in r[fmt] or not r[fmt].strip():
+        raise LayoutError(source, f"robot.{fmt}", f"expected a file path, got {r[fmt]!r}")
+    try:
+        mjcf = (base / r[fmt]).resolve()
+        found = mjcf.is_file()
+    except OSError as exc:  # a path the file system refuses to look up (a name too long, say)
+        raise LayoutError(source, f"robot.{fmt}", f"cannot be looked up: {exc.strerror or exc}") from None
+    if not found:
         raise LayoutError(source, f"robot.{fmt}", f"file not found: {mjcf}")
     xacro_args = ()
     if "xacro_args" in r:
@@ -674,6 +703,8 @@ def load_layout(path: str | os.PathLike) -> Layout:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise LayoutError(path, "file", f"not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise LayoutError(path, "file", "not a usable TOML layout: arrays or tables nested too deep") from None
     return parse_layout(data, source=path)
 
 
@@ -809,10 +840,14 @@ def copy_bundled_layout(name: str, dest: str | os.PathLike, *, overwrite: bool =
     lay = load_layout(src)
     dest = Path(dest)
     files = [(src, dest / src.name), (lay.mjcf, dest / lay.mjcf.relative_to(src.resolve().parent))]
-    if not overwrite:
-        for _, dst in files:
-            if dst.exists():
-                raise LayoutError(dst, "file", "exists already; choose another folder, or overwrite it (dtl-jax layouts copy --force)")
+    for _, dst in files:  # every check before the first copy: never half a layout
+        if dst.is_dir():
+            raise LayoutError(dst, "file", "is a directory; choose another folder")
+        if not overwrite and dst.exists():
+            raise LayoutError(dst, "file", "exists already; choose another folder, or overwrite it (dtl-jax layouts copy --force)")
+        blocker = next((a for a in dst.parents if a.exists()), None)
+        if blocker is not None and not blocker.is_dir():
+            raise LayoutError(blocker, "file", f"is a file, where the folder for {dst.name} must be; choose another folder")
     for s, dst in files:
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(s, dst)

@@ -568,6 +568,8 @@ def _check_vary(layout, vary, bounds):
             raise ValueError(f"bounds[{k!r}]: expected (lo, hi), got {v!r}") from None
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(f"bounds[{k!r}]: expected finite lo < hi, got {v!r}")
+        if k == "radius" and lo <= 0:
+            raise ValueError(f"bounds['radius']: an arc's radius must stay > 0, got {v!r}")
         full[k] = (lo, hi)
     return vary, {k: full[k] for k in vary}
 

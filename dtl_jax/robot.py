@@ -238,6 +238,44 @@ def _add_payload(spec: mujoco.MjSpec, m: mujoco.MjModel, site_id: int, payload) 
     )
 
 
+#: Compiled model arrays that must hold finite numbers: (array, element kind, its MJCF
+#: attribute). MuJoCo reads "nan" and "inf" in a file with a warning only, and drops a joint
+#: range with a NaN bound (the joint would be silently unlimited).
+_FINITE_ARRAYS = (
+    ("body_pos", "body", "pos"), ("body_quat", "body", "quat (or euler, axisangle)"),
+    ("body_ipos", "body", "inertial pos"), ("body_iquat", "body", "inertial quat"),
+    ("body_mass", "body", "mass"), ("body_inertia", "body", "inertia"),
+    ("jnt_pos", "joint", "pos"), ("jnt_axis", "joint", "axis"), ("qpos0", "joint", "ref"),
+    ("qpos_spring", "joint", "springref"), ("jnt_stiffness", "joint", "stiffness"),
+    ("dof_armature", "joint", "armature"), ("dof_damping", "joint", "damping"),
+    ("dof_frictionloss", "joint", "frictionloss"),
+    ("site_pos", "site", "pos"), ("site_quat", "site", "quat (or euler, axisangle)"),
+)
+
+
+def _nonfinite_value(m: mujoco.MjModel) -> str | None:
+    """The first NaN or infinity among the compiled model's numbers that dtl_jax uses, as a
+    message naming the element and attribute (None if there is none). A joint range may be
+    infinite (no bound on that side), never NaN."""
+    kinds = {"body": mujoco.mjtObj.mjOBJ_BODY, "joint": mujoco.mjtObj.mjOBJ_JOINT, "site": mujoco.mjtObj.mjOBJ_SITE}
+    checks = [(np.asarray(getattr(m, a)), k, attr) for a, k, attr in _FINITE_ARRAYS]
+    checks.append((np.asarray(m.jnt_range), "joint", "range"))
+    for values, kind, attr in checks:
+        flat = values.reshape(values.shape[0], -1)
+        bad = np.isnan(flat) if attr == "range" else ~np.isfinite(flat)
+        rows = np.flatnonzero(bad.any(axis=1))
+        if len(rows):
+            i = int(rows[0])
+            if values.shape[0] == m.nv and attr in ("armature", "damping", "frictionloss"):
+                i = int(m.dof_jntid[i])
+            name = mujoco.mj_id2name(m, kinds[kind], i) or f"{kind} {i}"
+            got = np.asarray(values[rows[0]]).tolist()
+            return f"{kind} {name!r}: {attr} is {got}; expected finite numbers" + (" (a range may be infinite on a side, never NaN)" if attr == "range" else "")
+    if not np.all(np.isfinite(m.opt.gravity)):
+        return f"<option gravity> is {m.opt.gravity.tolist()}; expected finite numbers"
+    return None
+
+
 def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...], payload=None, backend: str = "chain", *,
                 fmt: str = "mjcf", tcp: tuple | None = None, xacro_args: tuple = ()) -> Robot:
     """Build a :class:`Robot` (uncached; use :func:`get_robot`).
@@ -270,6 +308,9 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             site = robotfile.TCP_SITE
     except robotfile.RobotFileError as exc:
         raise RobotLoadError(str(exc)) from None
+    for b in spec.bodies:  # a NaN here reads as "not given" (MuJoCo's own marker), so it is looked for before compiling
+        if b.explicitinertial and not np.all(np.isfinite(b.ipos)):
+            raise RobotLoadError(f"body {b.name!r}: inertial pos is {np.asarray(b.ipos).tolist()}; expected finite numbers")
     try:
         m = spec.compile()
     except Exception as exc:  # MuJoCo raises ValueError with its compiler message
@@ -291,6 +332,9 @@ def build_robot(path: str | os.PathLike, site: str | None, task: tuple[str, ...]
             m = spec.compile()
         except Exception as exc:
             raise RobotLoadError(f"MuJoCo could not add the payload: {robotfile._one_line(exc)}") from None
+    msg = _nonfinite_value(m)
+    if msg is not None:
+        raise RobotLoadError(msg)
     if fmt == "mjcf":
         file_limits = robotfile.mjcf_limits(m)
     bad = [j for j in range(m.njnt) if int(m.jnt_type[j]) not in _SUPPORTED_JOINTS]

@@ -85,13 +85,36 @@ def tool_rotation(layout: Layout) -> np.ndarray:
 
 
 def line_of(layout: Layout, dtype):
-    """The layout's conveyor path: an :class:`ik.Line`, or an :class:`ik.Arc`."""
+    """The layout's conveyor path: an :class:`ik.Line`, or an :class:`ik.Arc`.
+
+    Raises:
+        LayoutError: ``dtype`` cannot place the path's points (or lam) to
+            ``layout.MAX_POSITION_SPACING`` (float32, a conveyor far from the world's origin).
+    """
     c = layout.conveyor
+    _check_precision(layout, dtype)
     rot = jnp.asarray(tool_rotation(layout), dtype)
     if c.path == "arc":
         return _ik.Arc(centre=jnp.asarray(c.centre, dtype), axis=jnp.asarray(c.axis, dtype), start=jnp.asarray(c.start, dtype),
                        radius=jnp.asarray(c.radius, dtype), rot=rot, turns=jnp.asarray(1.0 if c.tool_turns else 0.0, dtype))
     return _ik.Line(foot=jnp.asarray(c.foot, dtype), direction=jnp.asarray(c.direction, dtype), rot=rot)
+
+
+def _check_precision(layout: Layout, dtype) -> None:
+    from dtl_jax.layout import LayoutError, precision_error
+
+    c = layout.conveyor
+    if c.path == "arc":
+        # Points up to |centre| + r from the world's origin; lam up to pi r.
+        key, value = "conveyor.centre", float(np.linalg.norm(c.centre)) + c.radius
+        if np.pi * c.radius > value:
+            key, value = "conveyor.radius", np.pi * c.radius
+    else:
+        # lam about the base's projection on the line, points near it: the foot's distance bounds both.
+        key, value = "conveyor.origin", float(np.linalg.norm(c.foot)) + float(np.linalg.norm(layout.robot.base)) + layout.robot.reach
+    msg = precision_error(dtype, "the largest position on this conveyor (from the world's origin, or along it)", value)
+    if msg is not None:
+        raise LayoutError(layout.source, key, msg)
 
 
 def seed_of(layout: Layout, robot: Robot) -> np.ndarray:

@@ -26,7 +26,7 @@ from dtl_jax import ik as _ik
 from dtl_jax import speed as _speed
 from dtl_jax import tracking as _tracking
 from dtl_jax.cache import Program, caller_config
-from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, first_off_arm, unheld_motion_error, unheld_position_error
+from dtl_jax.layout import UNIT_TOL, Layout, far_reach_error, first_off_arm, precision_error, unheld_motion_error, unheld_position_error
 
 __all__ = ["ContourMap", "Sweep", "TrackingRegion", "contour_map", "default_chunk_points", "load_sweep", "sweep", "tracking_region"]
 
@@ -53,7 +53,7 @@ class Sweep:
         in_gtl: (O, K, D, N) bool, inside the geometric tracking line.
         outside: (O, K, D, N) int8, why a point is outside the GTL: index into
             ``OUTSIDE_NAMES`` (0 inside; -1 in a sweep saved before it was recorded).
-        meta: layout name, file, TOML text and hash, versions, dtype, date.
+        meta: layout name, file, TOML text and hash, the dtl_jax, JAX and MuJoCo versions, dtype, date.
     """
 
     origins: np.ndarray
@@ -269,6 +269,10 @@ def sweep(
         dirs = np.broadcast_to(directions[None, :, None, :], (O, K, D, 3)).reshape(-1, 3)
     _check_in_arm_plane(rob, feet, (O, K, D), arc)
     L = feet.shape[0]
+    for name, x in (("lam", np.abs(lam).max()), ("origins and offsets", np.linalg.norm(feet, axis=1).max() + (offsets.max() if arc else 0.0))):
+        msg = precision_error(dtype, f"the largest of {name}", float(x))
+        if msg is not None:
+            raise ValueError(f"{name}: {msg}")
 
     devices = list(jax.local_devices() if devices is None else devices)
     ndev = len(devices)

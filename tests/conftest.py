@@ -87,6 +87,14 @@ def _program_cache_restored():
     cache._dir = before
 
 
+@pytest.fixture(autouse=True)
+def _x64_restored():
+    """float64 again after every test: ``cli.main(["--float32", ...])`` turns x64 off for the
+    rest of its process, as a CLI run would, and the next test on that worker ran in float32."""
+    yield
+    jax.config.update("jax_enable_x64", True)
+
+
 @pytest.fixture
 def no_program_cache(monkeypatch):
     """The program cache off for one test (one that counts what it compiles)."""

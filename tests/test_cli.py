@@ -17,7 +17,7 @@ CASES = [
     (["profile", LAY, "--speed", "-1", "--out", "{tmp}/out/p.png"], "--speed -1.0: must be a positive finite number [m/s]"),
     (["profile", LAY, "--speed", "inf", "--out", "{tmp}/out/p.png"], "--speed inf"),
     (["profile", LAY, "--offset", "nan", "--out", "{tmp}/out/p.png"], "--offset nan: must be a finite number [m]"),
-    (["profile", LAY, "--points", "1", "--out", "{tmp}/out/p.png"], "--points must be >= 2"),
+    (["profile", LAY, "--points", "1", "--out", "{tmp}/out/p.png"], "--points 1: from 2 to 1e+08"),
     (["profile", LAY, "--out", "{tmp}/out"], "is a directory"),
     (["profile", LAY, "--out", "{tmp}/file/p.png"], "cannot create the directory"),
     (["contour", LAY, "--offsets", "1:0:5", "--out", "{tmp}/out/c.png"], "A < B"),
@@ -44,7 +44,13 @@ CASES = [
     (["optimise", LAY, "--bounds", "offset=1:0", "--out", "{tmp}/out/b.toml"], "offset"),
     (["optimise", LAY, "--speed", "nan", "--out", "{tmp}/out/b.toml"], "--speed nan"),
     (["optimise", LAY, "--window", "0", "--out", "{tmp}/out/b.toml"], "--window 0.0: must be a positive finite number [m]"),
-    (["optimise", LAY, "--starts", "0", "--out", "{tmp}/out/b.toml"], "--starts must be >= 1"),
+    (["optimise", LAY, "--starts", "0", "--out", "{tmp}/out/b.toml"], "--starts must be from 1 to 10000"),
+    # Sizes no machine holds (7 TiB of results: a MemoryError traceback, before), a name the file
+    # system refuses (its temporary file's name was longer still: the result was lost at the end).
+    (["optimise", LAY, "--starts", "1000000000000", "--out", "{tmp}/out/b.toml"], "--starts must be from 1 to 10000"),
+    (["profile", LAY, "--points", "1000000000000", "--out", "{tmp}/out/p.png"], "--points 1000000000000: from 2 to 1e+08"),
+    (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/" + "a" * 260 + ".json"], "File name too long"),
+    (["dtl", LAY, "--offset", "-inf"], "--offset -inf: must be a finite number"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/file/b.png"], "--figure"),
     (["reproduce-paper", "--layout", "{tmp}/missing.toml", "--out", "{tmp}/out/r"], "missing.toml"),
     (["reproduce-paper", "--out", "{tmp}/file/r"], "cannot create the directory"),
@@ -172,6 +178,77 @@ def test_a_conveyor_far_from_the_robot_is_bad_input(tmp_path, capsys):
     assert cli.main(["dtl", str(far)]) == 2
     err = capsys.readouterr().err
     assert err == f"dtl-jax: error: {far}: conveyor.origin: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach 2 m), got 1e+17 m\n"
+
+
+def test_a_conveyor_too_far_for_float32_is_bad_input_there_only(tmp_path, capsys):
+    """An origin 1.9e5 m along the belt (float32 spacing 1.6 cm there; within ``FAR_REACHES``):
+    --float32 put the GTL's ends 1-2 cm off with zero-length pieces, exit 0; now exit 2 naming
+    the key and the spacing. In float64 it is the paper's GTL moved by 1.9e5 m."""
+    import shutil
+
+    from dtl_jax.tracking import geometric_tracking_line
+
+    shutil.copytree(LAYOUTS / "robots", tmp_path / "robots")
+    far = tmp_path / "far.toml"
+    far.write_text((LAYOUTS / "paper_2link.toml").read_text().replace("origin = [0.0, 0.0, 0.0]", "origin = [190000.0, 0.0, 0.0]"))
+    assert cli.main(["--float32", "dtl", str(far)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"dtl-jax: error: {far}: conveyor.origin: ") and "float32 numbers are 0.0156 m apart" in err, err
+    assert cli.main(["sweep", str(LAYOUTS / "paper_2link.toml"), "--float32", "--lam=-190001:-189998:11", "--out", str(tmp_path / "s.npz")]) == 2
+    assert "lam: the largest of lam is 190001 m, where float32 numbers are 0.0156 m apart" in capsys.readouterr().err
+    assert not (tmp_path / "s.npz").exists()
+    import jax
+
+    import dtl_jax
+
+    jax.config.update("jax_enable_x64", True)  # cli.main(["--float32", ...]) turned it off
+    (a, b), = geometric_tracking_line(dtl_jax.load_layout(far))  # float64 (this suite's)
+    # The paper's GTL (-1.519868, 1.519868) at d = 1.3, moved: to float64's spacing at 1.9e5 m.
+    assert a + 190000.0 == pytest.approx(-1.5198684159, abs=1e-9) and b + 190000.0 == pytest.approx(1.5198684159, abs=1e-9)
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_computing(tmp_path, capsys, monkeypatch):
+    """reproduce-paper into a folder where paper.json is a directory computed 54 s, overwrote the
+    figures, then failed; a copy into a folder whose robots/ is a file left the TOML alone in it.
+    Both are refused with nothing written; a 245-byte output name (legal, but its temporary file's
+    name was not) is written."""
+    import importlib
+
+    def no_computation(*a, **k):
+        raise AssertionError("computed before the outputs were checked")
+
+    rp = tmp_path / "rp"
+    (rp / "paper.json").mkdir(parents=True)
+    (rp / "fig2.png").write_text("an earlier figure")
+    monkeypatch.setattr(importlib.import_module("dtl_jax.sweep"), "_sweep_jit", no_computation)
+    monkeypatch.setattr(importlib.import_module("dtl_jax.tracking"), "_refine_jit", no_computation)
+    assert cli.main(["reproduce-paper", "--out", str(rp)]) == 2
+    assert f"--out {rp / 'paper.json'}: is a directory" in capsys.readouterr().err
+    assert (rp / "fig2.png").read_text() == "an earlier figure"
+    cp = tmp_path / "cp"
+    cp.mkdir()
+    (cp / "robots").write_text("a file")
+    assert cli.main(["layouts", "copy", "paper_2link", str(cp)]) == 2
+    assert "robots: file: is a file, where the folder for planar_2r.xml must be" in capsys.readouterr().err
+    assert sorted(x.name for x in cp.iterdir()) == ["robots"]
+    monkeypatch.undo()
+    long = tmp_path / ("a" * 240 + ".json")
+    assert cli.main(["profile", LAY, "--points", "11", "--out", str(tmp_path / "p.png"), "--json", str(long)]) == 0
+    assert long.is_file() and sorted(x.name for x in tmp_path.iterdir() if x.name.startswith(".")) == []
+
+
+def test_a_run_too_large_for_memory_exits_2(tmp_path, capsys, monkeypatch):
+    """A MemoryError (numpy's "Unable to allocate 7.28 TiB" for a sweep of 10^12 points: each
+    axis within its bound) is one line and exit 2, not a traceback."""
+    import dtl_jax
+
+    def too_large(*a, **k):
+        raise MemoryError("Unable to allocate 7.28 TiB for an array with shape (10000, 100000000) and data type float64")
+
+    monkeypatch.setattr(dtl_jax, "sweep", too_large)
+    assert cli.main(["sweep", LAY, "--lam", "-2:2:11", "--out", str(tmp_path / "s.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dtl-jax: error: not enough memory for this run (Unable to allocate 7.28 TiB") and len(err.strip().splitlines()) == 1
 
 
 def test_an_analysis_without_an_answer_exits_2_but_other_runtime_errors_propagate(capsys, monkeypatch):

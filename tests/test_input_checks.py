@@ -538,3 +538,84 @@ def test_an_absurd_payload_is_refused_naming_the_key(write):
     _refused(_edit(write, PAPER, 'task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1e300 }'), "robot.payload.mass", "must be at most 1e+06 kg, got 1e+300 kg")
     _refused(_edit(write, PAPER, 'task = ["x", "y"]', 'task = ["x", "y"]\npayload = { mass = 1.0, com = [1e200, 0.0, 0.0] }'), "robot.payload.com",
              "must be at most 1000 m from the site, got |com| = 1e+200 m")
+
+
+# Found by a bad-input review on 2026-12-17 --------------------------------------------------
+
+#: The paper's arm with one attribute to replace per case (MuJoCo reads "nan" and "inf" with a
+#: warning only).
+NAN_ARM = """<mujoco>
+  <compiler angle="radian"/>
+  <option gravity="{gravity}"/>
+  <worldbody>
+    <body name="link1">
+      <joint name="q1" type="hinge" axis="0 0 1" range="-0.5 3.6"/>
+      <inertial pos="{ipos}" mass="1" diaginertia="1e-10 1e-10 1e-10"/>
+      <body name="link2" pos="{pos}">
+        <joint name="q2" type="hinge" axis="{axis}" range="{range}" armature="{armature}"/>
+        <inertial pos="0.5 0 0" mass="{mass}" diaginertia="1e-10 1e-10 1e-10"/>
+        <site name="tool" pos="{site}"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+NAN_DEFAULTS = dict(gravity="0 0 -9.81", ipos="0.5 0 0", pos="1 0 0", axis="0 0 1", range="0 2.5", armature="0", mass="1", site="1 0 0")
+
+
+@pytest.mark.parametrize(
+    "attr, value, words",
+    [
+        # Each gave a number (range: q2 silently unlimited, another GTL; armature: as if 0;
+        # inertial pos: as if 0, MuJoCo's "not given"; gravity: an empty DTL blamed on a limit)
+        # or "SVD did not converge", naming nothing.
+        ("range", "0 nan", "joint 'q2': range is [0.0, nan]; expected finite numbers"),
+        ("armature", "nan", "joint 'q2': armature is nan"),
+        ("ipos", "nan 0 0", "body 'link1': inertial pos is [nan, 0.0, 0.0]"),
+        ("gravity", "0 nan -9.81", "<option gravity> is [0.0, nan, -9.81]"),
+        ("pos", "nan 0 0", "body 'link2': pos is [nan, 0.0, 0.0]"),
+        ("mass", "inf", "body 'link2': mass is inf"),
+        ("axis", "0 nan 1", "joint 'q2': axis is"),
+        ("site", "nan 0 0", "site 'tool': pos is [nan, 0.0, 0.0]"),
+    ],
+)
+def test_nan_or_inf_in_the_robot_file_is_refused_naming_the_element(write, tmp_path, monkeypatch, attr, value, words):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's warning of the NaN goes to MUJOCO_LOG.TXT here
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        write(f"{attr}.xml", NAN_ARM.format(**dict(NAN_DEFAULTS, **{attr: value})))
+        _refused(_layout(write, f"{attr}.xml"), "robot.mjcf", f"{attr}.xml: {words}")
+
+
+def test_an_infinite_joint_range_side_still_means_unbounded(write):
+    """range="0 inf": no upper bound (MuJoCo keeps the joint limited with an infinite side), as
+    before; only NaN is refused. The GTL is then the unlimited arm's at d = 1.3 m (q2 > 0
+    reaches the whole annulus chord: -1.5198684 to 1.5198684, the same as with [0, 2.5] there)."""
+    write("inf.xml", NAN_ARM.format(**dict(NAN_DEFAULTS, range="0 inf")))
+    path = _layout(write, "inf.xml")
+    path.write_text(path.read_text() + "[ik]\nseed = [0.5, 1.5]\n")  # the default seed, q2 = 0, is singular
+    lay = dtl_jax.load_layout(path)
+    assert lay.robot.q_upper[1] == np.inf
+    (a, b), = dtl_jax.geometric_tracking_line(lay)
+    assert a == pytest.approx(-1.5198684159, abs=1e-9) and b == pytest.approx(1.5198684159, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "text, key, words",
+    [
+        # A TOML integer beyond float's range: an OverflowError traceback, before.
+        ("offset = 1" + "0" * 400, "conveyor.offset", "expected a finite number"),
+        # Arrays nested 5000 deep: tomllib's RecursionError traceback, before.
+        ("offset = " + "[" * 5000 + "]" * 5000, "file", "nested too deep"),
+    ],
+    ids=["integer-1e400", "nested-5000"],
+)
+def test_unusable_toml_numbers_and_nesting_are_layout_errors(write, text, key, words):
+    path = write("bad.toml", (LAYOUTS / "paper_2link.toml").read_text().replace("offset = 1.3", text).replace('"robots/', f'"{(LAYOUTS / "robots").as_posix()}/'))
+    _refused(path, key, words)
+
+
+def test_a_robot_path_with_a_nul_byte_is_a_layout_error(write):
+    """"embedded null byte", naming nothing, before."""
+    path = _layout(write, "robots/plan\\u0000ar.xml")
+    _refused(path, "robot.mjcf", "expected a file path, got 'robots/plan\\x00ar.xml'")
