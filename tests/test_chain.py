@@ -163,3 +163,22 @@ def test_layouts_compute_the_same_profile_on_either_backend(layout):
     np.testing.assert_allclose(a.eps[a.in_gtl], b.eps[b.in_gtl], rtol=1e-9)
     with pytest.raises(ValueError, match="backend must be one of"):
         lay.with_backend("warp")
+
+
+# A minute of compiling MJX's query programs. The default run holds MJX's kinematics and path
+# terms to MuJoCo C's (test_tree_matches_mujoco_c, test_path_terms_match_mujoco_c) and the query
+# programs on MJX to the chain's (the SCARA's profile above); the roots are backend-independent
+# code, tested on the chain backend against the closed form (test_tracking.py).
+@pytest.mark.slow
+def test_the_mjx_backend_gives_the_chain_backends_dtl():
+    """The paper arm's DTL(0.7 m/s) on MJX equals the chain backend's to the root solver's
+    tolerance (both bisect to rounding in float64)."""
+    import dtl_jax
+
+    from conftest import LAYOUTS
+
+    lay = dtl_jax.load_layout(LAYOUTS / "paper_2link.toml")
+    a = dtl_jax.dynamic_tracking_line(lay, 0.7)
+    b = dtl_jax.dynamic_tracking_line(lay.with_backend("mjx"), 0.7)
+    assert len(a) == len(b) == 1
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-9)

@@ -87,19 +87,22 @@ def test_import_changes_no_global_settings():
 def test_a_chain_backend_query_imports_neither_mjx_nor_matplotlib(paper_layout):
     """MJX (half a second to import) is loaded only for the "mjx" backend, matplotlib only to
     draw: importing dtl_jax and its CLI and answering a DTL query on the default backend load
-    neither (every CLI query pays its imports), and the mjx backend then loads MJX and gives the
-    same DTL."""
+    neither (every CLI query pays its imports), and the mjx backend's first kinematics then
+    loads MJX (its DTL equals the chain's: test_chain.py, a minute of compiling MJX's query
+    programs in this subprocess before)."""
     code = (
         "import sys, jax; jax.config.update('jax_enable_x64', True); import dtl_jax, dtl_jax.cli; "
+        "import jax.numpy as jnp; from dtl_jax import robot; "
         f"lay = dtl_jax.load_layout({str(paper_layout.source)!r}); "
         "d = dtl_jax.dynamic_tracking_line(lay, 0.7); "
         "print(int('mujoco.mjx' in sys.modules), int('matplotlib' in sys.modules)); "
-        "m = dtl_jax.dynamic_tracking_line(lay.with_backend('mjx'), 0.7); "
-        "print(int('mujoco.mjx' in sys.modules), max(abs(a - b) for x, y in zip(d, m) for a, b in zip(x, y)))"
+        "q = jnp.array([0.3, 1.1]); a = robot.site_pose(lay.robot, q)[0]; "
+        "b = robot.site_pose(lay.with_backend('mjx').robot, q)[0]; "
+        "print(int('mujoco.mjx' in sys.modules), float(jnp.abs(a - b).max()), len(d))"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     first, second = proc.stdout.split("\n")[:2]
     assert first == "0 0"
-    loaded, diff = second.split()
-    assert loaded == "1" and float(diff) < 1e-9  # the DTL ends agree to the root solver's tolerance
+    loaded, diff, pieces = second.split()
+    assert loaded == "1" and float(diff) < 1e-12 and pieces == "1"  # float64 kinematics of two links: rounding
