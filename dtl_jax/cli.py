@@ -457,6 +457,14 @@ def _bounds(text: str) -> dict:
     return out
 
 
+def _flag_words(msg: str) -> str:
+    """A placement check's message (``vary: ...``, ``bounds['radius']: ...``) with the CLI's flags."""
+    import re
+
+    msg = re.sub(r"^bounds\['(\w+)'\]", r"--bounds \1", msg)
+    return re.sub(r"^(vary|bounds):", r"--\1:", msg)
+
+
 def _vectors(text: str, name: str):
     import numpy as np
 
@@ -522,7 +530,10 @@ def _optimise(args) -> None:
     lay = dtl_jax.load_layout(args.layout)
     vary = None if args.vary is None else tuple(x.strip() for x in args.vary.split(",") if x.strip())
     kw = dict(vary=vary, bounds=_bounds(args.bounds), starts=args.starts, steps=args.steps)
-    varied = dtl_jax.optimise._check_vary(lay, vary, None)[0] if kw["bounds"] else ()
+    try:  # before computing, in the flags' words: --vary, --bounds NAME (the API's are vary=, bounds[NAME])
+        varied = dtl_jax.optimise._check_vary(lay, vary, kw["bounds"])[0]
+    except ValueError as exc:
+        raise UsageError(_flag_words(str(exc))) from None
     for k in kw["bounds"]:
         if k not in varied and k in dtl_jax.optimise._params_of(lay):  # a bound that would silently do nothing
             raise UsageError(f"--bounds {k}: not varied (--vary {','.join(varied)}): add it to --vary, or drop its bound")

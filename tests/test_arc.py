@@ -532,10 +532,16 @@ def test_the_turntables_query_programs_reloaded_from_the_cache_give_the_same_gtl
     assert first and again == first
 
 
-def test_radius_bounds_at_or_below_zero_are_refused_as_bounds(tmp_path):
+def test_radius_bounds_at_or_below_zero_are_refused_as_bounds(tmp_path, capsys):
     """--bounds radius=-0.5:-0.1 was blamed on the layout file ("conveyor.radius: expected a
     positive finite number, got -0.0999"), whose radius was 0.5."""
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5)
     with pytest.raises(ValueError, match=r"bounds\['radius'\]: an arc's radius must stay > 0, got \(-0.5, -0.1\)"):
         dtl_jax.optimise._check_vary(lay, ("radius",), {"radius": (-0.5, -0.1)})
     assert dtl_jax.optimise._check_vary(lay, ("radius",), {"radius": (0.1, 0.9)})[1] == {"radius": (0.1, 0.9)}
+    # The CLI says it in its flag's words.
+    from dtl_jax import cli
+
+    assert cli.main(["optimise", str(lay.source), "--vary", "radius", "--bounds", "radius=-0.5:-0.1", "--out", str(tmp_path / "b.toml")]) == 2
+    assert capsys.readouterr().err == "dtl-jax: error: --bounds radius: an arc's radius must stay > 0, got (-0.5, -0.1)\n"
+    assert not (tmp_path / "b.toml").exists()

@@ -145,7 +145,7 @@ def test_constants_snap_only_rounding():
 # The SCARA (a slide joint, gravity, n = 4: the array-step eliminations) in the default run; the
 # UR5e's MJX profile costs a minute and a half of compiling, and test_six_axis holds MJX's UR5e
 # path terms to MuJoCo C's in the default run (pytest -m slow runs this one on the UR5e too).
-@pytest.mark.parametrize("layout", ["scara_conveyor.toml", pytest.param("ur5e_conveyor.toml", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("layout", [pytest.param("scara_conveyor.toml", marks=pytest.mark.xdist_group("scara")), pytest.param("ur5e_conveyor.toml", marks=pytest.mark.slow)])
 def test_layouts_compute_the_same_profile_on_either_backend(layout):
     """Layout.with_backend: a shipped cell's speed profile from MJX equals the chain backend's
     (both exact rigid-body algorithms in float64; the IK walks stop at 64 eps residual)."""

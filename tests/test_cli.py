@@ -39,9 +39,11 @@ CASES = [
     (["sweep", LAY, "--offsets", "", "--out", "{tmp}/out/s.npz"], "--offsets '': expected A:B:N"),
     (["contour", LAY, "--lam", "", "--out", "{tmp}/out/c.png"], "--lam '': expected A:B:N"),
     (["sweep", LAY, "--out", "{tmp}/file/s.npz"], "cannot create the directory"),
-    (["optimise", LAY, "--vary", "offset,yaw", "--out", "{tmp}/out/b.toml"], "yaw"),
+    (["optimise", LAY, "--vary", "offset,yaw", "--out", "{tmp}/out/b.toml"], "--vary: unknown parameter 'yaw'; allowed for a line: offset, height, direction, pitch"),
     (["optimise", LAY, "--bounds", "offset=2", "--out", "{tmp}/out/b.toml"], "--bounds 'offset=2': expected NAME=LO:HI"),
-    (["optimise", LAY, "--bounds", "offset=1:0", "--out", "{tmp}/out/b.toml"], "offset"),
+    (["optimise", LAY, "--bounds", "offset=1:0", "--out", "{tmp}/out/b.toml"], "--bounds offset: expected finite lo < hi, got (1.0, 0.0)"),
+    # The flags' words, not the API's (bounds['offset'], vary:): what the user typed.
+    (["optimise", LAY, "--bounds", "yaw=0:1", "--out", "{tmp}/out/b.toml"], "--bounds: unknown parameter 'yaw'; allowed: offset, height, direction, pitch"),
     (["optimise", LAY, "--speed", "nan", "--out", "{tmp}/out/b.toml"], "--speed nan"),
     (["optimise", LAY, "--window", "0", "--out", "{tmp}/out/b.toml"], "--window 0.0: must be a positive finite number [m]"),
     (["optimise", LAY, "--starts", "0", "--out", "{tmp}/out/b.toml"], "--starts must be from 1 to 10000"),
@@ -67,7 +69,7 @@ CASES = [
     (["layouts", "paper_2link"], "layouts paper_2link: unknown; to copy one, say 'dtl-jax layouts copy NAME DIR'"),
     # Untracked belt motion (the planar arm holds x, y): a sweep direction and a search's pitch.
     (["sweep", LAY, "--directions", "0.6,0,0.8", "--out", "{tmp}/out/s.npz"], "directions[0] moves the part along z, which robot.task = ['x', 'y'] does not hold"),
-    (["optimise", LAY, "--vary", "offset,pitch", "--out", "{tmp}/out/b.toml"], "vary: pitch (it turns the belt towards [0.0, 0.0, 1.0]) moves the part along z"),
+    (["optimise", LAY, "--vary", "offset,pitch", "--out", "{tmp}/out/b.toml"], "--vary: pitch (it turns the belt towards [0.0, 0.0, 1.0]) moves the part along z"),
     (["optimise", LAY, "--vary", "offset", "--bounds", "height=0:1", "--out", "{tmp}/out/b.toml"], "--bounds height: not varied (--vary offset): add it to --vary, or drop its bound"),
     (["profile", LAY, "--out", "{tmp}/out/p.txt"], "--out {tmp}/out/p.txt: a figure is written as .png, .pdf, .svg (by the suffix), not .txt"),
     (["optimise", LAY, "--out", "{tmp}/out/b.toml", "--figure", "{tmp}/out/f"], "--figure {tmp}/out/f: a figure is written as .png, .pdf, .svg (by the suffix), not no suffix"),

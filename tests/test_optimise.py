@@ -276,7 +276,7 @@ def test_cli_optimise_writes_layout_figure_and_json(paper_layout, tmp_path, caps
     # Bad input: one line on stderr, exit code 2, nothing written.
     bad = tmp_path / "bad.toml"
     assert cli.main(["optimise", lay, "--vary", "offset,yaw", "--out", str(bad)]) == 2
-    assert "vary: unknown parameter 'yaw'" in capsys.readouterr().err
+    assert "--vary: unknown parameter 'yaw'" in capsys.readouterr().err
     assert cli.main(["optimise", lay, "--bounds", "offset=2", "--out", str(bad)]) == 2
     assert cli.main(["optimise", lay, "--speed", "-1", "--out", str(bad)]) == 2
     assert not bad.exists()
@@ -318,6 +318,7 @@ def test_bounds_for_parameters_not_varied_are_accepted_by_the_api(paper_layout):
 
 
 @pytest.mark.xdist_group("scara")  # one worker compiles the SCARA's programs
+@pytest.mark.xdist_group("scara")  # its DTL queries: the SCARA's query programs, compiled once on that worker
 def test_scara_gradient_against_differences_of_the_dtl():
     """The SCARA (a slide joint: on a horizontal line its f_lamlam is 0 everywhere, where
     sqrt(|f_lamlam| / A) has an infinite derivative): the placement gradient is finite and equals

@@ -253,6 +253,7 @@ def test_a_belt_grazing_the_outer_reach_has_both_ends_at_it(paper_layout):
         np.testing.assert_allclose([a, b_], [ra, rb], atol=2 * SCARA_END_TOL, err_msg=f"grid {grid}")
 
 
+@pytest.mark.xdist_group("scara")  # one worker compiles the SCARA's query programs
 def test_scara_gtl_is_the_seeds_elbow_alone_on_straight_lines():
     """The bundled SCARA's belt at offsets from 0.05 to 0.58 m (and behind the base): the GTL is
     the closed form's on the seed's elbow (J2 > 0) alone. At 0.05 m the belt touches the inner

@@ -139,6 +139,7 @@ def test_with_pi_over_2_written_exactly_the_urdf_is_the_mjcf_to_rounding(tmp_pat
         np.testing.assert_allclose(ta[4], RZ @ tb[4], atol=EXACT)
 
 
+@pytest.mark.xdist_group("ur5e")  # the MJCF arm's query programs: test_shipped_robots' UR5e queries compile them on that worker
 def test_tracking_lines_agree(layouts):
     """(c) GTL and DTL, in lam [m]: the same line of the same arm. Both are bisected to rounding
     (52 steps); the ends move with the arms' 2.05e-10 rad difference by ~1e-10 m (measured:
