@@ -9,9 +9,10 @@ import numpy as np
 
 from dtl_jax import plots
 from dtl_jax._io import metadata, write_json
+from dtl_jax.cache import in_background
 from dtl_jax.layout import Layout, bundled_layout, load_layout
 from dtl_jax.speed import speed_profile
-from dtl_jax.sweep import contour_map, tracking_region
+from dtl_jax.sweep import contour_map, prepare_tracking_region, tracking_region
 from dtl_jax.tracking import dynamic_tracking_line, geometric_tracking_line, search_range
 
 __all__ = ["PAPER_VALUES", "check_paper_layout", "default_layout_path", "offset_range", "max_vbar", "reproduce_paper"]
@@ -96,16 +97,21 @@ def reproduce_paper(out_dir: str | os.PathLike, layout: Layout | str | os.PathLi
         layout = load_layout(layout)
     check_paper_layout(layout)
     lay = layout.with_conveyor(offset=1.3)
-    gtl = geometric_tracking_line(lay)
-    dtl = {v: dynamic_tracking_line(lay, v) for v in (0.4, 0.7)}
-    span = (gtl[0][0] - 0.05, gtl[-1][1] + 0.05) if gtl else (-2.0, 2.0)
-    prof = speed_profile(lay, np.linspace(*span, 1601))
-    vmax, lam_at = max_vbar(lay, *span)
-    plots.save_figure(plots.plot_profile(prof, gtl, dtl, title=f"{layout.name}: d = 1.3 m"), out / "fig2.png")
-
     d_lo, d_hi = offset_range(layout)
     ds = np.linspace(d_lo, d_hi, offsets)
-    cm = contour_map(layout, ds, np.linspace(*search_range(layout), lam_points))
+    # The contour map and the regions' program (the largest) in two more threads meanwhile: a
+    # first run's wall time is its programs' compile times, and XLA compiles without Python's
+    # lock (72 -> 48 s on 2 cores for the regions' alone, BENCHMARKS.md).
+    maps: list = []
+    with in_background(prepare_tracking_region, layout, ds, 0.5, quiet=True), \
+            in_background(lambda: maps.append(contour_map(layout, ds, np.linspace(*search_range(layout), lam_points)))):
+        gtl = geometric_tracking_line(lay)
+        dtl = {v: dynamic_tracking_line(lay, v) for v in (0.4, 0.7)}
+        span = (gtl[0][0] - 0.05, gtl[-1][1] + 0.05) if gtl else (-2.0, 2.0)
+        prof = speed_profile(lay, np.linspace(*span, 1601))
+        vmax, lam_at = max_vbar(lay, *span)
+        plots.save_figure(plots.plot_profile(prof, gtl, dtl, title=f"{layout.name}: d = 1.3 m"), out / "fig2.png")
+    (cm,) = maps
     regions = [tracking_region(layout, ds, v) for v in (0.5, 0.7)]
     plots.save_figure(plots.plot_regions(layout, cm, regions, title=f"{layout.name}: feasible tracking regions"), out / "fig3.png")
     plots.save_figure(plots.plot_contour(cm, title=rf"{layout.name}: contour map of $\bar v$ [m/s]"), out / "fig4.png")

@@ -634,19 +634,9 @@ def _region(robot, with_gtl, limits, line, feet, dirs, lams, seed, speed):
 _region_jit = Program(_region, static_argnums=(0, 1))
 
 
-def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> TrackingRegion:
-    """DTL(v) on every line of ``offsets`` (speed 0 gives the GTLs), vmapped over the lines.
-
-    Args:
-        layout: the workcell.
-        offsets: (D,) strictly ascending offsets [m]; for an arc conveyor, its radii [m] (each
-            circle's lam over its own [-pi r, pi r]).
-        speed: line speed v [m/s] (>= 0).
-        grid: grid points per line for bracketing.
-
-    Raises:
-        ValueError: offsets not finite or not strictly ascending, or speed not finite and >= 0.
-    """
+def _region_args(layout: Layout, offsets, speed: float, grid: int):
+    """``tracking_region``'s checked offsets (D,), whether the path is an arc, and its program's
+    arguments."""
     grid = _tracking.check_grid(grid)
     offsets = _check_axis("offsets", offsets)
     if np.any(np.diff(offsets) <= 0):  # the area integrates over them: descending ones gave a negative area
@@ -670,7 +660,31 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
         dirs = jnp.broadcast_to(jnp.asarray(c.direction, dtype), (offsets.size, 3))
         # Offsets move the line along the normal (perpendicular to b): every line has the same range.
         lams = jnp.broadcast_to(jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype), (offsets.size, grid))
-    iv, gtl = _region_jit(rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
+    return offsets, arc, (rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
+
+
+def prepare_tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> None:
+    """Compile (or load) the program of ``tracking_region(layout, offsets, speed, grid=grid)``
+    without running it: for a caller with other work meanwhile (``cache.in_background``). Any
+    speed (> 0 on an arc) and offsets of the same count use it."""
+    _region_jit.prepare(*_region_args(layout, offsets, speed, grid)[2])
+
+
+def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> TrackingRegion:
+    """DTL(v) on every line of ``offsets`` (speed 0 gives the GTLs), vmapped over the lines.
+
+    Args:
+        layout: the workcell.
+        offsets: (D,) strictly ascending offsets [m]; for an arc conveyor, its radii [m] (each
+            circle's lam over its own [-pi r, pi r]).
+        speed: line speed v [m/s] (>= 0).
+        grid: grid points per line for bracketing.
+
+    Raises:
+        ValueError: offsets not finite or not strictly ascending, or speed not finite and >= 0.
+    """
+    offsets, arc, args = _region_args(layout, offsets, speed, grid)
+    iv, gtl = _region_jit(*args)
     if bool(jnp.any(iv.overflow)):
         raise _tracking.AnalysisError(f"more than {_tracking.MAX_INTERVALS} intervals on a line (tracking.MAX_INTERVALS): its feasibility changes too often to report")
     as_lists = lambda x: [[(float(a), float(b)) for a, b in zip(np.asarray(x.start)[i, : c], np.asarray(x.end)[i, : c])] for i, c in enumerate(np.asarray(x.count))]  # noqa: E731
