@@ -198,7 +198,9 @@ def point_speed_and_pose(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.
     e = jnp.concatenate([e_v, e_a, e_t])
     eps_raw = jnp.max(e)
     u_min = jnp.max(u_lo)
-    feasible = valid & jnp.isfinite(u_min) & jnp.isfinite(eps_raw) & (u_min * eps_raw**2 <= 1.0)
+    # u_min eps^2 <= 1 as sqrt(u_min) eps <= 1: eps^2 overflows past 1.3e154 (float64; 1.8e19 in
+    # float32), where 0 * inf was NaN and a feasible point infeasible.
+    feasible = valid & jnp.isfinite(u_min) & jnp.isfinite(eps_raw) & ((u_min <= 0) | (_safe_sqrt(u_min) * eps_raw <= 1.0))
     k = jnp.argmax(e)
     n = robot.n
     inf = jnp.asarray(jnp.inf, eps_raw.dtype)
@@ -214,10 +216,11 @@ def point_speed_and_pose(robot: Robot, limits: Limits, line: _ik.Line, lam: jax.
         vmin=jnp.where(feasible, _safe_sqrt(u_min), inf),
         binding=jnp.where(feasible, k // n, -1),
         binding_joint=jnp.where(feasible, k % n, -1),
-        f_lam=fl,
-        f_lamlam=fll,
-        h=h,
-        g=g,
+        # 0 outside the GTL: there they were q_safe's (the seed's, or inf/NaN where it is singular).
+        f_lam=jnp.where(valid, fl, 0.0),
+        f_lamlam=jnp.where(valid, fll, 0.0),
+        h=jnp.where(valid, h, 0.0),
+        g=jnp.where(valid, g, 0.0),
     )
     return sp, q, jac6
 
@@ -259,8 +262,8 @@ class SpeedProfile:
         eps_velocity, eps_acceleration, eps_torque: (N,) the three parts [s/m]; inf outside the GTL.
         binding: (N,) int, the constraint that sets vbar: index into ``BINDING_NAMES``; -1 outside.
         binding_joint: (N,) int, the joint that sets vbar; -1 outside.
-        f_lam, f_lamlam: (N, n) dq/dlam [rad/m] and d2q/dlam2 [rad/m^2].
-        h, g: (N, n) the parametric dynamics of eq. (15): tau = v^2 h + g [N m].
+        f_lam, f_lamlam: (N, n) dq/dlam [rad/m] and d2q/dlam2 [rad/m^2]; 0 outside the GTL.
+        h, g: (N, n) the parametric dynamics of eq. (15): tau = v^2 h + g [N m]; 0 outside the GTL.
         outside: (N,) int8, why a point is outside the GTL: index into ``OUTSIDE_NAMES`` (0
             inside; else the first that holds of not converged, out of range, singular).
     """

@@ -140,3 +140,40 @@ def test_a_short_profile_through_a_singular_point_keeps_the_branch(tmp_path):
     assert len(gtl) == 2 and abs(gtl[0][1]) < 1e-5 and abs(gtl[1][0]) < 1e-5
     grid = np.linspace(-0.3, 0.3, 201)
     np.testing.assert_array_equal(dtl_jax.speed_profile(lay, grid).in_gtl, [any(a < x < b for a, b in gtl) for x in grid])
+
+
+def test_joint_limits_tiny_enough_to_square_past_overflow_keep_their_speed(paper_layout):
+    """Velocity limits of 1e-160 rad/s: eps ~ 1e160, whose square overflows float64. The point was
+    declared infeasible (0 * inf in u_min eps^2 <= 1: vbar 0, eps inf); vbar is V / max|f_lam|
+    (the velocity bound is the largest part by ~1e160) against the closed form's f_lam."""
+    import dataclasses
+
+    lam = np.array([0.0, 0.5])
+    V = 1e-160
+    prof = dtl_jax.speed_profile(dataclasses.replace(paper_layout, velocity=(V, V)), lam)
+    assert prof.in_gtl.all()
+    ref = [V / np.abs(REF.point(np.array([x, 1.3]), np.array([1.0, 0.0]))[1]).max() for x in lam]
+    np.testing.assert_allclose(prof.vbar, ref, rtol=EPS_RTOL)
+    np.testing.assert_allclose(prof.eps, 1 / np.asarray(ref), rtol=EPS_RTOL)
+
+
+def test_path_terms_outside_the_gtl_are_zero_even_from_a_singular_seed(paper_layout):
+    """Outside the GTL the point's terms were the stand-in configuration's (the seed's): the same
+    f_lam at every such point, and with a seed the layouts accept at q2 = 0 (in its range, but
+    singular) |f_lam| 5e16, |f_lamlam| 1e50. They are 0 there; inside they are the closed form's."""
+    import dataclasses
+
+    lam = np.linspace(-2.1, 2.1, 201)
+    for seed in ((0.7, 1.7), (0.7, 0.0)):
+        prof = dtl_jax.speed_profile(dataclasses.replace(paper_layout, seed=seed), lam)
+        out = ~prof.in_gtl
+        assert out.sum() > 50 and prof.in_gtl.sum() > 50
+        for name in ("f_lam", "f_lamlam", "h", "g"):
+            x = getattr(prof, name)
+            assert np.all(np.isfinite(x)), (seed, name)
+            np.testing.assert_array_equal(x[out], 0.0, err_msg=f"{seed} {name}")
+        # q2's range [0, 4 pi / 5] holds one branch: the closed form's, from either seed.
+        for i in np.flatnonzero(prof.in_gtl)[::10]:
+            _, fl, fll, h, _ = REF.point(np.array([lam[i], 1.3]), np.array([1.0, 0.0]))
+            np.testing.assert_allclose(prof.f_lam[i], fl, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(prof.h[i], h, rtol=1e-8, atol=1e-10)
