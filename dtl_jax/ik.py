@@ -196,7 +196,18 @@ def rotation_error(rot: jax.Array, target_rot: jax.Array) -> jax.Array:
     small = s2 < 1e-12
     s = jnp.sqrt(jnp.where(small, 1.0, s2))  # double where: no NaN gradient from sqrt at 0
     factor = jnp.where(small, 1.0 + s2 / 6.0, jnp.arctan2(s, c) / s)  # theta / sin(theta)
-    return factor * v
+    # Near a half turn sin(theta) * axis vanishes too (it read ~0 within 1e-6 rad of pi, where
+    # the error is pi): there the axis comes from the symmetric part, (E + E^T) / 2 =
+    # c I + (1 - c) a a^T, by its largest diagonal entry, signed along v (either sign at pi).
+    half = c < -0.5
+    B = (0.5 * (E + E.T) - c * jnp.eye(3, dtype=E.dtype)) / jnp.where(half, 1.0 - c, 1.0)
+    i = jnp.argmax(jnp.diagonal(B))
+    col = B[:, i] / jnp.sqrt(jnp.where(half, jnp.maximum(B[i, i], 1e-30), 1.0))  # B_ii >= 1/3 there
+    axis = jnp.where(col @ v < 0, -col, col)
+    near = half & (s2 < 1e-6)  # within 1e-3 rad of pi; farther, theta / sin(theta) * v is as accurate
+    sin_t = jnp.sqrt(jnp.where(near & (s2 > 0), s2, 1.0))  # double where: at pi exactly, sqrt(0)
+    theta = jnp.arctan2(jnp.where(near & (s2 > 0), sin_t, 0.0), c)
+    return jnp.where(near, theta * axis, factor * v)
 
 
 def residual(robot: Robot, pos: jax.Array, rot: jax.Array, target: jax.Array, target_rot: jax.Array) -> jax.Array:
