@@ -11,12 +11,13 @@ from dtl_jax.paper import reproduce_paper
 from dtl_jax.plots import plot_cell, plot_contour, plot_placement, plot_profile, plot_regions, save_figure
 from dtl_jax.speed import BINDING_NAMES, OUTSIDE_NAMES, SpeedProfile, speed_profile
 from dtl_jax.sweep import ContourMap, Sweep, TrackingRegion, contour_map, load_sweep, sweep, tracking_region  # noqa: F811 (the function sweep shadows its module's name here)
-from dtl_jax.tracking import AnalysisError, dynamic_tracking_line, geometric_tracking_line, search_range
+from dtl_jax.tracking import AnalysisError, CoarseGridWarning, dynamic_tracking_line, geometric_tracking_line, search_range
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AnalysisError",
+    "CoarseGridWarning",
     "BINDING_NAMES",
     "OUTSIDE_NAMES",
     "ContourMap",

@@ -652,6 +652,7 @@ def _region_args(layout: Layout, offsets, speed: float, grid: int):
         # Offsets are radii: each circle's lam over its own [-pi r, pi r].
         if np.any(offsets <= 0):
             raise ValueError("offsets: an arc's radii must be > 0")
+        _tracking.warn_if_coarse_arc(layout, grid, offsets.max())
         feet = jnp.asarray(np.broadcast_to(np.asarray(c.centre, float), (offsets.size, 3)), dtype)
         dirs = jnp.asarray(np.stack([offsets, 0 * offsets, 0 * offsets], -1), dtype)
         lams = jnp.asarray(offsets[:, None] * np.linspace(-np.pi, np.pi, grid)[None, :], dtype)

@@ -16,6 +16,7 @@ they meet. Other intervals narrower than the grid spacing can be missed (``grid`
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -29,7 +30,7 @@ from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.robot import Robot
 
-__all__ = ["geometric_tracking_line", "dynamic_tracking_line", "search_range", "tracking_lines"]
+__all__ = ["CoarseGridWarning", "geometric_tracking_line", "dynamic_tracking_line", "search_range", "tracking_lines"]
 
 #: Bisection steps: the grid spacing is halved this often (1e-3 m spacing -> 1e-18 m, i.e. to
 #: float64 resolution, well under the 1e-9 m asked for).
@@ -154,7 +155,10 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         def step(_, c):
             a, b, q = c
             mid = 0.5 * (a + b)
-            st = _ik.solve_point(robot, line, mid, q)
+            # Converged near FK's rounding floor, not within converge_tol: a target up to that
+            # far (4.5e-10 m on the paper arm) beyond reach passed, nearly stretched but regular,
+            # and put a GTL end there, 1e-7 m off along a line grazing the reach circle.
+            st = _ik.solve_point(robot, line, mid, q, DIP_NEWTON, tol=_ik.refine_tol(robot))
             sp = _speed.point_speed(robot, limits, line, mid, st, seed)
             # On the true end's branch: det J's sign changed means a singular point crossed
             # (at a change of branch the other side's branch may go on past it, regular).
@@ -284,9 +288,35 @@ def prepare_queries(layout: Layout, *, grid: int = GRID) -> None:
     _speed.evaluate_line_jit.prepare(layout.robot, *args)  # from out_shapes' trace, if it made one
 
 
+#: Fewest grid points an arc's query grid should put across the reach's diameter: fewer, and a
+#: GTL piece between two of them is missed (a review found GTL = [] on r = 1e4 m, 30.7 m apart).
+ARC_POINTS_IN_REACH = 16
+
+
+class CoarseGridWarning(UserWarning):
+    """An arc's query grid is too coarse for the arm's reach: GTL/DTL pieces can be missed."""
+
+
+def warn_if_coarse_arc(layout: Layout, grid: int, radius: float | None = None) -> None:
+    """Warn (:class:`CoarseGridWarning`) where an arc of ``radius`` (default the layout's),
+    gridded over its whole circle with ``grid`` points, puts fewer than ``ARC_POINTS_IN_REACH``
+    of them across the reach's diameter."""
+    c, reach = layout.conveyor, layout.robot.reach
+    if c.path != "arc" or not np.isfinite(reach):
+        return
+    r = c.radius if radius is None else float(radius)
+    spacing = 2 * np.pi * r / (grid - 1)
+    if 2 * reach < ARC_POINTS_IN_REACH * spacing:
+        need = int(np.ceil(ARC_POINTS_IN_REACH * np.pi * r / reach)) + 1
+        warnings.warn(f"the arc of radius {r:g} m is gridded over its whole circle, {spacing:.3g} m apart, against the arm's reach of {reach:.3g} m: "
+                      f"GTL/DTL pieces between grid points are missed; pass grid >= {need}, or use a straight line near the arm",
+                      CoarseGridWarning, stacklevel=3)
+
+
 def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> list[list[tuple[float, float]]]:
     """The intervals for each of ``speeds`` (0: the GTL) from one evaluation of the line."""
     rob = layout.robot
+    warn_if_coarse_arc(layout, grid)
     dtype, args, (lo, hi) = _query_args(layout, grid)
     # The refinement's program compiles (or loads) in a second thread while the evaluation's
     # does (out_shapes here, first: its trace, if it makes one, is the evaluation's).

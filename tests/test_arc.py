@@ -545,3 +545,25 @@ def test_radius_bounds_at_or_below_zero_are_refused_as_bounds(tmp_path, capsys):
     assert cli.main(["optimise", str(lay.source), "--vary", "radius", "--bounds", "radius=-0.5:-0.1", "--out", str(tmp_path / "b.toml")]) == 2
     assert capsys.readouterr().err == "dtl-jax: error: --bounds radius: an arc's radius must stay > 0, got (-0.5, -0.1)\n"
     assert not (tmp_path / "b.toml").exists()
+
+
+def test_an_arc_too_large_for_the_query_grid_warns_how_to_grid_it(tmp_path):
+    """A 1 km arc tangent to the paper's line d = 1.3: the query's 2048 points over its circle are
+    3.07 m apart, more than the 3 m GTL, which read [] without a word (a review found it). It
+    warns, naming the grid that puts ``ARC_POINTS_IN_REACH`` points across the reach (with that
+    grid the GTL is (-1.5189, 1.5189) m, its ends on the reach circle: checked by hand, 21 s here);
+    an arc of the arm's size does not."""
+    import warnings
+
+    from dtl_jax.tracking import ARC_POINTS_IN_REACH
+
+    r = 1e3
+    big = _arc_layout(tmp_path, (0.0, 1.3 + r, 0.0), r, start=(0.0, -1.0, 0.0), name="big.toml")
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"3\.07 m apart, against the arm's reach of 2 m: .* pass grid >= 25134,") as w:
+        assert dtl_jax.geometric_tracking_line(big) == []
+    assert len(w) == 1 and int(np.ceil(ARC_POINTS_IN_REACH * np.pi * r / 2.0)) + 1 == 25134
+    with pytest.warns(dtl_jax.CoarseGridWarning, match="radius 1000 m"):
+        dtl_jax.tracking_region(big, [0.5, r], 0.4)  # its largest circle's spacing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert dtl_jax.geometric_tracking_line(_arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5))
