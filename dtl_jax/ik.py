@@ -74,13 +74,6 @@ def stop_tol(robot: Robot) -> float:
     return min(converge_tol(robot) / 8, 64 * eps * (1.0 + robot.reach))
 
 
-def refine_tol(robot: Robot) -> float:
-    """Residual [m] below which a root's bisection counts a point reached: 8 ``stop_tol`` (near
-    FK's rounding floor in float64, where Newton stops at regular points; ``converge_tol`` in
-    float32)."""
-    return 8 * stop_tol(robot)
-
-
 def singular_rcond(robot: Robot) -> float:
     return SINGULAR_RCOND[np.dtype(robot.dtype)]
 
@@ -505,16 +498,15 @@ def point_state(robot: Robot, line: Line, lam: jax.Array, q: jax.Array) -> Point
     return _classify(robot, line, lam, q, *_robot.site_pose_and_jacobian(robot, q))
 
 
-def _classify(robot: Robot, line: Line, lam, q, pos, rot, jac6, tol: float | None = None) -> PointState:
-    return _classify_inv(robot, line, lam, q, pos, rot, jac6, tol)[0]
+def _classify(robot: Robot, line: Line, lam, q, pos, rot, jac6) -> PointState:
+    return _classify_inv(robot, line, lam, q, pos, rot, jac6)[0]
 
 
-def _classify_inv(robot: Robot, line: Line, lam, q, pos, rot, jac6, tol: float | None = None) -> tuple[PointState, jax.Array]:
+def _classify_inv(robot: Robot, line: Line, lam, q, pos, rot, jac6) -> tuple[PointState, jax.Array]:
     """:func:`_classify` and the task Jacobian's inverse ((n, n); non-finite where singular),
-    both from one elimination (the condition number, det J's sign and the walk's tangent).
-    ``tol`` (static): the residual [m] below which q counts as converged (``converge_tol``)."""
+    both from one elimination (the condition number, det J's sign and the walk's tangent)."""
     r = residual(robot, pos, rot, line.point(lam), line.rotation(lam))
-    converged = jnp.linalg.norm(r) < (converge_tol(robot) if tol is None else tol)
+    converged = jnp.linalg.norm(r) < converge_tol(robot)
     J = task_jacobian(robot, jac6)
     Ji, det = linalg.solve_det(J, jnp.eye(robot.n, dtype=J.dtype))
     rc = linalg.rcond(J, Ji)
@@ -526,11 +518,10 @@ def _classify_inv(robot: Robot, line: Line, lam, q, pos, rot, jac6, tol: float |
                       rcond=jnp.where(ok & jnp.isfinite(rc), rc, 0.0)), Ji
 
 
-def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS, tol: float | None = None) -> PointState:
-    """Newton from q_start to p(lam), classified (converged: residual below ``tol``, static,
-    default ``converge_tol``)."""
+def solve_point(robot: Robot, line: Line, lam: jax.Array, q_start: jax.Array, iters: int = STEP_ITERS) -> PointState:
+    """Newton from q_start to p(lam), classified."""
     q, pose = _newton(robot, line.point(lam), line.rotation(lam), q_start, iters)
-    return _classify(robot, line, lam, q, *pose, tol=tol)
+    return _classify(robot, line, lam, q, *pose)
 
 
 def home_state(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, PointState]:

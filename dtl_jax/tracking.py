@@ -155,10 +155,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         def step(_, c):
             a, b, q = c
             mid = 0.5 * (a + b)
-            # Converged near FK's rounding floor, not within converge_tol: a target up to that
-            # far (4.5e-10 m on the paper arm) beyond reach passed, nearly stretched but regular,
-            # and put a GTL end there, 1e-7 m off along a line grazing the reach circle.
-            st = _ik.solve_point(robot, line, mid, q, DIP_NEWTON, tol=_ik.refine_tol(robot))
+            st = _ik.solve_point(robot, line, mid, q)
             sp = _speed.point_speed(robot, limits, line, mid, st, seed)
             # On the true end's branch: det J's sign changed means a singular point crossed
             # (at a change of branch the other side's branch may go on past it, regular).

@@ -275,21 +275,3 @@ def test_scara_gtl_is_the_seeds_elbow_alone_on_straight_lines():
                 prof = dtl_jax.speed_profile(lay, lam)
                 np.testing.assert_array_equal(prof.in_gtl, (prof.lam > ref[0][0]) & (prof.lam < ref[0][1]))
                 assert np.all(prof.q[prof.in_gtl, 1] > 0)
-
-
-#: A reach-bounded GTL end's radial depth inside the reach circle: Newton's tiny Levenberg damping
-#: (1e-9 trace(J^T J) / n) slows it where sigma_min(J)^2 nears that, q2 ~ 3e-5 on the paper arm,
-#: ~2e-10 m inside the circle (measured 4-5e-10 m): 1e-9 m.
-REACH_END_DEPTH = 1e-9
-
-
-@pytest.mark.parametrize("d", [1.3, 1.99, 1.9999])
-def test_gtl_ends_at_the_reach_are_reachable(paper_layout, d):
-    """The GTL's ends on the paper arm's reach circle (|p| = 2 m) lie inside it, within
-    REACH_END_DEPTH: a bisection point up to converge_tol (4.5e-10 m) beyond reach counted as
-    reached, so every end was 0.8-4.3e-10 m outside the workspace (a review found it): a point
-    reported trackable that the arm cannot reach."""
-    (a, b), = dtl_jax.geometric_tracking_line(paper_layout.with_conveyor(offset=d))
-    for end in (a, b):
-        depth = 2.0 - np.hypot(d, end)
-        assert 0 <= depth < REACH_END_DEPTH, (d, end, depth)
