@@ -101,7 +101,7 @@ def reproduce_paper(out_dir: str | os.PathLike, layout: Layout | str | os.PathLi
     ds = np.linspace(d_lo, d_hi, offsets)
     # The contour map and the regions' program (the largest) in two more threads meanwhile: a
     # first run's wall time is its programs' compile times, and XLA compiles without Python's
-    # lock (72 -> 48 s on 2 cores for the regions' alone, BENCHMARKS.md).
+    # lock (a first run 72 -> 46 s on 2 cores, BENCHMARKS.md).
     maps: list = []
     with in_background(prepare_tracking_region, layout, ds, 0.5, quiet=True), \
             in_background(lambda: maps.append(contour_map(layout, ds, np.linspace(*search_range(layout), lam_points)))):
