@@ -105,6 +105,7 @@ def _parser() -> argparse.ArgumentParser:
     pp.add_argument("--offset", type=float, help="conveyor offset d [m] (default: the layout's)")
     pp.add_argument("--speed", type=float, help="line speed v [m/s] (default: the layout's)")
     pp.add_argument("--points", type=int, default=1601, help="points along the line")
+    pp.add_argument("--grid", type=int, default=None, help="grid points bracketing the GTL/DTL ends (default 2048; more for an arc far larger than the reach)")
     pp.add_argument("--out", required=True, type=Path, help="PNG file")
     pp.add_argument("--json", type=Path, help="also write the numbers as JSON")
     pp.add_argument("--cell", type=Path, help="also draw the workcell (PNG, as dtl-jax draw)")
@@ -126,6 +127,7 @@ def _parser() -> argparse.ArgumentParser:
     dp.add_argument("layout", type=Path)
     dp.add_argument("--offset", type=float, help="conveyor offset d [m] (default: the layout's)")
     dp.add_argument("--speed", type=float, help="line speed v [m/s] (default: the layout's)")
+    dp.add_argument("--grid", type=int, default=None, help="grid points bracketing the GTL/DTL ends (default 2048; more for an arc far larger than the reach)")
 
     sw = add("sweep", "eps, vbar, v_min and the binding constraint over offsets x lam (and directions, origins), saved as NPZ.")
     sw.add_argument("layout", type=Path)
@@ -329,7 +331,7 @@ def _run(args) -> None:
     if args.command == "profile":
         if not 2 <= args.points <= MAX_AXIS_POINTS:
             raise UsageError(f"--points {args.points}: from 2 to {MAX_AXIS_POINTS:.0e}")
-        gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay, grid=_grid(args.grid))
         lo, hi = (gtl[0][0], gtl[-1][1]) if gtl else dtl_jax.search_range(lay)
         pad = 0.03 * (hi - lo)
         prof = dtl_jax.speed_profile(lay, np.linspace(lo - pad, hi + pad, args.points))
@@ -371,7 +373,7 @@ def _run(args) -> None:
     elif args.command == "dtl":
         import json
 
-        gtl, dtl = dtl_jax.tracking.tracking_lines(lay)
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay, grid=_grid(args.grid))
         c = lay.conveyor
         where = {"radius": c.radius} if c.path == "arc" else {"offset": c.offset}
         print(json.dumps({"layout": lay.name, "path": c.path} | where | {"speed": c.speed, "gtl": gtl, "dtl": dtl}), flush=True)
@@ -455,6 +457,17 @@ def _bounds(text: str) -> dict:
             raise UsageError(f"--bounds {text!r}: {name.strip()} is bounded twice; give each parameter one NAME=LO:HI")
         out[name.strip()] = bound
     return out
+
+
+def _grid(grid: int | None) -> int:
+    """--grid: the query grid's points (default ``tracking.GRID``)."""
+    from dtl_jax.tracking import GRID
+
+    if grid is None:
+        return GRID
+    if not 2 <= grid <= MAX_AXIS_POINTS:
+        raise UsageError(f"--grid {grid}: from 2 to {MAX_AXIS_POINTS:.0e}")
+    return grid
 
 
 def _flag_words(msg: str) -> str:

@@ -306,7 +306,7 @@ def warn_if_coarse_arc(layout: Layout, grid: int, radius: float | None = None) -
     if 2 * reach < ARC_POINTS_IN_REACH * spacing:
         need = int(np.ceil(ARC_POINTS_IN_REACH * np.pi * r / reach)) + 1
         warnings.warn(f"the arc of radius {r:g} m is gridded over its whole circle, {spacing:.3g} m apart, against the arm's reach of {reach:.3g} m: "
-                      f"GTL/DTL pieces between grid points can be missed; pass grid >= {need} to the query (Python API), or use a straight line near the arm",
+                      f"GTL/DTL pieces between grid points can be missed; pass grid >= {need} to the query (CLI: --grid {need}), or use a straight line near the arm",
                       CoarseGridWarning, stacklevel=3)
 
 

@@ -559,7 +559,7 @@ def test_an_arc_too_large_for_the_query_grid_warns_how_to_grid_it(tmp_path):
 
     r = 1e3
     big = _arc_layout(tmp_path, (0.0, 1.3 + r, 0.0), r, start=(0.0, -1.0, 0.0), name="big.toml")
-    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"3\.07 m apart, against the arm's reach of 2 m: .* pass grid >= 25134 to the query") as w:
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"3\.07 m apart, against the arm's reach of 2 m: .* pass grid >= 25134 to the query \(CLI: --grid 25134\)") as w:
         assert dtl_jax.geometric_tracking_line(big) == []
     assert len(w) == 1 and int(np.ceil(ARC_POINTS_IN_REACH * np.pi * r / 2.0)) + 1 == 25134
     with pytest.warns(dtl_jax.CoarseGridWarning, match="radius 1000 m"):

@@ -87,6 +87,7 @@ CASES = [
     (["profile", LAY, "--out", "{tmp}/out/p.png", "--json", "{tmp}/out/p.txt"], "--json {tmp}/out/p.txt: give a name ending in .json"),
     (["contour", LAY, "--lam=-1:1:10000000000", "--out", "{tmp}/out/c.png"], "N = 10000000000 points; at most 1e+08 on one axis"),
     (["dtl", LAY, "--offset", "1e300"], "--offset 1e+300: "),
+    (["dtl", LAY, "--grid", "1"], "--grid 1: from 2 to 1e+08"),
     # An absolute path into a missing folder that happens to be called layouts is a missing file.
     (["dtl", "{tmp}/layouts/paper_2link.toml"], "{tmp}/layouts/paper_2link.toml: file: cannot be read"),
     (["profile", LAY, "--out", "/proc/p.png"], "--out /proc/p.png: the directory /proc is not writable"),
