@@ -329,8 +329,7 @@ def _run(args) -> None:
         print(f"wrote {args.out}")
         return
     if args.command == "profile":
-        if not 2 <= args.points <= MAX_AXIS_POINTS:
-            raise UsageError(f"--points {args.points}: from 2 to {MAX_AXIS_POINTS:.0e}")
+        _point_count(args.points, "--points")
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay, grid=_grid(args.grid))
         lo, hi = (gtl[0][0], gtl[-1][1]) if gtl else dtl_jax.search_range(lay)
         pad = 0.03 * (hi - lo)
@@ -459,15 +458,18 @@ def _bounds(text: str) -> dict:
     return out
 
 
+def _point_count(n: int, flag: str) -> int:
+    """``n`` points along a line (``flag``'s value): from 2 to ``MAX_AXIS_POINTS``."""
+    if not 2 <= n <= MAX_AXIS_POINTS:
+        raise UsageError(f"{flag} {n}: from 2 to {MAX_AXIS_POINTS:.0e}")
+    return n
+
+
 def _grid(grid: int | None) -> int:
     """--grid: the query grid's points (default ``tracking.GRID``)."""
     from dtl_jax.tracking import GRID
 
-    if grid is None:
-        return GRID
-    if not 2 <= grid <= MAX_AXIS_POINTS:
-        raise UsageError(f"--grid {grid}: from 2 to {MAX_AXIS_POINTS:.0e}")
-    return grid
+    return GRID if grid is None else _point_count(grid, "--grid")
 
 
 def _flag_words(msg: str) -> str:

@@ -266,7 +266,7 @@ def _nonfinite_value(m: mujoco.MjModel) -> str | None:
         rows = np.flatnonzero(bad.any(axis=1))
         if len(rows):
             i = int(rows[0])
-            if values.shape[0] == m.nv and attr in ("armature", "damping", "frictionloss"):
+            if attr in ("armature", "damping", "frictionloss"):  # per dof: its joint names it
                 i = int(m.dof_jntid[i])
             name = mujoco.mj_id2name(m, kinds[kind], i) or f"{kind} {i}"
             got = np.asarray(values[rows[0]]).tolist()

@@ -318,7 +318,6 @@ def test_bounds_for_parameters_not_varied_are_accepted_by_the_api(paper_layout):
 
 
 @pytest.mark.xdist_group("scara")  # one worker compiles the SCARA's programs
-@pytest.mark.xdist_group("scara")  # its DTL queries: the SCARA's query programs, compiled once on that worker
 def test_scara_gradient_against_differences_of_the_dtl():
     """The SCARA (a slide joint: on a horizontal line its f_lamlam is 0 everywhere, where
     sqrt(|f_lamlam| / A) has an infinite derivative): the placement gradient is finite and equals
