@@ -103,7 +103,15 @@ def _rotvec_err(R, R0):
     s = np.linalg.norm(w, axis=-1)
     ang = np.arctan2(s, c)
     scale = np.where(s > 1e-12, ang / np.where(s > 1e-12, s, 1.0), 1.0)
-    return w * scale[..., None]
+    # Within 1e-3 rad of a half turn w vanishes too: the axis from the symmetric part, as
+    # ik.rotation_error takes it.
+    B = (0.5 * (E + np.swapaxes(E, -1, -2)) - c[..., None, None] * np.eye(3)) / np.where(c < -0.5, 1.0 - c, 1.0)[..., None, None]
+    i = np.argmax(np.diagonal(B, axis1=-2, axis2=-1), axis=-1)
+    col = np.take_along_axis(B, i[..., None, None], axis=-1)[..., 0]
+    col = col / np.sqrt(np.maximum(np.take_along_axis(col, i[..., None], axis=-1), 1e-30))
+    col = np.where(np.sum(col * w, axis=-1, keepdims=True) < 0, -col, col)
+    near = (c < -0.5) & (s * s < 1e-6)
+    return np.where(near[..., None], ang[..., None] * col, w * scale[..., None])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -91,12 +91,6 @@ def test_explicit_orientation_key(layout):
     np.testing.assert_allclose(np.mod(prof.q[ok].sum(axis=1) - phi + np.pi, 2 * np.pi) - np.pi, 0.0, atol=1e-10)
 
 
-def _rodrigues(axis, theta):
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
-
-
 #: log(R R0^T) from its matrix in float64: ~1e-12 rad where it was built by Rodrigues' formula
 #: from (axis, angle) and multiplied by a random R0 (measured worst 1.8e-12 over 260 cases).
 LOG_TOL = 1e-10
@@ -111,15 +105,22 @@ def test_rotation_error_is_the_rotation_vector_up_to_a_half_turn():
     import jax
     import jax.numpy as jnp
 
-    from dtl_jax import ik
+    from dtl_jax import bench, ik
+
+    def rodrigues(axis, theta):  # ik's Rodrigues formula, in float64
+        return np.asarray(ik._axis_rotation(jnp.asarray(axis / np.linalg.norm(axis)), jnp.asarray(theta)))
 
     rng = np.random.default_rng(3)
     for theta in (0.0, 1e-9, 1e-3, 1.0, 2.5, np.pi - 1e-2, np.pi - 1.1e-3, np.pi - 9e-4, np.pi - 1e-6, np.pi - 1e-7, np.pi - 1e-10, np.pi):
         for _ in range(10):
             a = rng.normal(size=3)
             a /= np.linalg.norm(a)
-            R0 = _rodrigues(rng.normal(size=3), rng.uniform(0, 3))
-            got = np.asarray(ik.rotation_error(jnp.asarray(_rodrigues(a, theta) @ R0), jnp.asarray(R0)))
+            R0 = rodrigues(rng.normal(size=3), rng.uniform(0, 3))
+            R = rodrigues(a, theta) @ R0
+            got = np.asarray(ik.rotation_error(jnp.asarray(R), jnp.asarray(R0)))
+            # The benchmark peers' numpy residual is the same map (at pi either sign).
+            peer = bench._rotvec_err(R[None], R0[None])[0]
+            assert min(np.abs(peer - got).max(), np.abs(peer + got).max() if theta == np.pi else np.inf) < LOG_TOL, (theta, peer, got)
             err = np.abs(got - theta * a).max()
             if theta == np.pi:
                 err = min(err, np.abs(got + theta * a).max())
@@ -127,14 +128,12 @@ def test_rotation_error_is_the_rotation_vector_up_to_a_half_turn():
 
     def rot_of(x):  # exp of a rotation vector (away from 0)
         t = jnp.linalg.norm(x)
-        k = x / t
-        K = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-        return jnp.eye(3) + jnp.sin(t) * K + (1 - jnp.cos(t)) * K @ K
+        return ik._axis_rotation(x / t, t)
 
     a = np.array([0.3, -0.2, 0.9]) / np.linalg.norm([0.3, -0.2, 0.9])
     for theta in (1.0, np.pi - 2e-3, np.pi - 5e-4):  # each side of the switch at 1e-3 rad from pi
         J = jax.jacfwd(lambda x: ik.rotation_error(rot_of(x), jnp.eye(3)))(jnp.asarray(theta * a))
         np.testing.assert_allclose(J, np.eye(3), atol=1e-9)
-    for R in (jnp.eye(3), jnp.asarray(_rodrigues(a, np.pi))):
+    for R in (jnp.eye(3), jnp.asarray(rodrigues(a, np.pi))):
         for jac in (jax.jacfwd, jax.jacrev):
             assert np.all(np.isfinite(jac(lambda m: ik.rotation_error(m, jnp.eye(3)))(R)))
