@@ -360,7 +360,8 @@ def _run(args) -> None:
         if args.lam is not None:
             lam = _axis(args.lam, "lam")
         else:  # a line's search range; on arcs every circle once: +-pi r of the largest
-            lam = np.linspace(*dtl_jax.search_range(lay.with_conveyor(radius=float(np.max(offsets))) if c.path == "arc" else lay), 201)
+            rmax = float(np.max(offsets))
+            lam = np.linspace(-np.pi * rmax, np.pi * rmax, 201) if c.path == "arc" else np.linspace(*dtl_jax.search_range(lay), 201)
         cm = dtl_jax.contour_map(lay, offsets, lam)
         dtl_jax.save_figure(dtl_jax.plot_contour(cm, title=rf"{lay.name}: $\bar v$ [m/s]"), args.out)
         if args.npz:

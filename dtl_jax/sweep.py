@@ -649,19 +649,27 @@ def _region_args(layout: Layout, offsets, speed: float, grid: int):
     line = _speed.line_of(layout, dtype)
     arc = c.path == "arc"
     if arc:
-        # Offsets are radii: each circle's lam over its own [-pi r, pi r].
+        # Offsets are radii: each circle's lam over its own stretch within reach (its search
+        # range: the whole circle, [-pi r, pi r], where the reach holds it all).
         if np.any(offsets <= 0):
             raise ValueError("offsets: an arc's radii must be > 0")
-        _tracking.warn_if_coarse_arc(layout, grid, offsets.max())
+        _tracking.warn_if_coarse_arc(layout, grid, offsets)
         feet = jnp.asarray(np.broadcast_to(np.asarray(c.centre, float), (offsets.size, 3)), dtype)
         dirs = jnp.asarray(np.stack([offsets, 0 * offsets, 0 * offsets], -1), dtype)
-        lams = jnp.asarray(offsets[:, None] * np.linspace(-np.pi, np.pi, grid)[None, :], dtype)
+        lo, hi = _arc_windows(layout, offsets)
+        lams = jnp.asarray(lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, grid)[None, :], dtype)
     else:
         line, feet = _lines(layout, offsets, dtype)
         dirs = jnp.broadcast_to(jnp.asarray(c.direction, dtype), (offsets.size, 3))
         # Offsets move the line along the normal (perpendicular to b): every line has the same range.
         lams = jnp.broadcast_to(jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype), (offsets.size, grid))
     return offsets, arc, (rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
+
+
+def _arc_windows(layout: Layout, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each of ``radii``'s circle's search range (lo, hi) [m] about the layout's arc centre."""
+    c, rob = layout.conveyor, layout.robot
+    return _tracking.arc_window(c.centre, c.axis, c.start, radii, rob.base, _tracking.search_half_width(rob))
 
 
 def prepare_tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> None:
@@ -677,7 +685,8 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     Args:
         layout: the workcell.
         offsets: (D,) strictly ascending offsets [m]; for an arc conveyor, its radii [m] (each
-            circle's lam over its own [-pi r, pi r]).
+            circle's lam over its own search range, ``tracking.arc_window``: [-pi r, pi r]
+            where the reach holds the whole circle, else its stretch within reach).
         speed: line speed v [m/s] (>= 0).
         grid: grid points per line for bracketing.
 
@@ -692,7 +701,8 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     intervals = as_lists(iv)
     if arc:  # a stretch through the circle's seam is one interval (as tracking reports it)
         gtls = as_lists(gtl) if gtl is not None else intervals
-        intervals = [_tracking._wrap(ivs, -np.pi * r, np.pi * r, g) for ivs, r, g in zip(intervals, offsets, gtls)]
+        lo, hi = _arc_windows(layout, offsets)
+        intervals = [_tracking._wrap(ivs, a, b, g) if _tracking.whole_circle(a, b, r) else ivs for ivs, r, g, a, b in zip(intervals, offsets, gtls, lo, hi)]
     length = np.asarray(jax.vmap(_tracking.Intervals.length)(iv))
     area = float(np.trapezoid(length, offsets)) if offsets.size > 1 else 0.0
     return TrackingRegion(speed=float(speed), offsets=offsets, intervals=intervals, length=length, area=area)

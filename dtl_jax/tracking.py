@@ -30,7 +30,7 @@ from dtl_jax.cache import Program
 from dtl_jax.layout import Layout
 from dtl_jax.robot import Robot
 
-__all__ = ["CoarseGridWarning", "geometric_tracking_line", "dynamic_tracking_line", "search_range", "tracking_lines"]
+__all__ = ["CoarseGridWarning", "arc_window", "geometric_tracking_line", "dynamic_tracking_line", "search_range", "tracking_lines"]
 
 #: Bisection steps: the grid spacing is halved this often (1e-3 m spacing -> 1e-18 m, i.e. to
 #: float64 resolution, well under the 1e-9 m asked for).
@@ -79,18 +79,57 @@ class Intervals(NamedTuple):
 
 
 def search_range(layout: Layout) -> tuple[float, float]:
-    """The lam range [m] that holds every reachable point of the line ([-pi r, pi r] on an arc).
+    """The lam range [m] that holds every reachable point of the path.
 
-    The workspace lies in the ball of radius ``robot.reach`` about the first joint's anchor, so the
-    line can only meet it within that distance of the anchor's projection on the line.
+    The workspace lies in the ball of radius ``robot.reach`` about the first joint's anchor, so a
+    line can only meet it within that distance of the anchor's projection on the line. An arc
+    meets the ball in one stretch of its circle (:func:`arc_window`): its range is that stretch,
+    [-pi r, pi r] where the ball holds the whole circle, and it may run past pi r (lam and
+    lam - 2 pi r are the same point).
     """
     rob = layout.robot
     c = layout.conveyor
-    if c.path == "arc":  # the whole circle, lam = arc length from the start point
-        return -np.pi * c.radius, np.pi * c.radius
+    if c.path == "arc":
+        lo, hi = arc_window(c.centre, c.axis, c.start, np.asarray(c.radius, float), rob.base, search_half_width(rob))
+        return float(lo), float(hi)
     center = float(np.dot(rob.base - c.foot, c.direction))
     r = search_half_width(rob)
     return center - r, center + r
+
+
+def arc_window(centre, axis, start, radius, anchor, reach) -> tuple[np.ndarray, np.ndarray]:
+    """The lam range (lo, hi) [m] of the arc(s) of ``radius`` that holds the arc's every point
+    within ``reach`` of ``anchor``: the whole circle, [-pi r, pi r], where the ball holds it all,
+    else a stretch of at least +-min(reach, pi r) about the point nearest the anchor (lo in
+    [-pi r, pi r), hi up to lo + 2 pi r: it may run past pi r).
+
+    Gridding only this stretch keeps a query's spacing at the arm's scale on a circle of any size
+    (the whole circle of a 1 km arc on 2048 points was 3.07 m apart: a 3 m GTL read []).
+
+    Args:
+        centre, axis, start: (3,) the arc's centre [m], unit axis and unit start direction.
+        radius: (...) radii [m] (> 0).
+        anchor: (3,) the first joint's anchor [m]; reach: the ball's radius [m] (may be inf).
+    """
+    r = np.asarray(radius, float)
+    axis, start = np.asarray(axis, float), np.asarray(start, float)
+    v = np.asarray(anchor, float) - np.asarray(centre, float)
+    h = float(v @ axis)
+    w = v - h * axis
+    rho = float(np.linalg.norm(w))
+    phi = float(np.arctan2(w @ np.cross(axis, start), w @ start)) if rho > 0 else 0.0
+    # The points at angle t from the anchor's direction are within reach where
+    # 1 - cos t <= s = (reach^2 - h^2 - (rho - r)^2) / (2 rho r): written so (not with r^2 + rho^2
+    # - 2 rho r cos t) that a circle 1e4 times the reach keeps its digits.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = reach**2 - h**2 - (rho - r) ** 2 if np.isfinite(reach) else np.inf + 0 * r
+        s = np.where(rho * r > 0, room / (2 * rho * r), np.where(room >= 0, np.inf, -np.inf))
+        t = np.where(s >= 2, np.pi, 2 * np.arcsin(np.sqrt(np.clip(s, 0, 2) / 2)))
+    half = np.maximum(r * t, np.minimum(reach, np.pi * r))  # (an unreachable circle: any stretch)
+    whole = half >= np.pi * r
+    lo = np.where(whole, -np.pi * r, r * phi - half)
+    shift = np.where(~whole & (lo < -np.pi * r), 2 * np.pi * r, 0.0)  # lo into [-pi r, pi r)
+    return lo + shift, np.where(whole, np.pi * r, r * phi + half) + shift
 
 
 def search_half_width(robot: Robot) -> float:
@@ -286,7 +325,8 @@ def prepare_queries(layout: Layout, *, grid: int = GRID) -> None:
 
 
 #: Fewest grid points an arc's query grid should put across the reach's diameter: fewer, and a
-#: GTL piece between two of them is missed (a review found GTL = [] on r = 1e4 m, 30.7 m apart).
+#: GTL piece between two of them is missed (a review found GTL = [] where the whole circle of a
+#: 1e4 m arc was gridded, 30.7 m apart; the stretch within reach, ``arc_window``, is gridded now).
 ARC_POINTS_IN_REACH = 16
 
 
@@ -294,19 +334,23 @@ class CoarseGridWarning(UserWarning):
     """An arc's query grid is too coarse for the arm's reach: GTL/DTL pieces can be missed."""
 
 
-def warn_if_coarse_arc(layout: Layout, grid: int, radius: float | None = None) -> None:
-    """Warn (:class:`CoarseGridWarning`) where an arc of ``radius`` (default the layout's),
-    gridded over its whole circle with ``grid`` points, puts fewer than ``ARC_POINTS_IN_REACH``
-    of them across the reach's diameter."""
-    c, reach = layout.conveyor, layout.robot.reach
-    if c.path != "arc" or not np.isfinite(reach):
+def warn_if_coarse_arc(layout: Layout, grid: int, radius=None) -> None:
+    """Warn (:class:`CoarseGridWarning`) where the query grid of ``grid`` points over the arc's
+    search range (:func:`arc_window`; of each of ``radius``, default the layout's) puts fewer than
+    ``ARC_POINTS_IN_REACH`` of them across the reach's diameter (a grid of fewer than about 50
+    points on an arc the arm's size, which is gridded over its whole circle)."""
+    c, rob = layout.conveyor, layout.robot
+    if c.path != "arc" or not np.isfinite(rob.reach):
         return
-    r = c.radius if radius is None else float(radius)
-    spacing = 2 * np.pi * r / (grid - 1)
+    radii = np.atleast_1d(np.asarray(c.radius if radius is None else radius, float))
+    lo, hi = arc_window(c.centre, c.axis, c.start, radii, rob.base, search_half_width(rob))
+    k = int(np.argmax(hi - lo))
+    width, reach = float(hi[k] - lo[k]), rob.reach
+    spacing = width / (grid - 1)
     if 2 * reach < ARC_POINTS_IN_REACH * spacing:
-        need = int(np.ceil(ARC_POINTS_IN_REACH * np.pi * r / reach)) + 1
-        warnings.warn(f"the arc of radius {r:g} m is gridded over its whole circle, {spacing:.3g} m apart, against the arm's reach of {reach:.3g} m: "
-                      f"GTL/DTL pieces between grid points can be missed; pass grid >= {need} to the query (CLI: --grid {need}), or use a straight line near the arm",
+        need = int(np.ceil(ARC_POINTS_IN_REACH * width / (2 * reach))) + 1
+        warnings.warn(f"the arc of radius {radii[k]:g} m is gridded over {width:.3g} m, {spacing:.3g} m apart, against the arm's reach of {reach:.3g} m: "
+                      f"GTL/DTL pieces between grid points can be missed; pass grid >= {need} to the query (CLI: --grid {need})",
                       CoarseGridWarning, stacklevel=3)
 
 
@@ -322,12 +366,18 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
         states, sp = _speed.evaluate_line_jit(rob, *args)
     refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
     out = [refine(v) for v in speeds]
-    if layout.conveyor.path == "arc":
+    if layout.conveyor.path == "arc" and whole_circle(lo, hi, layout.conveyor.radius):
         # The GTL runs across the seam only if both ends of the grid are in it (else: no shift).
         across = bool(states.valid[0]) and bool(states.valid[-1])
         gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if across else []
         out = [_wrap(ivs, lo, hi, gtl) for ivs in out]
     return out
+
+
+def whole_circle(lo, hi, radius) -> bool:
+    """Whether an arc's search range (lo, hi) [m] from :func:`arc_window` is its whole circle of
+    ``radius`` [m] (its ends are then one point, the seam, which ``_wrap`` joins across)."""
+    return bool(hi - lo >= 2 * np.pi * radius * (1 - 1e-12))
 
 
 def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -357,7 +407,8 @@ def _check_speed(v, given) -> float:
 
 def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[float, float]]:
     """The geometric tracking line (Definition 1): sorted, disjoint (lam_o, lam_f) intervals [m]
-    (on an arc, a stretch through lam = pi r is one interval ending past pi r).
+    within :func:`search_range` (on an arc, a stretch through lam = pi r is one interval ending
+    past pi r).
 
     Points are in it when IK reaches them within the MJCF joint ranges and the task Jacobian is
     regular (reciprocal condition number above ``ik.SINGULAR_RCOND``). A singular point inside the
@@ -376,8 +427,9 @@ def dynamic_tracking_line(layout: Layout, speed: float | None = None, *, grid: i
 
     Returns:
         [(lam_1, lam_2), (lam_3, lam_4), ...] where v_min(lam) <= v <= vbar(lam); [] if none.
-        On an arc, in [-pi r, pi r] but for those in a GTL interval through lam = pi r, which are
-        in its numbers (past pi r where they are past the seam).
+        On an arc, within :func:`search_range`; on a whole circle, in [-pi r, pi r] but for
+        those in a GTL interval through lam = pi r, which are in its numbers (past pi r where
+        they are past the seam).
     """
     v = _check_speed(layout.conveyor.speed if speed is None else speed, speed)
     return _line_intervals(layout, (v,), grid)[0]

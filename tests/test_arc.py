@@ -5,6 +5,8 @@ the paper's case p_lamlam = 0; a huge arc tangent to a line approaches it as 1/r
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dtl_jax
 from conftest import LAYOUTS, SCARA_END_TOL, central_differences, scara_gtl
@@ -547,23 +549,88 @@ def test_radius_bounds_at_or_below_zero_are_refused_as_bounds(tmp_path, capsys):
     assert not (tmp_path / "b.toml").exists()
 
 
-def test_an_arc_too_large_for_the_query_grid_warns_how_to_grid_it(tmp_path):
-    """A 1 km arc tangent to the paper's line d = 1.3: the query's 2048 points over its circle are
-    3.07 m apart, more than the 3 m GTL, which read [] without a word (a review found it). It
-    warns, naming the grid that puts ``ARC_POINTS_IN_REACH`` points across the reach (with that
-    grid the GTL is (-1.5189, 1.5189) m, its ends on the reach circle: checked by hand, 21 s here);
-    an arc of the arm's size does not."""
+#: A GTL end on the reach circle: a point counts as reached once Newton's residual is below
+#: ``ik.converge_tol`` (4.5e-10 m on the paper arm), so the end lies up to that far outside the
+#: circle, 5.4e-10 m along a path crossing it as the line d = 1.3 does; 2e-9 m with the roots'.
+REACH_END_TOL = 2e-9
+
+
+def _reach_crossing(r, c):
+    """Arc length [m], from the point nearest the base, to where the circle of radius r about
+    (0, c) (c > r) crosses the paper arm's reach circle of radius 2 about the base (0, 0)."""
+    y = (4.0 - r * r + c * c) / (2 * c)
+    return r * np.arctan2(np.sqrt(4.0 - y * y), c - y)
+
+
+@pytest.mark.parametrize("r", [1e3, 1e5])
+def test_an_arc_much_larger_than_the_reach_is_gridded_within_reach(tmp_path, r):
+    """A 1 km (and 100 km) arc tangent to the paper's line d = 1.3: its GTL is where the circle
+    is within the reach, against the closed form of the two circles' crossing. Gridded over the
+    whole circle, the query's 2048 points were 3.07 m apart at r = 1 km, more than the 3 m GTL,
+    which read [] (a review found it); the search range is now the stretch within reach
+    (``tracking.arc_window``), and no CoarseGridWarning is raised."""
     import warnings
 
+    big = _arc_layout(tmp_path, (0.0, 1.3 + r, 0.0), r, start=(0.0, -1.0, 0.0), name="big.toml")
+    lo, hi = dtl_jax.search_range(big)
+    np.testing.assert_allclose([lo, hi], [-2.0002, 2.0002], atol=1e-4)  # +-reach about lam = 0
+    end = _reach_crossing(r, 1.3 + r)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", dtl_jax.CoarseGridWarning)
+        (a, b), = dtl_jax.geometric_tracking_line(big)
+        reg = dtl_jax.tracking_region(big, [0.999 * r, r], 0.0)
+    np.testing.assert_allclose([a, b], [-end, end], atol=REACH_END_TOL)
+    assert abs(end - np.sqrt(4 - 1.3**2)) < 1e-3  # the line's, nearly (1/r)
+    np.testing.assert_allclose(reg.intervals[1], [(a, b)], atol=1e-12)  # the query's numbers
+
+
+def test_an_arc_whose_reachable_stretch_crosses_the_seam_is_one_interval(tmp_path):
+    """A circle of radius 1 m with its start (lam = 0) the farthest point from the base: its
+    stretch within reach runs across lam = pi r, which is gridded as one window (lo in
+    [-pi r, pi r), hi past pi r); the GTL is one interval pi +- the closed form's crossing, the
+    region's the same, and every DTL interval lies within it. A grid too coarse for the window
+    warns, naming the grid that puts ``ARC_POINTS_IN_REACH`` points across the reach."""
     from dtl_jax.tracking import ARC_POINTS_IN_REACH
 
-    r = 1e3
-    big = _arc_layout(tmp_path, (0.0, 1.3 + r, 0.0), r, start=(0.0, -1.0, 0.0), name="big.toml")
-    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"3\.07 m apart, against the arm's reach of 2 m: .* pass grid >= 25134 to the query \(CLI: --grid 25134\)") as w:
-        assert dtl_jax.geometric_tracking_line(big) == []
-    assert len(w) == 1 and int(np.ceil(ARC_POINTS_IN_REACH * np.pi * r / 2.0)) + 1 == 25134
-    with pytest.warns(dtl_jax.CoarseGridWarning, match="radius 1000 m"):
-        dtl_jax.tracking_region(big, [0.5, r], 0.4)  # its largest circle's spacing
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert dtl_jax.geometric_tracking_line(_arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5))
+    lay = _arc_layout(tmp_path, (0.0, 2.3, 0.0), 1.0, start=(0.0, 1.0, 0.0), name="seam.toml")
+    lo, hi = dtl_jax.search_range(lay)
+    assert -np.pi <= lo < np.pi < hi < lo + 2 * np.pi
+    end = _reach_crossing(1.0, 2.3)
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.4)
+    np.testing.assert_allclose(gtl, [(np.pi - end, np.pi + end)], atol=REACH_END_TOL)
+    assert dtl and all(gtl[0][0] <= c <= d <= gtl[0][1] for c, d in dtl)
+    reg = dtl_jax.tracking_region(lay, [0.9, 1.0], 0.4)
+    np.testing.assert_allclose(reg.intervals[1], dtl, atol=1e-12)
+    need = int(np.ceil(ARC_POINTS_IN_REACH * (hi - lo) / (2 * 2.0))) + 1
+    assert need == 18
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"gridded over 4 m, 0\.571 m apart, against the arm's reach of 2 m: .* pass grid >= 18 to the query \(CLI: --grid 18\)"):
+        dtl_jax.geometric_tracking_line(lay, grid=8)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(cx=st.floats(-3, 3), cy=st.floats(-3, 3), cz=st.floats(-1, 1), tilt=st.floats(0, 1.5), spin=st.floats(-np.pi, np.pi),
+       log_r=st.floats(-2, 4), reach=st.floats(0.1, 3.0))
+def test_arc_window_holds_every_point_within_reach(cx, cy, cz, tilt, spin, log_r, reach):
+    """``tracking.arc_window`` against 20001 points of the circle: every one within reach of the
+    anchor (the origin) lies in the window (mod 2 pi r), which is the whole circle where all of
+    them are, and only then on a circle longer than 2 reach; lo is in [-pi r, pi r) and the
+    window at most one turn long."""
+    from dtl_jax.tracking import arc_window
+
+    r = 10.0**log_r
+    axis = np.array([np.sin(tilt) * np.cos(spin), np.sin(tilt) * np.sin(spin), np.cos(tilt)])
+    start = np.cross(axis, [0.3, -0.7, 0.2])
+    start /= np.linalg.norm(start)
+    centre = np.array([cx, cy, cz])
+    lo, hi = (float(x) for x in arc_window(centre, axis, start, r, np.zeros(3), reach))
+    assert -np.pi * r <= lo < np.pi * r and lo < hi <= lo + 2 * np.pi * r * (1 + 1e-15)
+    t = np.linspace(-np.pi, np.pi, 20001)
+    pts = centre + r * (np.cos(t)[:, None] * start + np.sin(t)[:, None] * np.cross(axis, start))
+    near = np.linalg.norm(pts, axis=1) <= reach * (1 - 1e-9)
+    lam = np.mod(r * t - lo, 2 * np.pi * r) + lo  # each point's lam in [lo, lo + 2 pi r)
+    assert np.all((lam[near] <= hi + 1e-9 * r) | np.isclose(lam[near], lo + 2 * np.pi * r, rtol=1e-12))
+    dist = np.linalg.norm(pts, axis=1)
+    whole = dtl_jax.tracking.whole_circle(lo, hi, r)
+    assert whole or not np.all(near)
+    # (A circle shorter than 2 reach is gridded whole, as the window's shortest is +-reach.)
+    assert not whole or np.pi * r <= reach or np.all(dist <= reach * (1 + 1e-9))
