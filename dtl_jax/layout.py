@@ -91,7 +91,8 @@ class Conveyor:
         centre: (3,) the arc's centre [m] (arc).
         axis: (3,) unit axis; the part travels counter-clockwise about it (arc).
         start: (3,) unit, perpendicular to axis: from the centre towards lam = 0 (arc).
-        radius: r [m] > 0 (arc); lam is the arc length from the start point, over [-pi r, pi r].
+        radius: r [m] > 0 (arc); lam is the arc length from the start point (lam and
+            lam + 2 pi r are one point; queries report it within ``tracking.search_range``).
         tool_turns: (arc) the held tool orientation turns about ``axis`` with the part (a
             turntable), or stays fixed.
     """

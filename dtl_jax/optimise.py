@@ -677,13 +677,35 @@ def _check_objective(objective) -> str:
     return objective
 
 
-def _check_search(layout, vary, bounds, steps):
+def _check_search(layout, vary, bounds, steps, warn=False):
     """The search's argument checks: (vary, bounds) as :func:`_check_vary` gives them, steps as
-    an int >= 0."""
+    an int >= 0; where ``warn``, :func:`warn_if_coarse_search` (once per public call)."""
     vary, bounds = _check_vary(layout, vary, bounds)
     if int(steps) < 0:
         raise ValueError(f"steps: must be >= 0, got {steps!r}")
+    if warn:
+        warn_if_coarse_search(layout, vary, bounds)
     return vary, bounds, int(steps)
+
+
+def warn_if_coarse_search(layout, vary, bounds) -> None:
+    """Warn (``CoarseGridWarning``) where the search's grid of ``SEARCH_GRID`` points over each
+    candidate arc's whole circle, at the largest radius it may take, puts fewer than
+    ``tracking.ARC_POINTS_IN_REACH`` of them across the reach's diameter (radii above about
+    10 x the reach): a window or DTL between two of them can be missed. (The placement returned
+    is measured afresh by the queries, which grid only the stretch within reach.)"""
+    import warnings
+
+    c, reach = layout.conveyor, float(layout.robot.reach)
+    if c.path != "arc" or not np.isfinite(reach):
+        return
+    r = float(bounds["radius"][1]) if "radius" in vary else float(c.radius)
+    cell = 2 * np.pi * r / (SEARCH_GRID - 1)
+    if 2 * reach < _tracking.ARC_POINTS_IN_REACH * cell:
+        top = (SEARCH_GRID - 1) * 2 * reach / (_tracking.ARC_POINTS_IN_REACH * 2 * np.pi)
+        warnings.warn(f"the placement search grids each arc's whole circle on {SEARCH_GRID} points, {cell:.3g} m apart at radius {r:g} m, against the "
+                      f"arm's reach of {reach:.3g} m: windows between grid points can be missed; keep the radius at most {top:.3g} m "
+                      "(bounds, CLI --bounds radius=LO:HI), or search a straight line near the arm", _tracking.CoarseGridWarning, stacklevel=4)
 
 
 def _search(layout, speed, window, vary, bounds, starts, steps, optimizer, progress, objective="total"):
@@ -820,7 +842,7 @@ def optimise_placement(layout: Layout, speed: float | None = None, vary=None, bo
     v = layout.conveyor.speed if speed is None else speed
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (v > 0 and np.isfinite(v)):
         raise ValueError(f"speed: must be a positive finite number [m/s], got {speed!r}")
-    _check_search(layout, vary, bounds, steps)  # bad arguments before any compiling
+    _check_search(layout, vary, bounds, steps, warn=True)  # bad arguments before any compiling
     _check_objective(objective)
     # The final DTL query's programs compile (or load) in a second thread during the search (a
     # speed-up only: its failure costs no result; the final query reports any real error).
@@ -875,7 +897,7 @@ def max_line_speed(layout: Layout, window: float, vary=None, bounds=None, starts
     """
     if isinstance(window, bool) or not isinstance(window, (int, float, np.floating)) or not (window > 0 and np.isfinite(window)):
         raise ValueError(f"window: must be a positive finite length [m], got {window!r}")
-    _check_search(layout, vary, bounds, steps)
+    _check_search(layout, vary, bounds, steps, warn=True)
     with _cache.in_background(_tracking.prepare_queries, layout, quiet=True):  # as in optimise_placement
         res = _search(layout, 0.0, float(window), vary, bounds, starts, steps, optimizer, progress)
     # Each start's best by the search grid, best first; the speed is found exactly at the first,

@@ -105,10 +105,14 @@ def _check_precision(layout: Layout, dtype) -> None:
 
     c = layout.conveyor
     if c.path == "arc":
-        # Points up to |centre| + r from the world's origin; lam up to pi r.
+        from dtl_jax.tracking import search_range
+
+        # Points up to |centre| + r from the world's origin; lam over the search range (up to
+        # pi r on a whole circle, past it where the stretch within reach runs across the seam).
         key, value = "conveyor.centre", float(np.linalg.norm(c.centre)) + c.radius
-        if np.pi * c.radius > value:
-            key, value = "conveyor.radius", np.pi * c.radius
+        lam = max(np.pi * c.radius, *np.abs(search_range(layout)))
+        if lam > value:
+            key, value = "conveyor.radius", lam
     else:
         # lam about the base's projection on the line, points near it: the foot's distance bounds both.
         key, value = "conveyor.origin", float(np.linalg.norm(c.foot)) + float(np.linalg.norm(layout.robot.base)) + layout.robot.reach

@@ -634,3 +634,27 @@ def test_arc_window_holds_every_point_within_reach(cx, cy, cz, tilt, spin, log_r
     assert whole or not np.all(near)
     # (A circle shorter than 2 reach is gridded whole, as the window's shortest is +-reach.)
     assert not whole or np.pi * r <= reach or np.all(dist <= reach * (1 + 1e-9))
+
+
+def test_a_placement_search_over_radii_too_large_for_its_grid_warns(tmp_path):
+    """The placement search grids each candidate's whole circle on ``SEARCH_GRID`` points: with
+    radii up to 100 m on the paper arm (reach 2 m) they are 1.23 m apart, under 16 across the
+    reach, and it warns (before any compiling: here the bad objective after it is refused),
+    naming the largest radius that is fine, 511 * 4 / (16 * 2 pi) = 20.3 m; the default bounds
+    (radii up to 1.5 x reach) and a fixed radius of 10 m do not warn, a fixed 50 m does."""
+    import warnings
+
+    from dtl_jax.optimise import SEARCH_GRID, warn_if_coarse_search
+
+    lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5)
+    top = (SEARCH_GRID - 1) * 4.0 / (16 * 2 * np.pi)
+    assert abs(top - 20.33) < 0.01
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"1\.23 m apart at radius 100 m, against the arm's reach of 2 m: .* at most 20\.3 m"):
+        with pytest.raises(ValueError, match="objective"):
+            dtl_jax.optimise_placement(lay, bounds={"radius": (1.0, 100.0)}, objective="bogus")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", dtl_jax.CoarseGridWarning)
+        warn_if_coarse_search(lay, ("centre_u", "centre_v", "radius"), dtl_jax.optimise.default_bounds(lay))
+        warn_if_coarse_search(_arc_layout(tmp_path, (0.0, 11.3, 0.0), 10.0, name="r10.toml"), ("angle",), {"angle": (-1.0, 1.0)})
+    with pytest.warns(dtl_jax.CoarseGridWarning, match="radius 50 m"):
+        warn_if_coarse_search(_arc_layout(tmp_path, (0.0, 51.3, 0.0), 50.0, name="r50.toml"), ("angle",), {"angle": (-1.0, 1.0)})
