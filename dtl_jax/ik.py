@@ -112,8 +112,9 @@ class Line(NamedTuple):
     def angular_rate(self, lam: jax.Array) -> jax.Array:
         return jnp.zeros_like(self.direction)
 
-    def nearest(self, p: jax.Array) -> jax.Array:
-        return jnp.dot(p - self.foot, self.direction)
+    def gap(self, lam: jax.Array, p: jax.Array) -> jax.Array:
+        """|lam - lam_p| [m] to the lam of p's projection on the line."""
+        return jnp.abs(lam - jnp.dot(p - self.foot, self.direction))
 
 
 def _axis_rotation(axis: jax.Array, angle: jax.Array) -> jax.Array:
@@ -165,10 +166,14 @@ class Arc(NamedTuple):
     def angular_rate(self, lam: jax.Array) -> jax.Array:
         return self.turns * self.axis / self.radius
 
-    def nearest(self, p: jax.Array) -> jax.Array:
+    def gap(self, lam: jax.Array, p: jax.Array) -> jax.Array:
+        """|lam - lam_p| [m] the shorter way round the circle, to the lam of p's projection on
+        it: lam past pi r (a search range across the seam) is the same point as lam - 2 pi r."""
         d = p - self.centre
         e2 = jnp.cross(self.axis, self.start)
-        return self.radius * jnp.arctan2(jnp.dot(d, e2), jnp.dot(d, self.start))
+        turn = 2 * jnp.pi * self.radius
+        g = lam - self.radius * jnp.arctan2(jnp.dot(d, e2), jnp.dot(d, self.start))
+        return jnp.abs(g - turn * jnp.round(g / turn))
 
 
 def line_rhs(robot: Robot, line, lam) -> jax.Array:
@@ -608,7 +613,7 @@ def home(robot: Robot, line: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax
 
 def _nearest(robot: Robot, line: Line, lam: jax.Array, seed_pos: jax.Array) -> jax.Array:
     """Index of the grid point nearest the seed's tool point (``seed_pos``) projected on the line."""
-    return jnp.argmin(jnp.abs(lam - line.nearest(seed_pos)))
+    return jnp.argmin(line.gap(lam, seed_pos))
 
 
 def walk_starts(robot: Robot, lines: Line, lam: jax.Array, seed: jax.Array) -> tuple[jax.Array, jax.Array]:

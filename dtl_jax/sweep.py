@@ -657,6 +657,11 @@ def _region_args(layout: Layout, offsets, speed: float, grid: int):
         feet = jnp.asarray(np.broadcast_to(np.asarray(c.centre, float), (offsets.size, 3)), dtype)
         dirs = jnp.asarray(np.stack([offsets, 0 * offsets, 0 * offsets], -1), dtype)
         lo, hi = _arc_windows(layout, offsets)
+        # Each circle's points and lam (the layout's own radius is checked by line_of).
+        far = max(float(np.linalg.norm(c.centre)) + float(offsets.max()), float(np.max(np.abs([lo, hi]))))
+        msg = precision_error(dtype, "the largest position on these circles (from the world's origin, or along them)", far)
+        if msg is not None:
+            raise ValueError(f"offsets: {msg}")
         lams = jnp.asarray(lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, grid)[None, :], dtype)
     else:
         line, feet = _lines(layout, offsets, dtype)
@@ -702,7 +707,7 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     if arc:  # a stretch through the circle's seam is one interval (as tracking reports it)
         gtls = as_lists(gtl) if gtl is not None else intervals
         lo, hi = _arc_windows(layout, offsets)
-        intervals = [_tracking._wrap(ivs, a, b, g) if _tracking.whole_circle(a, b, r) else ivs for ivs, r, g, a, b in zip(intervals, offsets, gtls, lo, hi)]
+        intervals = [_tracking._wrap(ivs, a, b, g) if _tracking.whole_circle(a, b, r) else _tracking._fold(ivs, r, g) for ivs, r, g, a, b in zip(intervals, offsets, gtls, lo, hi)]
     length = np.asarray(jax.vmap(_tracking.Intervals.length)(iv))
     area = float(np.trapezoid(length, offsets)) if offsets.size > 1 else 0.0
     return TrackingRegion(speed=float(speed), offsets=offsets, intervals=intervals, length=length, area=area)

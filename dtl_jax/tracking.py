@@ -100,8 +100,9 @@ def search_range(layout: Layout) -> tuple[float, float]:
 def arc_window(centre, axis, start, radius, anchor, reach) -> tuple[np.ndarray, np.ndarray]:
     """The lam range (lo, hi) [m] of the arc(s) of ``radius`` that holds the arc's every point
     within ``reach`` of ``anchor``: the whole circle, [-pi r, pi r], where the ball holds it all,
-    else a stretch of at least +-min(reach, pi r) about the point nearest the anchor (lo in
-    [-pi r, pi r), hi up to lo + 2 pi r: it may run past pi r).
+    else a stretch of at least +-min(reach, pi r) about the point nearest the anchor, shorter
+    than a turn. Its points within reach lie in [-pi r, pi r] or run across lam = pi r (then
+    past it: lam and lam - 2 pi r are one point); the padding about them may run past +-pi r.
 
     Gridding only this stretch keeps a query's spacing at the arm's scale on a circle of any size
     (the whole circle of a 1 km arc on 2048 points was 3.07 m apart: a 3 m GTL read []).
@@ -127,9 +128,11 @@ def arc_window(centre, axis, start, radius, anchor, reach) -> tuple[np.ndarray, 
         t = np.where(s >= 2, np.pi, 2 * np.arcsin(np.sqrt(np.clip(s, 0, 2) / 2)))
     half = np.maximum(r * t, np.minimum(reach, np.pi * r))  # (an unreachable circle: any stretch)
     whole = half >= np.pi * r
-    lo = np.where(whole, -np.pi * r, r * phi - half)
-    shift = np.where(~whole & (lo < -np.pi * r), 2 * np.pi * r, 0.0)  # lo into [-pi r, pi r)
-    return lo + shift, np.where(whole, np.pi * r, r * phi + half) + shift
+    # Where the stretch within reach runs across -pi r, it is moved a turn up to run across pi r
+    # (the side past which intervals are reported); the padding alone moves nothing.
+    shift = np.where(~whole & (r * (phi - t) < -np.pi * r), 2 * np.pi * r, 0.0)
+    lo = np.where(whole, -np.pi * r, r * phi - half + shift)
+    return lo, np.where(whole, np.pi * r, r * phi + half + shift)
 
 
 def search_half_width(robot: Robot) -> float:
@@ -357,7 +360,7 @@ def warn_if_coarse_arc(layout: Layout, grid: int, radius=None) -> None:
 def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> list[list[tuple[float, float]]]:
     """The intervals for each of ``speeds`` (0: the GTL) from one evaluation of the line."""
     rob = layout.robot
-    warn_if_coarse_arc(layout, grid)
+    warn_if_coarse_arc(layout, check_grid(grid))
     dtype, args, (lo, hi) = _query_args(layout, grid)
     # The refinement's program compiles (or loads) in a second thread while the evaluation's
     # does (out_shapes here, first: its trace, if it makes one, is the evaluation's).
@@ -366,11 +369,15 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
         states, sp = _speed.evaluate_line_jit(rob, *args)
     refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
     out = [refine(v) for v in speeds]
-    if layout.conveyor.path == "arc" and whole_circle(lo, hi, layout.conveyor.radius):
+    r = layout.conveyor.radius
+    if layout.conveyor.path == "arc" and whole_circle(lo, hi, r):
         # The GTL runs across the seam only if both ends of the grid are in it (else: no shift).
         across = bool(states.valid[0]) and bool(states.valid[-1])
         gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if across else []
         out = [_wrap(ivs, lo, hi, gtl) for ivs in out]
+    elif layout.conveyor.path == "arc" and any(a >= np.pi * r for ivs in out for a, _ in ivs):
+        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0)
+        out = [_fold(ivs, r, gtl) for ivs in out]
     return out
 
 
@@ -378,6 +385,16 @@ def whole_circle(lo, hi, radius) -> bool:
     """Whether an arc's search range (lo, hi) [m] from :func:`arc_window` is its whole circle of
     ``radius`` [m] (its ends are then one point, the seam, which ``_wrap`` joins across)."""
     return bool(hi - lo >= 2 * np.pi * radius * (1 - 1e-12))
+
+
+def _fold(ivs: list[tuple[float, float]], radius: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """On an arc's partial search range (not its whole circle): the intervals past lam = pi r
+    (the range's padding, or its stretch within reach run across the seam) a turn back, into
+    [-pi r, pi r], but for those within the GTL interval through pi r (``gtl``: the GTL on the
+    same grid), which stay in its numbers."""
+    top = np.pi * radius
+    through = max((b for a, b in gtl if a < top < b), default=-np.inf)  # that interval's end
+    return sorted((a - 2 * top, b - 2 * top) if a >= top and not a < through else (a, b) for a, b in ivs)
 
 
 def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:

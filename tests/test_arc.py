@@ -613,8 +613,8 @@ def test_an_arc_whose_reachable_stretch_crosses_the_seam_is_one_interval(tmp_pat
 def test_arc_window_holds_every_point_within_reach(cx, cy, cz, tilt, spin, log_r, reach):
     """``tracking.arc_window`` against 20001 points of the circle: every one within reach of the
     anchor (the origin) lies in the window (mod 2 pi r), which is the whole circle where all of
-    them are, and only then on a circle longer than 2 reach; lo is in [-pi r, pi r) and the
-    window at most one turn long."""
+    them are, and only then on a circle longer than 2 reach; the reachable points lie in
+    [-pi r, pi r] or run across pi r, and the window is at most one turn long."""
     from dtl_jax.tracking import arc_window
 
     r = 10.0**log_r
@@ -623,12 +623,15 @@ def test_arc_window_holds_every_point_within_reach(cx, cy, cz, tilt, spin, log_r
     start /= np.linalg.norm(start)
     centre = np.array([cx, cy, cz])
     lo, hi = (float(x) for x in arc_window(centre, axis, start, r, np.zeros(3), reach))
-    assert -np.pi * r <= lo < np.pi * r and lo < hi <= lo + 2 * np.pi * r * (1 + 1e-15)
+    assert lo < hi <= lo + 2 * np.pi * r * (1 + 1e-15) and -np.pi * r - reach <= lo < np.pi * r
     t = np.linspace(-np.pi, np.pi, 20001)
     pts = centre + r * (np.cos(t)[:, None] * start + np.sin(t)[:, None] * np.cross(axis, start))
     near = np.linalg.norm(pts, axis=1) <= reach * (1 - 1e-9)
     lam = np.mod(r * t - lo, 2 * np.pi * r) + lo  # each point's lam in [lo, lo + 2 pi r)
-    assert np.all((lam[near] <= hi + 1e-9 * r) | np.isclose(lam[near], lo + 2 * np.pi * r, rtol=1e-12))
+    lam = np.where(np.isclose(lam, lo + 2 * np.pi * r, rtol=1e-12, atol=0), lo, lam)  # (lo itself, rounded up)
+    assert np.all(lam[near] <= hi + 1e-9 * r)
+    # The reachable points lie in [-pi r, pi r] or run across pi r, never below -pi r.
+    assert np.all(lam[near] >= -np.pi * r * (1 + 1e-12))
     dist = np.linalg.norm(pts, axis=1)
     whole = dtl_jax.tracking.whole_circle(lo, hi, r)
     assert whole or not np.all(near)
@@ -658,3 +661,57 @@ def test_a_placement_search_over_radii_too_large_for_its_grid_warns(tmp_path):
         warn_if_coarse_search(_arc_layout(tmp_path, (0.0, 11.3, 0.0), 10.0, name="r10.toml"), ("angle",), {"angle": (-1.0, 1.0)})
     with pytest.warns(dtl_jax.CoarseGridWarning, match="radius 50 m"):
         warn_if_coarse_search(_arc_layout(tmp_path, (0.0, 51.3, 0.0), 50.0, name="r50.toml"), ("angle",), {"angle": (-1.0, 1.0)})
+
+
+def test_a_stretch_padded_across_the_seam_is_reported_in_minus_pi_r_to_pi_r(tmp_path):
+    """The 1 m circle beside the paper arm turned so that its point nearest the base is at
+    lam = -1.6416 m: its search range's padding runs below -pi r, but its stretch within reach
+    does not, so the range is not moved a turn up and the GTL is the closed form's crossing about
+    that point, in [-pi r, pi r] (moved, it read (3.5919, 5.6913), a review found)."""
+    a = 0.0708
+    lay = _arc_layout(tmp_path, (0.0, 2.3, 0.0), 1.0, start=(np.cos(a), np.sin(a), 0.0), name="turned.toml")
+    lo, hi = dtl_jax.search_range(lay)
+    assert lo < -np.pi < hi < np.pi
+    mid = np.arctan2(-np.cos(a), -np.sin(a))  # the base's direction from the centre, from start
+    end = _reach_crossing(1.0, 2.3)
+    np.testing.assert_allclose(dtl_jax.geometric_tracking_line(lay), [(mid - end, mid + end)], atol=REACH_END_TOL)
+    with pytest.raises(ValueError, match="grid must be an integer number of points >= 2"):
+        dtl_jax.geometric_tracking_line(lay, grid=1)  # (not a ZeroDivisionError from the coarse-grid check)
+
+
+def test_intervals_past_pi_r_fold_a_turn_back_unless_in_the_gtl_through_the_seam():
+    """``tracking._fold`` on r = 1: a piece wholly past pi r goes a turn back; pieces within the
+    GTL interval through pi r stay in its numbers."""
+    from dtl_jax.tracking import _fold
+
+    two_pi = 2 * np.pi
+    assert _fold([(1.0, 2.0), (3.5, 4.0)], 1.0, [(1.0, 2.0), (3.5, 4.0)]) == [(3.5 - two_pi, 4.0 - two_pi), (1.0, 2.0)]
+    assert _fold([(2.6, 3.0), (3.3, 4.0), (4.6, 5.0)], 1.0, [(2.5, 4.5), (4.6, 5.0)]) == [(4.6 - two_pi, 5.0 - two_pi), (2.6, 3.0), (3.3, 4.0)]
+
+
+def test_the_walk_starts_nearest_the_seed_on_a_range_past_pi_r(tmp_path):
+    """On the seam-crossing range of the 1 m circle, the grid point nearest the seed's tool point
+    at lam = pi is chosen (lam past pi r is the same point as lam - 2 pi r): taken as -pi, it
+    was the range's first point, out of reach (a review found)."""
+    import jax.numpy as jnp
+
+    lay = _arc_layout(tmp_path, (0.0, 2.3, 0.0), 1.0, start=(0.0, 1.0, 0.0), name="seam.toml")
+    line = dtl_jax.speed.line_of(lay, jnp.float64)
+    lam = jnp.linspace(*dtl_jax.search_range(lay), 2048)
+    k = int(dtl_jax.ik._nearest(lay.robot, line, lam, line.point(jnp.pi)))
+    assert abs(float(lam[k]) - np.pi) <= float(lam[1] - lam[0]) / 2 + 1e-12
+    np.testing.assert_allclose(float(line.gap(jnp.pi + 0.3, line.point(jnp.pi - 0.2))), 0.5, rtol=1e-12)
+    np.testing.assert_allclose(float(line.gap(-jnp.pi + 0.1, line.point(jnp.pi - 0.1))), 0.2, rtol=1e-9)
+
+
+def test_a_region_over_radii_beyond_float32s_precision_is_refused(tmp_path):
+    """In float32, a circle of 400 m whose point nearest the base is at lam = 400 * 2.897 m puts
+    lam at up to 1160.65 m, where float32 numbers are 1.2e-4 m apart: refused with the offsets
+    named (only the layout's own radius was checked before)."""
+    import jax
+
+    lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 1.0, start=(0.0, 1.0, 0.0))
+    assert abs(400 * np.arctan2(0.3, -1.2) + 2.0002 - 1160.65) < 0.01
+    with jax.enable_x64(False):
+        with pytest.raises(ValueError, match=r"offsets: the largest position on these circles .* float32 numbers are 0\.000122 m apart"):
+            dtl_jax.tracking_region(lay, [1.0, 400.0], 0.4)
