@@ -424,7 +424,7 @@ def _check_speed(v, given) -> float:
 
 def geometric_tracking_line(layout: Layout, *, grid: int = GRID) -> list[tuple[float, float]]:
     """The geometric tracking line (Definition 1): sorted, disjoint (lam_o, lam_f) intervals [m]
-    within :func:`search_range` (on an arc, a stretch through lam = pi r is one interval ending
+    (on an arc, in [-pi r, pi r] but that a stretch through lam = pi r is one interval ending
     past pi r).
 
     Points are in it when IK reaches them within the MJCF joint ranges and the task Jacobian is
@@ -444,9 +444,8 @@ def dynamic_tracking_line(layout: Layout, speed: float | None = None, *, grid: i
 
     Returns:
         [(lam_1, lam_2), (lam_3, lam_4), ...] where v_min(lam) <= v <= vbar(lam); [] if none.
-        On an arc, within :func:`search_range`; on a whole circle, in [-pi r, pi r] but for
-        those in a GTL interval through lam = pi r, which are in its numbers (past pi r where
-        they are past the seam).
+        On an arc, in [-pi r, pi r] but for those in a GTL interval through lam = pi r, which
+        are in its numbers (past pi r where they are past the seam).
     """
     v = _check_speed(layout.conveyor.speed if speed is None else speed, speed)
     return _line_intervals(layout, (v,), grid)[0]

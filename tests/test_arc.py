@@ -445,6 +445,9 @@ def test_scara_turntables_reaching_out_of_the_workspace_against_the_closed_form(
         lay = _turntable(tmp_path, turns, f"tt{r}.toml", radius=r)
         lo, hi = dtl_jax.search_range(lay)
         ref = scara_gtl(lambda lam: np.stack([0.45 + r * np.cos(lam / r), r * np.sin(lam / r), 0.25 + 0 * lam], 1), lo, hi)
+        # Into [-pi r, pi r], as reported: the range runs past pi r, the GTL not across it here.
+        assert not any(a < np.pi * r < b for a, b in ref)
+        ref = sorted((a - 2 * np.pi * r, b - 2 * np.pi * r) if a >= np.pi * r else (a, b) for a, b in ref)
         got = dtl_jax.geometric_tracking_line(lay)
         assert sum(b - a >= 0.05 for a, b in ref) >= 1  # not vacuous
         assert r != 0.39 or sum(0.005 <= b - a < 0.05 for a, b in ref) == 1  # the sliver
