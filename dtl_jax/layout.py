@@ -134,7 +134,8 @@ class Layout:
         torque: (n,) joint torque limits [N m or N].
         conveyor: the conveyor line and speed.
         seed: (n,) joint configuration on the wanted IK branch near the line's foot point, or
-            None for the middle of the joint ranges (0 for unlimited joints).
+            None for ``Robot.default_seed`` (the middle of the joint ranges where the arm is
+            regular there).
         description: free text.
         payload: (mass [kg], com (3,) [m], inertia (3,) [kg m^2]) rigidly held at the site, com and
             diagonal inertia (about the com) in the site frame; None for none.

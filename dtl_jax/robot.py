@@ -121,6 +121,15 @@ class Robot:
             return jax.tree_util.tree_map(lambda x: x.astype(self.float_dtype) if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating) else x, model)
 
     @functools.cached_property
+    def default_seed(self) -> np.ndarray:
+        """(n,) the IK seed [rad or m] of a layout without ``ik.seed``: the middle of the joint
+        ranges (0 for an unlimited hinge) where the task Jacobian is regular there, else the
+        first of it moved by each of ``SEED_STEPS`` (fractions of every joint's half-range, pi
+        for an unlimited hinge, all joints at once) where it is (``SEED_RCOND``; the best of
+        them if none is)."""
+        return _default_seed(self.mj_model, self.site_id, self.task_rows, self.q_lower, self.q_upper, self.hinge)
+
+    @functools.cached_property
     def base_axis(self) -> np.ndarray:
         """(3,) world axis of the first joint when it is a hinge (fixed: no joint moves it), else
         zeros. The homotopies from the seed go round it (``ik.home_state``)."""
@@ -456,6 +465,40 @@ def _sampled_jacobians(m: mujoco.MjModel, site_id: int, lower: np.ndarray, upper
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
         yield np.vstack([jacp, jacr])
+
+
+#: The default IK seed's least regularity: sigma_min / sigma_max of the held rows of MuJoCo C's
+#: ``mj_jacSite``. The middle of symmetric ranges is often a stretched arm (a SCARA, a planar
+#: 3R, a UR5e at zero), where the walk's first step bent the elbow whichever way round-off sent
+#: it: the SCARA's line 0.2 m out read the mirror image of its GTL with the seed J2 > 0.
+SEED_RCOND = 1e-3
+#: Steps from the middle of the ranges tried in turn for the default seed, as fractions of each
+#: joint's half-range (all joints together: 0.25 bends a SCARA's elbow to J2 > 0).
+SEED_STEPS = (0.25, 0.5, -0.25, -0.5)
+
+
+def _default_seed(m: mujoco.MjModel, site_id: int, rows, lower: np.ndarray, upper: np.ndarray, hinge: np.ndarray) -> np.ndarray:
+    """:attr:`Robot.default_seed`."""
+    fin = np.isfinite(lower) & np.isfinite(upper)
+    # Masked before adding: -inf + inf would warn (a continuous URDF joint has no range).
+    mid = np.where(fin, 0.5 * (np.where(fin, lower, 0.0) + np.where(fin, upper, 0.0)), 0.0)
+    half = np.where(fin, 0.5 * (np.where(fin, upper, 0.0) - np.where(fin, lower, 0.0)), np.where(hinge, np.pi, 0.0))
+    d = mujoco.MjData(m)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    best, best_rc = mid, -1.0
+    for f in (0.0, *SEED_STEPS):
+        q = mid + f * half
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
+        sv = np.linalg.svd(np.vstack([jacp, jacr])[list(rows)], compute_uv=False)
+        rc = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
+        if rc >= SEED_RCOND:
+            return q
+        if rc > best_rc:
+            best, best_rc = q, rc
+    return best
 
 
 #: What counts as "the same at every sampled configuration" for ``Robot.fixed_slabs`` (the

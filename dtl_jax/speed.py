@@ -122,13 +122,11 @@ def _check_precision(layout: Layout, dtype) -> None:
 
 
 def seed_of(layout: Layout, robot: Robot) -> np.ndarray:
-    """The layout's IK seed, or the middle of the joint ranges (0 where unlimited)."""
+    """The layout's IK seed, or ``robot.default_seed`` (the middle of the joint ranges where
+    the arm is not singular there)."""
     if layout.seed is not None:
         return np.asarray(layout.seed, float)
-    lo, hi = robot.q_lower, robot.q_upper
-    fin = np.isfinite(lo) & np.isfinite(hi)
-    # Masked before adding: -inf + inf would warn (a continuous URDF joint has no range).
-    return np.where(fin, 0.5 * (np.where(fin, lo, 0.0) + np.where(fin, hi, 0.0)), 0.0)
+    return robot.default_seed
 
 
 def _safe_div(a, b):

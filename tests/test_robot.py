@@ -164,3 +164,31 @@ def test_reach_bounds_every_configuration_of_the_shipped_robots():
         assert far > 0.7 * rob.reach, (name, far, rob.reach)  # a bound, not a loose one
     ur = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml").robot
     assert abs(ur.reach - (0.1625 + 0.425 + 0.3922 + 0.1333 + 0.0997 + 0.0996)) < 1e-12
+
+
+@pytest.mark.xdist_group("scara")  # beside the other SCARA queries: one compile
+def test_a_layout_without_a_seed_is_seeded_off_the_stretched_arm(tmp_path):
+    """The SCARA's ranges are symmetric, so their middle is the stretched arm (J2 = 0), where
+    the walk's first step bent the elbow whichever way round-off sent it: without ``ik.seed``
+    the line 0.2 m out read the mirror image of its GTL, (-0.524, -0.384) m on J2 < 0, where the
+    shipped seed (J2 > 0) reads (0.384, 0.524). The default seed is now the middle moved a
+    quarter of each half-range (J2 > 0, ``robot.SEED_STEPS``), regular, and the GTL is the
+    closed form's on J2 > 0 (tests/conftest.scara_gtl); the paper arm's middle, regular, stays."""
+    import dtl_jax
+    from conftest import LAYOUTS, SCARA_END_TOL, scara_gtl
+
+    text = (LAYOUTS / "scara_conveyor.toml").read_text()
+    text = text[: text.index("[ik]")].replace('mjcf = "robots/', f'mjcf = "{(LAYOUTS / "robots").as_posix()}/')
+    (tmp_path / "noseed.toml").write_text(text)
+    lay = dtl_jax.load_layout(tmp_path / "noseed.toml").with_conveyor(offset=0.2)
+    assert lay.seed is None
+    rob = lay.robot
+    half = (rob.q_upper - rob.q_lower) / 2
+    np.testing.assert_allclose(rob.default_seed, (rob.q_lower + rob.q_upper) / 2 + R.SEED_STEPS[0] * half, rtol=0, atol=1e-15)
+    assert rob.default_seed[1] > 0
+    ref = scara_gtl(lambda lam: np.stack([0.2 + 0 * lam, lam, 0.25 + 0 * lam], 1), *dtl_jax.search_range(lay))
+    (a, b), = ref
+    assert abs(a - 0.384) < 1e-3 and abs(b - 0.5238) < 1e-3
+    np.testing.assert_allclose(dtl_jax.geometric_tracking_line(lay), ref, atol=SCARA_END_TOL)
+    paper = dtl_jax.load_layout(LAYOUTS / "paper_2link.toml").robot
+    np.testing.assert_array_equal(paper.default_seed, (paper.q_lower + paper.q_upper) / 2)
