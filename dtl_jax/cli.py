@@ -112,8 +112,8 @@ def _parser() -> argparse.ArgumentParser:
 
     cp = add("contour", "Contour map of vbar over (offset, lam).")
     cp.add_argument("layout", type=Path)
-    cp.add_argument("--offsets", help="A:B:N offsets [m] (default: 81 around the layout's offset, +- reach)")
-    cp.add_argument("--lam", help="A:B:N positions along the line [m], e.g. --lam -2:2:201; default: the search range, 201 points")
+    cp.add_argument("--offsets", help="A:B:N offsets [m] (default: 81 around the layout's offset, +- reach; on an arc its radii, r +- reach within [r/4, 2r])")
+    cp.add_argument("--lam", help="A:B:N positions along the line [m], e.g. --lam -2:2:201; default: the search range, 201 points (on an arc, the circles' stretches within reach, or every circle once)")
     cp.add_argument("--out", required=True, type=Path, help="PNG file")
     cp.add_argument("--npz", type=Path, help="also write the arrays as NPZ")
 
@@ -340,7 +340,7 @@ def _run(args) -> None:
             fin = lambda x: [float(a) if np.isfinite(a) else None for a in x]  # noqa: E731
             write_json(args.json, metadata(lay) | {
                 "units": {"lam": "m", "vbar": "m/s", "vmin": "m/s", "eps": "s/m"},
-                "offset": lay.conveyor.offset, "speed": v, "gtl": [list(i) for i in gtl], "dtl": [list(i) for i in dtl],
+                **({"radius": lay.conveyor.radius} if lay.conveyor.path == "arc" else {"offset": lay.conveyor.offset}), "speed": v, "gtl": [list(i) for i in gtl], "dtl": [list(i) for i in dtl],
                 "lam": fin(prof.lam), "vbar": fin(prof.vbar), "vmin": fin(prof.vmin), "eps": fin(prof.eps),
                 "binding": prof.binding_names, "binding_joint": [int(j) for j in prof.binding_joint], "outside": prof.outside_names,
             })
@@ -353,15 +353,15 @@ def _run(args) -> None:
         c = lay.conveyor
         if args.offsets is not None:
             offsets = _axis(args.offsets, "offsets")
-        elif c.path == "arc":  # the radius is an arc's offset axis
-            offsets = np.linspace(0.25 * c.radius, 2.0 * c.radius, 81)
+        elif c.path == "arc":  # the radius is an arc's offset axis: +- reach, within [r/4, 2r]
+            reach = lay.robot.reach
+            offsets = np.linspace(max(0.25 * c.radius, c.radius - reach), min(2.0 * c.radius, c.radius + reach), 81)
         else:
             offsets = np.linspace(c.offset - lay.robot.reach, c.offset + lay.robot.reach, 81)
         if args.lam is not None:
             lam = _axis(args.lam, "lam")
         else:  # a line's search range; on arcs every circle once: +-pi r of the largest
-            rmax = float(np.max(offsets))
-            lam = np.linspace(-np.pi * rmax, np.pi * rmax, 201) if c.path == "arc" else np.linspace(*dtl_jax.search_range(lay), 201)
+            lam = np.linspace(*(_arc_lam_range(lay, offsets) if c.path == "arc" else dtl_jax.search_range(lay)), 201)
         cm = dtl_jax.contour_map(lay, offsets, lam)
         dtl_jax.save_figure(dtl_jax.plot_contour(cm, title=rf"{lay.name}: $\bar v$ [m/s]"), args.out)
         if args.npz:
@@ -377,10 +377,28 @@ def _run(args) -> None:
         c = lay.conveyor
         where = {"radius": c.radius} if c.path == "arc" else {"offset": c.offset}
         print(json.dumps({"layout": lay.name, "path": c.path} | where | {"speed": c.speed, "gtl": gtl, "dtl": dtl}), flush=True)
-        _note_empty(lay, gtl, None, dtl)  # after the answer: a diagnostic never costs it
+        _note_empty(lay, gtl, None, dtl, grid=_grid(args.grid))  # after the answer: a diagnostic never costs it
 
 
-def _note_empty(lay, gtl, prof=None, dtl=None) -> None:
+def _arc_lam_range(lay, radii) -> tuple[float, float]:
+    """A contour map's default lam range over an arc's circles of ``radii``: every circle once
+    (+-pi r of the largest) where one of them is gridded whole or its stretch within reach runs
+    across the seam, else the union of their stretches within reach (a 1 km arc's 4 m, not its
+    whole circle on 201 points 62.8 m apart)."""
+    import numpy as np
+
+    from dtl_jax.tracking import arc_window, search_half_width, whole_circle
+
+    c, rob = lay.conveyor, lay.robot
+    radii = np.asarray(radii, float)
+    lo, hi = arc_window(c.centre, c.axis, c.start, radii, rob.base, search_half_width(rob))
+    top = float(np.pi * radii.max())
+    if any(whole_circle(a, b, r) for a, b, r in zip(lo, hi, radii)) or np.any(lo < -np.pi * radii) or np.any(hi > np.pi * radii):
+        return -top, top
+    return float(lo.min()), float(hi.max())
+
+
+def _note_empty(lay, gtl, prof=None, dtl=None, grid=None) -> None:
     """Where the GTL or the DTL is empty, say why on stderr (an answer of [] alone leaves a user
     guessing): for the GTL, how many points of a grid over the line (the profile's, else the
     search grid) are not reached, out of a joint range or singular; for the DTL, the range of
@@ -391,12 +409,16 @@ def _note_empty(lay, gtl, prof=None, dtl=None) -> None:
 
     import dtl_jax
 
-    if prof is None:
-        prof = dtl_jax.speed_profile(lay, np.linspace(*dtl_jax.search_range(lay), dtl_jax.tracking.GRID))
+    if prof is None:  # the query's own grid, so that the counts are of the points it saw
+        prof = dtl_jax.speed_profile(lay, np.linspace(*dtl_jax.search_range(lay), grid or dtl_jax.tracking.GRID))
     if not gtl:
+        path = "arc" if lay.conveyor.path == "arc" else "line"
         counts = np.bincount(prof.outside, minlength=len(dtl_jax.OUTSIDE_NAMES))
         why = ", ".join(f"{counts[k]} {name}" for k, name in enumerate(dtl_jax.OUTSIDE_NAMES) if k)
-        print(f"dtl-jax: note: no point of the line is in the GTL (of {prof.lam.size} grid points: {why})", file=sys.stderr)
+        if counts[0]:  # (cannot happen on the query's grid; a profile's finer one can hold a sliver)
+            print(f"dtl-jax: note: no GTL interval was found, though {counts[0]} of {prof.lam.size} grid points are in the GTL ({why}): pass a finer --grid", file=sys.stderr)
+            return
+        print(f"dtl-jax: note: no point of the {path} is in the GTL (of {prof.lam.size} grid points: {why})", file=sys.stderr)
         return
     v, inside = lay.conveyor.speed, prof.in_gtl
     if not inside.any():  # the GTL narrower than the grid's spacing

@@ -544,7 +544,7 @@ def _check_vary(layout, vary, bounds):
         raise ValueError(f"vary: give at least one of {names}")
     for k in vary:
         if k not in names:
-            raise ValueError(f"vary: unknown parameter {k!r}; allowed for a {layout.conveyor.path}: {', '.join(names)}")
+            raise ValueError(f"vary: unknown parameter {k!r}; allowed for {'an arc' if layout.conveyor.path == 'arc' else 'a line'}: {', '.join(names)}")
     if len(set(vary)) != len(vary):
         raise ValueError(f"vary: {vary} names a parameter twice")
     if layout.conveyor.path == "line":
@@ -688,10 +688,16 @@ def _check_search(layout, vary, bounds, steps, warn=False):
     return vary, bounds, int(steps)
 
 
+#: Fewest points the placement search's grid should put across the reach's diameter on an arc
+#: (its candidates are ranked on it and the best measured afresh by the queries, on their finer
+#: grid, so fewer than the queries' ``tracking.ARC_POINTS_IN_REACH`` do).
+SEARCH_POINTS_IN_REACH = 16
+
+
 def warn_if_coarse_search(layout, vary, bounds) -> None:
     """Warn (``CoarseGridWarning``) where the search's grid of ``SEARCH_GRID`` points over each
     candidate arc's whole circle, at the largest radius it may take, puts fewer than
-    ``tracking.ARC_POINTS_IN_REACH`` of them across the reach's diameter (radii above about
+    ``SEARCH_POINTS_IN_REACH`` of them across the reach's diameter (radii above about
     10 x the reach): a window or DTL between two of them can be missed. (The placement returned
     is measured afresh by the queries, which grid only the stretch within reach.)"""
     import warnings
@@ -701,8 +707,8 @@ def warn_if_coarse_search(layout, vary, bounds) -> None:
         return
     r = float(bounds["radius"][1]) if "radius" in vary else float(c.radius)
     cell = 2 * np.pi * r / (SEARCH_GRID - 1)
-    if 2 * reach < _tracking.ARC_POINTS_IN_REACH * cell:
-        top = (SEARCH_GRID - 1) * 2 * reach / (_tracking.ARC_POINTS_IN_REACH * 2 * np.pi)
+    if 2 * reach < SEARCH_POINTS_IN_REACH * cell:
+        top = (SEARCH_GRID - 1) * 2 * reach / (SEARCH_POINTS_IN_REACH * 2 * np.pi)
         warnings.warn(f"the placement search grids each arc's whole circle on {SEARCH_GRID} points, {cell:.3g} m apart at radius {r:g} m, against the "
                       f"arm's reach of {reach:.3g} m: windows between grid points can be missed; keep the radius at most {top:.3g} m "
                       "(bounds, CLI --bounds radius=LO:HI), or search a straight line near the arm", _tracking.CoarseGridWarning, stacklevel=4)

@@ -329,8 +329,10 @@ def prepare_queries(layout: Layout, *, grid: int = GRID) -> None:
 
 #: Fewest grid points an arc's query grid should put across the reach's diameter: fewer, and a
 #: GTL piece between two of them is missed (a review found GTL = [] where the whole circle of a
-#: 1e4 m arc was gridded, 30.7 m apart; the stretch within reach, ``arc_window``, is gridded now).
-ARC_POINTS_IN_REACH = 16
+#: 1e4 m arc was gridded, 30.7 m apart; the stretch within reach, ``arc_window``, is gridded now),
+#: or one is split where the walk cannot join two neighbours (a SCARA turntable, the tool turning,
+#: at 24 points: right at 33) or merged across a gap (2 points on a turntable: its whole circle).
+ARC_POINTS_IN_REACH = 64
 
 
 class CoarseGridWarning(UserWarning):
@@ -353,7 +355,7 @@ def warn_if_coarse_arc(layout: Layout, grid: int, radius=None) -> None:
     if 2 * reach < ARC_POINTS_IN_REACH * spacing:
         need = int(np.ceil(ARC_POINTS_IN_REACH * width / (2 * reach))) + 1
         warnings.warn(f"the arc of radius {radii[k]:g} m is gridded over {width:.3g} m, {spacing:.3g} m apart, against the arm's reach of {reach:.3g} m: "
-                      f"GTL/DTL pieces between grid points can be missed; pass grid >= {need} to the query (CLI: --grid {need})",
+                      f"GTL/DTL pieces between grid points can be missed, split or merged; pass grid >= {need} to the query (CLI: --grid {need})",
                       CoarseGridWarning, stacklevel=3)
 
 

@@ -145,8 +145,10 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
     assert cli.main(["dtl", str(lay.source)]) == 0
     out = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(out["dtl"], dtl_jax.dynamic_tracking_line(lay), atol=1e-12)
-    assert cli.main(["profile", str(lay.source), "--out", str(tmp_path / "p.png"), "--points", "64"]) == 0
+    assert cli.main(["profile", str(lay.source), "--out", str(tmp_path / "p.png"), "--points", "64", "--json", str(tmp_path / "p.json")]) == 0
     assert (tmp_path / "p.png").stat().st_size > 10_000
+    data = json.loads((tmp_path / "p.json").read_text())
+    assert data["radius"] == 0.5 and "offset" not in data  # (it wrote "offset": null)
     # The default lam: every circle once, +-pi r of the largest (it was +-pi r of the layout's
     # 0.5 m circle: 0.7 m's covered to 71 %).
     assert cli.main(["contour", str(lay.source), "--out", str(tmp_path / "m.png"), "--offsets", "0.3:0.7:5", "--npz", str(tmp_path / "m.npz")]) == 0
@@ -605,8 +607,8 @@ def test_an_arc_whose_reachable_stretch_crosses_the_seam_is_one_interval(tmp_pat
     reg = dtl_jax.tracking_region(lay, [0.9, 1.0], 0.4)
     np.testing.assert_allclose(reg.intervals[1], dtl, atol=1e-12)
     need = int(np.ceil(ARC_POINTS_IN_REACH * (hi - lo) / (2 * 2.0))) + 1
-    assert need == 18
-    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"gridded over 4 m, 0\.571 m apart, against the arm's reach of 2 m: .* pass grid >= 18 to the query \(CLI: --grid 18\)"):
+    assert need == 66
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"gridded over 4 m, 0\.571 m apart, against the arm's reach of 2 m: .* pass grid >= 66 to the query \(CLI: --grid 66\)"):
         dtl_jax.geometric_tracking_line(lay, grid=8)
 
 
@@ -718,3 +720,43 @@ def test_a_region_over_radii_beyond_float32s_precision_is_refused(tmp_path):
     with jax.enable_x64(False):
         with pytest.raises(ValueError, match=r"offsets: the largest position on these circles .* float32 numbers are 0\.000122 m apart"):
             dtl_jax.tracking_region(lay, [1.0, 400.0], 0.4)
+
+
+def test_the_contour_maps_default_lam_on_a_large_arc_is_its_stretch_within_reach(tmp_path):
+    """The CLI contour's default axes on a 1 km arc tangent to the paper's line d = 1.3: radii
+    r +- reach and lam over their stretches within reach (about +-2 m), not 250 m to 2 km and
+    +-pi 2 km on 201 points 62.8 m apart, where every point was out of reach and the map empty
+    (a review found); a turntable the arm's size keeps every circle once."""
+    from dtl_jax import cli
+
+    big = _arc_layout(tmp_path, (0.0, 1.3 + 1e3, 0.0), 1e3, start=(0.0, -1.0, 0.0), name="big.toml")
+    lo, hi = cli._arc_lam_range(big, np.linspace(998.0, 1002.0, 81))
+    assert -2.1 < lo < -1.9 and 1.9 < hi < 2.1
+    small = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5)
+    assert cli._arc_lam_range(small, [0.3, 0.7]) == (-np.pi * 0.7, np.pi * 0.7)
+
+
+def test_an_empty_gtl_note_counts_the_querys_own_grid_points(tmp_path, capsys):
+    """``dtl --grid 2`` on a 0.5 m circle whose seam (both grid points) is its far side, out of
+    reach: GTL [] and a note counting those 2 points, for the arc (it counted a 2048-point
+    profile, 546 of them in the GTL, and said "line")."""
+    import json
+
+    from dtl_jax import cli
+
+    lay = _arc_layout(tmp_path, (0.0, 2.3, 0.0), 0.5, start=(0.0, -1.0, 0.0), name="b2.toml")
+    assert cli.main(["dtl", str(lay.source), "--grid", "2"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["gtl"] == []
+    assert "dtl-jax: note: no point of the arc is in the GTL (of 2 grid points: 2 not reached, 0 joint range, 0 singular)" in cap.err, cap.err
+
+
+def test_a_scara_turntable_on_a_grid_too_coarse_to_join_its_walk_warns(tmp_path):
+    """The SCARA over a turntable 0.7 m out, r = 0.25 m, the tool turning: on 24 points its GTL
+    was split at a point that moved with the grid (a review found), with no warning; such a
+    grid now warns (64 points across the reach's diameter: ``ARC_POINTS_IN_REACH``)."""
+    conveyor = ('[conveyor]\npath = "arc"\ncentre = [0.7, 0.0, 0.25]\naxis = [0.0, 0.0, 1.0]\nstart = [1.0, 0.0, 0.0]\n'
+                'radius = 0.25\nspeed = 0.5\ntool_turns = true\n')
+    lay = _on_arc(tmp_path, SCARA, "scara_cobra600.xml", conveyor, "s2.toml")
+    with pytest.warns(dtl_jax.CoarseGridWarning, match="pass grid >= "):
+        dtl_jax.tracking.warn_if_coarse_arc(lay, 24)
