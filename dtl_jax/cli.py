@@ -360,8 +360,10 @@ def _run(args) -> None:
             offsets = np.linspace(c.offset - lay.robot.reach, c.offset + lay.robot.reach, 81)
         if args.lam is not None:
             lam = _axis(args.lam, "lam")
-        else:  # a line's search range; on arcs every circle once: +-pi r of the largest
-            lam = np.linspace(*(_arc_lam_range(lay, offsets) if c.path == "arc" else dtl_jax.search_range(lay)), 201)
+        else:  # a line's search range; on an arc, sweep.arc_lam_range
+            from dtl_jax.sweep import arc_lam_range
+
+            lam = np.linspace(*(arc_lam_range(lay, offsets) if c.path == "arc" else dtl_jax.search_range(lay)), 201)
         cm = dtl_jax.contour_map(lay, offsets, lam)
         dtl_jax.save_figure(dtl_jax.plot_contour(cm, title=rf"{lay.name}: $\bar v$ [m/s]"), args.out)
         if args.npz:
@@ -378,24 +380,6 @@ def _run(args) -> None:
         where = {"radius": c.radius} if c.path == "arc" else {"offset": c.offset}
         print(json.dumps({"layout": lay.name, "path": c.path} | where | {"speed": c.speed, "gtl": gtl, "dtl": dtl}), flush=True)
         _note_empty(lay, gtl, None, dtl, grid=_grid(args.grid))  # after the answer: a diagnostic never costs it
-
-
-def _arc_lam_range(lay, radii) -> tuple[float, float]:
-    """A contour map's default lam range over an arc's circles of ``radii``: every circle once
-    (+-pi r of the largest) where one of them is gridded whole or its stretch within reach runs
-    across the seam, else the union of their stretches within reach (a 1 km arc's 4 m, not its
-    whole circle on 201 points 62.8 m apart)."""
-    import numpy as np
-
-    from dtl_jax.tracking import arc_window, search_half_width, whole_circle
-
-    c, rob = lay.conveyor, lay.robot
-    radii = np.asarray(radii, float)
-    lo, hi = arc_window(c.centre, c.axis, c.start, radii, rob.base, search_half_width(rob))
-    top = float(np.pi * radii.max())
-    if any(whole_circle(a, b, r) for a, b, r in zip(lo, hi, radii)) or np.any(lo < -np.pi * radii) or np.any(hi > np.pi * radii):
-        return -top, top
-    return float(lo.min()), float(hi.max())
 
 
 def _note_empty(lay, gtl, prof=None, dtl=None, grid=None) -> None:

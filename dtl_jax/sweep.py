@@ -195,7 +195,7 @@ def sweep(
         layout: the workcell; unspecified axes take its conveyor's single value.
         offsets: (D,) offsets along the normal [m]; for an arc conveyor, its radii [m].
         lam: (N,) ascending positions along every line [m]; default 2048 points over the union of
-            the lines' search ranges.
+            the lines' search ranges (on an arc, :func:`arc_lam_range`).
         directions: (K, 3) unit belt directions; each line's normal is the layout's normal made
             perpendicular to its direction.
         origins: (O, 3) conveyor origins [m]; for an arc, its centres (and no ``directions``).
@@ -251,7 +251,7 @@ def sweep(
     _near_base(rob, offsets[:, None], "offsets", "the radius" if arc else "|offset|", relative=False)
     if lam is None:
         if arc:
-            lam = np.linspace(-np.pi * offsets.max(), np.pi * offsets.max(), _tracking.GRID)
+            lam = np.linspace(*arc_lam_range(layout, offsets, origins), _tracking.GRID)
         else:
             # Union of the lines' search ranges: the reach ball about the base, projected on each b.
             centers = ((rob.base[None, :] - origins[:, None, :]) * directions[None, :, :]).sum(-1)
@@ -669,6 +669,27 @@ def _region_args(layout: Layout, offsets, speed: float, grid: int):
         # Offsets move the line along the normal (perpendicular to b): every line has the same range.
         lams = jnp.broadcast_to(jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype), (offsets.size, grid))
     return offsets, arc, (rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
+
+
+def arc_lam_range(layout: Layout, radii, centres=None) -> tuple[float, float]:
+    """A lam range [m] over the circles of ``radii`` [m] about each of ``centres`` ((C, 3) [m],
+    default the layout's; its axis and start): the union of their stretches within reach
+    (``tracking.arc_window``), or every circle once, +-pi r of the largest, where one of them is
+    gridded whole or its stretch runs across the seam (a 1 km arc's 4 m, not its whole circle:
+    2048 points over +-pi km are 3 m apart, 201 points 31 m). The default lam of a sweep and of
+    the CLI's contour map on an arc."""
+    c, rob = layout.conveyor, layout.robot
+    radii = np.atleast_1d(np.asarray(radii, float))
+    centres = np.atleast_2d(np.asarray(c.centre if centres is None else centres, float))
+    top = float(np.pi * radii.max())
+    lows, highs = [], []
+    for centre in centres:
+        lo, hi = _tracking.arc_window(centre, c.axis, c.start, radii, rob.base, _tracking.search_half_width(rob))
+        if any(_tracking.whole_circle(a, b, r) for a, b, r in zip(lo, hi, radii)) or np.any(lo < -np.pi * radii) or np.any(hi > np.pi * radii):
+            return -top, top
+        lows.append(lo.min())
+        highs.append(hi.max())
+    return float(min(lows)), float(max(highs))
 
 
 def _arc_windows(layout: Layout, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

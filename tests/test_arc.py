@@ -722,18 +722,26 @@ def test_a_region_over_radii_beyond_float32s_precision_is_refused(tmp_path):
             dtl_jax.tracking_region(lay, [1.0, 400.0], 0.4)
 
 
-def test_the_contour_maps_default_lam_on_a_large_arc_is_its_stretch_within_reach(tmp_path):
+def test_the_default_lam_of_contour_maps_and_sweeps_on_a_large_arc_is_its_stretch_within_reach(tmp_path):
     """The CLI contour's default axes on a 1 km arc tangent to the paper's line d = 1.3: radii
     r +- reach and lam over their stretches within reach (about +-2 m), not 250 m to 2 km and
     +-pi 2 km on 201 points 62.8 m apart, where every point was out of reach and the map empty
-    (a review found); a turntable the arm's size keeps every circle once."""
-    from dtl_jax import cli
-
+    (a review found); a turntable the arm's size keeps every circle once. A sweep's default lam
+    on 2048 points over +-pi km was 3 m apart: it is the same range now."""
     big = _arc_layout(tmp_path, (0.0, 1.3 + 1e3, 0.0), 1e3, start=(0.0, -1.0, 0.0), name="big.toml")
-    lo, hi = cli._arc_lam_range(big, np.linspace(998.0, 1002.0, 81))
+    from dtl_jax.sweep import arc_lam_range
+
+    lo, hi = arc_lam_range(big, np.linspace(998.0, 1002.0, 81))
     assert -2.1 < lo < -1.9 and 1.9 < hi < 2.1
     small = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5)
-    assert cli._arc_lam_range(small, [0.3, 0.7]) == (-np.pi * 0.7, np.pi * 0.7)
+    assert arc_lam_range(small, [0.3, 0.7]) == (-np.pi * 0.7, np.pi * 0.7)
+    # A sweep's default lam is the same range (over its centres too), so that its points are
+    # the arm's: here the GTL's, against the query's.
+    s = dtl_jax.sweep(big, offsets=[1e3], progress=False)
+    assert -2.1 < s.lam[0] < -1.9 and 1.9 < s.lam[-1] < 2.1
+    (a, b), = dtl_jax.geometric_tracking_line(big)
+    inside = s.lam[s.in_gtl.ravel()]
+    assert a - 3e-3 < inside.min() and inside.max() < b + 3e-3 and inside.size > 0.7 * s.lam.size * (b - a) / (hi - lo)
 
 
 def test_an_empty_gtl_note_counts_the_querys_own_grid_points(tmp_path, capsys):
