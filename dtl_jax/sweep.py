@@ -635,8 +635,8 @@ _region_jit = Program(_region, static_argnums=(0, 1))
 
 
 def _region_args(layout: Layout, offsets, speed: float, grid: int):
-    """``tracking_region``'s checked offsets (D,), whether the path is an arc, and its program's
-    arguments."""
+    """``tracking_region``'s checked offsets (D,), on an arc each circle's search range (lo, hi)
+    ((D,), (D,) [m]; None on a line), and its program's arguments."""
     grid = _tracking.check_grid(grid)
     offsets = _check_axis("offsets", offsets)
     if np.any(np.diff(offsets) <= 0):  # the area integrates over them: descending ones gave a negative area
@@ -656,7 +656,7 @@ def _region_args(layout: Layout, offsets, speed: float, grid: int):
         _tracking.warn_if_coarse_arc(layout, grid, offsets)
         feet = jnp.asarray(np.broadcast_to(np.asarray(c.centre, float), (offsets.size, 3)), dtype)
         dirs = jnp.asarray(np.stack([offsets, 0 * offsets, 0 * offsets], -1), dtype)
-        lo, hi = _arc_windows(layout, offsets)
+        windows = lo, hi = _tracking.arc_windows(layout, offsets)
         # Each circle's points and lam (the layout's own radius is checked by line_of).
         far = max(float(np.linalg.norm(c.centre)) + float(offsets.max()), float(np.max(np.abs([lo, hi]))))
         msg = precision_error(dtype, "the largest position on these circles (from the world's origin, or along them)", far)
@@ -664,11 +664,12 @@ def _region_args(layout: Layout, offsets, speed: float, grid: int):
             raise ValueError(f"offsets: {msg}")
         lams = jnp.asarray(lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, grid)[None, :], dtype)
     else:
+        windows = None
         line, feet = _lines(layout, offsets, dtype)
         dirs = jnp.broadcast_to(jnp.asarray(c.direction, dtype), (offsets.size, 3))
         # Offsets move the line along the normal (perpendicular to b): every line has the same range.
         lams = jnp.broadcast_to(jnp.linspace(*_tracking.search_range(layout), grid, dtype=dtype), (offsets.size, grid))
-    return offsets, arc, (rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
+    return offsets, windows, (rob, bool(arc and speed > 0), _speed.limits_of(layout, dtype), line, feet, dirs, lams, jnp.asarray(_speed.seed_of(layout, rob), dtype), jnp.asarray(speed, dtype))
 
 
 def arc_lam_range(layout: Layout, radii, centres=None) -> tuple[float, float]:
@@ -678,24 +679,17 @@ def arc_lam_range(layout: Layout, radii, centres=None) -> tuple[float, float]:
     gridded whole or its stretch runs across the seam (a 1 km arc's 4 m, not its whole circle:
     2048 points over +-pi km are 3 m apart, 201 points 31 m). The default lam of a sweep and of
     the CLI's contour map on an arc."""
-    c, rob = layout.conveyor, layout.robot
     radii = np.atleast_1d(np.asarray(radii, float))
-    centres = np.atleast_2d(np.asarray(c.centre if centres is None else centres, float))
+    centres = np.atleast_2d(np.asarray(layout.conveyor.centre if centres is None else centres, float))
     top = float(np.pi * radii.max())
     lows, highs = [], []
     for centre in centres:
-        lo, hi = _tracking.arc_window(centre, c.axis, c.start, radii, rob.base, _tracking.search_half_width(rob))
+        lo, hi = _tracking.arc_windows(layout, radii, centre)
         if any(_tracking.whole_circle(a, b, r) for a, b, r in zip(lo, hi, radii)) or np.any(lo < -np.pi * radii) or np.any(hi > np.pi * radii):
             return -top, top
         lows.append(lo.min())
         highs.append(hi.max())
     return float(min(lows)), float(max(highs))
-
-
-def _arc_windows(layout: Layout, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each of ``radii``'s circle's search range (lo, hi) [m] about the layout's arc centre."""
-    c, rob = layout.conveyor, layout.robot
-    return _tracking.arc_window(c.centre, c.axis, c.start, radii, rob.base, _tracking.search_half_width(rob))
 
 
 def prepare_tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _tracking.GRID) -> None:
@@ -719,16 +713,15 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     Raises:
         ValueError: offsets not finite or not strictly ascending, or speed not finite and >= 0.
     """
-    offsets, arc, args = _region_args(layout, offsets, speed, grid)
+    offsets, windows, args = _region_args(layout, offsets, speed, grid)
     iv, gtl = _region_jit(*args)
     if bool(jnp.any(iv.overflow)):
         raise _tracking.AnalysisError(f"more than {_tracking.MAX_INTERVALS} intervals on a line (tracking.MAX_INTERVALS): its feasibility changes too often to report")
     as_lists = lambda x: [[(float(a), float(b)) for a, b in zip(np.asarray(x.start)[i, : c], np.asarray(x.end)[i, : c])] for i, c in enumerate(np.asarray(x.count))]  # noqa: E731
     intervals = as_lists(iv)
-    if arc:  # a stretch through the circle's seam is one interval (as tracking reports it)
+    if windows is not None:  # an arc: in the numbers tracking reports (one interval through the seam)
         gtls = as_lists(gtl) if gtl is not None else intervals
-        lo, hi = _arc_windows(layout, offsets)
-        intervals = [_tracking._wrap(ivs, a, b, g) if _tracking.whole_circle(a, b, r) else _tracking._fold(ivs, r, g) for ivs, r, g, a, b in zip(intervals, offsets, gtls, lo, hi)]
+        intervals = [_tracking.arc_numbers(ivs, a, b, r, g) for ivs, r, g, a, b in zip(intervals, offsets, gtls, *windows)]
     length = np.asarray(jax.vmap(_tracking.Intervals.length)(iv))
     area = float(np.trapezoid(length, offsets)) if offsets.size > 1 else 0.0
     return TrackingRegion(speed=float(speed), offsets=offsets, intervals=intervals, length=length, area=area)

@@ -90,7 +90,7 @@ def search_range(layout: Layout) -> tuple[float, float]:
     rob = layout.robot
     c = layout.conveyor
     if c.path == "arc":
-        lo, hi = arc_window(c.centre, c.axis, c.start, np.asarray(c.radius, float), rob.base, search_half_width(rob))
+        lo, hi = arc_windows(layout)
         return float(lo), float(hi)
     center = float(np.dot(rob.base - c.foot, c.direction))
     r = search_half_width(rob)
@@ -133,6 +133,15 @@ def arc_window(centre, axis, start, radius, anchor, reach) -> tuple[np.ndarray, 
     shift = np.where(~whole & (r * (phi - t) < -np.pi * r), 2 * np.pi * r, 0.0)
     lo = np.where(whole, -np.pi * r, r * phi - half + shift)
     return lo, np.where(whole, np.pi * r, r * phi + half + shift)
+
+
+def arc_windows(layout: Layout, radii=None, centre=None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`arc_window` of the layout's arc (its axis and start, the arm's reach with
+    :func:`search_half_width`'s margin) for ``radii`` [m] (default its radius) about ``centre``
+    ((3,) [m], default its centre): each circle's search range (lo, hi) [m]."""
+    c, rob = layout.conveyor, layout.robot
+    r = np.asarray(c.radius if radii is None else radii, float)
+    return arc_window(c.centre if centre is None else centre, c.axis, c.start, r, rob.base, search_half_width(rob))
 
 
 def search_half_width(robot: Robot) -> float:
@@ -348,7 +357,7 @@ def warn_if_coarse_arc(layout: Layout, grid: int, radius=None) -> None:
     if c.path != "arc" or not np.isfinite(rob.reach):
         return
     radii = np.atleast_1d(np.asarray(c.radius if radius is None else radius, float))
-    lo, hi = arc_window(c.centre, c.axis, c.start, radii, rob.base, search_half_width(rob))
+    lo, hi = arc_windows(layout, radii)
     k = int(np.argmax(hi - lo))
     width, reach = float(hi[k] - lo[k]), rob.reach
     spacing = width / (grid - 1)
@@ -372,14 +381,15 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
     out = [refine(v) for v in speeds]
     r = layout.conveyor.radius
-    if layout.conveyor.path == "arc" and whole_circle(lo, hi, r):
-        # The GTL runs across the seam only if both ends of the grid are in it (else: no shift).
-        across = bool(states.valid[0]) and bool(states.valid[-1])
-        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if across else []
-        out = [_wrap(ivs, lo, hi, gtl) for ivs in out]
-    elif layout.conveyor.path == "arc" and any(a >= np.pi * r for ivs in out for a, _ in ivs):
-        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0)
-        out = [_fold(ivs, r, gtl) for ivs in out]
+    if layout.conveyor.path == "arc":
+        # The GTL is needed (refined, if not asked for) only where it can run across the seam:
+        # on a whole circle where both ends of the grid are in it, else where a piece is past pi r.
+        if whole_circle(lo, hi, r):
+            needed = bool(states.valid[0]) and bool(states.valid[-1])
+        else:
+            needed = any(a >= np.pi * r for ivs in out for a, _ in ivs)
+        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if needed else []
+        out = [arc_numbers(ivs, lo, hi, r, gtl) for ivs in out]
     return out
 
 
@@ -387,6 +397,13 @@ def whole_circle(lo, hi, radius) -> bool:
     """Whether an arc's search range (lo, hi) [m] from :func:`arc_window` is its whole circle of
     ``radius`` [m] (its ends are then one point, the seam, which ``_wrap`` joins across)."""
     return bool(hi - lo >= 2 * np.pi * radius * (1 - 1e-12))
+
+
+def arc_numbers(ivs: list[tuple[float, float]], lo: float, hi: float, radius: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """An arc's intervals found on its search range (lo, hi) [m] in the numbers they are
+    reported in (``gtl``: the GTL on the same grid): :func:`_wrap` on a whole circle, else
+    :func:`_fold`."""
+    return _wrap(ivs, lo, hi, gtl) if whole_circle(lo, hi, radius) else _fold(ivs, radius, gtl)
 
 
 def _fold(ivs: list[tuple[float, float]], radius: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
