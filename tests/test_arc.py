@@ -17,6 +17,11 @@ from twolink_reference import TwoLink, bisect
 VBAR_RTOL = 1e-9
 #: Roots: bisection of eps = 1/v on both sides to ~1e-13 m.
 ROOT_TOL = 1e-9
+#: The SCARA turntable's eps against _scara_eps_c (relative): both exact in float64, rounding
+#: grows as J^-1 near the reach (cond J up to ~1e3 on the grid).
+EPS_C_RTOL = 1e-10
+#: Its DTL ends: both bisected to ~1e-13 m; eps's rounding over its slope there.
+DTL_C_TOL = 1e-9
 
 ARM = TwoLink()
 PAPER = (LAYOUTS / "paper_2link.toml").read_text()
@@ -768,3 +773,88 @@ def test_a_scara_turntable_on_a_grid_too_coarse_to_join_its_walk_warns(tmp_path)
     lay = _on_arc(tmp_path, SCARA, "scara_cobra600.xml", conveyor, "s2.toml")
     with pytest.warns(dtl_jax.CoarseGridWarning, match="pass grid >= "):
         dtl_jax.tracking.warn_if_coarse_arc(lay, 24)
+
+
+def _scara_eps_c(lay, lam, v_limits):
+    """(3,) eps's velocity, acceleration and torque parts [s/m] of the bundled SCARA turntable at lam [m] (float64) from the textbook kinematics of its
+    planar 2R (links 0.325, 0.275 m: ``TwoLink``'s IK, J and dJ/dq) and MuJoCo C's dynamics:
+    f_lam = J^-1 p_lam and f_lamlam = J^-1 (p_lamlam - Jdot f_lam) for J1, J2; J3 still (the rim
+    is level); J4 turns the tool yaw with the table (1/r) less J1 + J2's; M from mj_fullM,
+    h = M f_lamlam + C f_lam f_lam and g from mj_rne; the torque bound solved for u = v^2
+    (|u h + g| <= tau, as speed.py does)."""
+    import mujoco
+
+    from conftest import SCARA_A1, SCARA_A2, SCARA_D1
+
+    c = lay.conveyor
+    rob = lay.robot
+    m, d = rob.mj_model, mujoco.MjData(rob.mj_model)
+    arm = TwoLink(l=(SCARA_A1, SCARA_A2), q_lo=(-np.pi, 0.0))
+    s1, s2, _, s4 = lay.seed
+    r, t = c.radius, lam / c.radius
+    e1 = np.asarray(c.start[:2], float)
+    e2 = np.array([-e1[1], e1[0]])  # axis z: z x start
+    u = np.cos(t) * e1 + np.sin(t) * e2
+    p, p_l, p_ll = np.asarray(c.centre[:2], float) + r * u, -np.sin(t) * e1 + np.cos(t) * e2, -u / r
+    q12 = arm.ik(p)
+    J = arm.jac(q12)
+    f12 = np.linalg.solve(J, p_l)
+    f12_ll = np.linalg.solve(J, p_ll - (arm.djac(q12) @ f12) @ f12)
+    q = np.array([*q12, SCARA_D1 - c.centre[2], s1 + s2 + s4 + t - q12.sum()])
+    fl = np.array([*f12, 0.0, 1 / r - f12.sum()])
+    fll = np.array([*f12_ll, 0.0, -f12_ll.sum()])
+    d.qpos[:] = q
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    mujoco.mj_crb(m, d)
+    M = np.zeros((4, 4))
+    mujoco.mj_fullM(m, d, M)
+    g = np.zeros(4)
+    mujoco.mj_rne(m, d, 0, g)
+    d.qvel[:] = fl
+    mujoco.mj_comVel(m, d)
+    cff = np.zeros(4)
+    mujoco.mj_rne(m, d, 0, cff)
+    h = M @ fll + cff - g
+    vel, acc, tau = (np.asarray(x, float) for x in v_limits)
+    # |u h_i + g_i| <= tau_i with |g_i| <= tau_i here: u <= (tau_i - sign(h_i) g_i) / |h_i|.
+    u_t = np.min(np.where(h != 0, (tau - np.sign(h) * g) / np.maximum(np.abs(h), 1e-300), np.inf))
+    assert np.all(np.abs(g) < tau)
+    return np.array([np.max(np.abs(fl) / vel), np.sqrt(np.max(np.abs(fll) / acc)), 1 / np.sqrt(u_t)])
+
+
+def test_the_bundled_scara_turntable_against_its_closed_form_and_mujoco_c():
+    """layouts/scara_turntable.toml (the SCARA over a rotary table 0.75 m out, rim radius 0.3 m,
+    the tool turning with it): its GTL is the closed form's, and its DTL at the layout's 0.3 m/s and at 0.6 m/s are where
+    the closed-form/MuJoCo C eps (``_scara_eps_c``) crosses 1/v, bisected; eps itself agrees on
+    a grid across the GTL."""
+    lay = dtl_jax.load_layout(LAYOUTS / "scara_turntable.toml")
+    c = lay.conveyor
+    assert c.path == "arc" and c.tool_turns
+    lo, hi = dtl_jax.search_range(lay)
+    r = c.radius
+    ref = scara_gtl(lambda lam: np.stack([0.75 - r * np.cos(lam / r), -r * np.sin(lam / r), 0.25 + 0 * lam], 1), lo, hi)
+    (ga, gb), = dtl_jax.geometric_tracking_line(lay)
+    ((ra, rb),) = ref
+    assert abs(ga - ra) < SCARA_END_TOL and abs(gb - rb) < SCARA_END_TOL
+    import tomllib
+
+    file = tomllib.loads((LAYOUTS / "scara_turntable.toml").read_text())["limits"]  # as the file says
+    lims = (file["velocity"], file["acceleration"], file["torque"])
+    lam = np.linspace(ga + 1e-3, gb - 1e-3, 41)
+    prof = dtl_jax.speed_profile(lay, lam)
+    parts = np.array([_scara_eps_c(lay, x, lims) for x in lam])
+    for k, name in enumerate(("eps_velocity", "eps_acceleration", "eps_torque")):
+        np.testing.assert_allclose(getattr(prof, name), parts[:, k], rtol=EPS_C_RTOL, err_msg=name)
+    ref_eps = parts.max(axis=1)
+    np.testing.assert_allclose(prof.eps, ref_eps, rtol=EPS_C_RTOL)
+    for v in (c.speed, 2 * c.speed):
+        dtl = dtl_jax.dynamic_tracking_line(lay, v)
+        inside = ref_eps < 1 / v
+        assert inside.any() and not inside.all()  # the DTL is a part of the GTL: not vacuous
+        # One interval here, both ends set by eps (inside the GTL's ends).
+        i, j = np.flatnonzero(inside)[[0, -1]]
+        f = lambda x: _scara_eps_c(lay, x, lims).max() - 1 / v  # noqa: E731
+        want = (bisect(f, lam[i - 1], lam[i]), bisect(f, lam[j], lam[j + 1]))
+        assert len(dtl) == 1
+        np.testing.assert_allclose(dtl[0], want, atol=DTL_C_TOL)
