@@ -282,6 +282,11 @@ def _poses_label(geo) -> str:
     return f"arm at the longest {what} interval's ends and middle" if len(ivs) > 1 else f"arm at the {what}'s ends and middle"
 
 
+#: An arc whose centre lies farther than this many reaches from the first joint is drawn in
+#: coordinates from the first joint (the centre's would be long numbers for a view of the arm).
+FAR_CENTRE_REACHES = 10.0
+
+
 def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
     """What :func:`plot_cell` draws, as numbers: the belt, its GTL and DTL(v) stretches, the arm's
     chain of body positions (MuJoCo's ``mj_kinematics``) at the DTL's ends and middle (the GTL's
@@ -289,10 +294,11 @@ def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
 
     Returns:
         dict with ``frame`` (3, 3) rows: along the belt, the offset normal, up (against gravity)
-        (an arc's: its start direction, axis x start, axis); ``origin`` (3,) [m] (an arc's
-        centre); ``belt`` (k, 3) points of the searched stretch [m]; ``gtl``, ``dtl`` intervals
-        [m] and ``gtl_points``, ``dtl_points`` (k, 3) per interval; ``lam`` the poses' positions
-        [m]; ``chains`` one (k, 3) array per pose (world positions [m] from the first moving body
+        (an arc's: its start direction, axis x start, axis); ``origin`` (3,) [m] of the
+        drawing's coordinates (a line's origin; an arc's centre, or the first joint where the
+        centre is more than ``FAR_CENTRE_REACHES`` reaches from it); ``belt`` (k, 3) points of
+        the searched stretch [m]; ``gtl``, ``dtl`` intervals [m] and ``gtl_points``,
+        ``dtl_points`` (k, 3) per interval; ``lam`` the poses' positions [m]; ``chains`` one (k, 3) array per pose (world positions [m] from the first moving body
         to the tool); ``base`` (3,); ``reach`` [m].
     """
     import mujoco
@@ -310,11 +316,14 @@ def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
         e1, ax = np.asarray(c.start, float), np.asarray(c.axis, float)
         e2 = np.cross(ax, e1)
         b, n, up = e1, e2, ax
-        origin = np.asarray(c.centre, float)
+        centre = origin = np.asarray(c.centre, float)
+        if np.linalg.norm(centre - np.asarray(rob.base, float)) > FAR_CENTRE_REACHES * rob.reach:
+            # A large arc's centre is far outside the view: its coordinates would read 1000.15 m.
+            origin = np.asarray(rob.base, float)
 
         def at(lam):
             t = np.asarray(lam, float)[:, None] / c.radius
-            return origin + c.radius * (np.cos(t) * e1 + np.sin(t) * e2)
+            return centre + c.radius * (np.cos(t) * e1 + np.sin(t) * e2)
     else:
         b, n = np.asarray(c.direction, float), np.asarray(c.normal, float)
         up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.cross(b, n)
@@ -378,6 +387,7 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
     arc = geo["path"] == "arc"
     names_top = ("start", "axis x start") if arc else ("along the belt", "offset")
     names_side = ("start", "axis") if arc else ("along the belt", "up")
+    frm = ", from the first joint" if arc and np.array_equal(o, geo["base"]) else ""
     for ax, axes, names in ((top, (0, 1), names_top), (side, (0, 2), names_side)):
         belt = coords(geo["belt"], axes)
         ax.plot(belt[:, 0], belt[:, 1], color="0.55", lw=7, solid_capstyle="butt", alpha=0.5, label="belt (searched stretch)")
@@ -411,8 +421,8 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
             if not np.any((x >= lo[0] - pad) & (x <= hi[0] + pad) & (y >= lo[1] - pad) & (y <= hi[1] + pad)):
                 reach_line.set_label("_reach bound (outside the view)")
         ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel(f"{names[0]} {tuple(round(float(x), 3) + 0.0 for x in F[axes[0]])} [m]")
-        ax.set_ylabel(f"{names[1]} {tuple(round(float(x), 3) + 0.0 for x in F[axes[1]])} [m]")
+        ax.set_xlabel(f"{names[0]} {tuple(round(float(x), 3) + 0.0 for x in F[axes[0]])} [m]{frm}")
+        ax.set_ylabel(f"{names[1]} {tuple(round(float(x), 3) + 0.0 for x in F[axes[1]])} [m]{frm}")
         ax.grid(alpha=0.3)
     top.set_title("(a) top view", fontsize=10)
     side.set_title("(b) side view", fontsize=10)

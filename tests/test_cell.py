@@ -65,3 +65,33 @@ def test_with_a_dtl_in_pieces_the_poses_are_in_its_longest_interval():
     for lam, chain in zip(geo["lam"], geo["chains"]):
         np.testing.assert_allclose(chain[-1][:2], [lam, 0.3], atol=1e-9)  # the tool on the belt
         assert arm.in_gtl(arm.ik(np.array([lam, 0.3])))
+
+
+@pytest.mark.parametrize("radius", [0.3, 1000.0], ids=["turntable", "1-km-arc"])
+def test_an_arc_is_drawn_from_its_centre_or_from_the_first_joint_where_the_centre_is_far(radius):
+    """The bundled turntable (r = 0.3 m, centre 0.75 m out) is drawn in its plane from the centre;
+    a 1 km arc past the same SCARA (centre 1000.45 m out) from the first joint, so that the ticks
+    read the view's own numbers (they read 1000.15 m with a "+1e3" offset text over the axis
+    label before). Either way the drawn tool is on the arc at the poses' lam."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    lay = dtl_jax.load_layout(LAYOUTS / "scara_turntable.toml")
+    if radius != 0.3:
+        lay = lay.with_conveyor(radius=radius, centre=[0.45 + radius, 0.0, 0.25])
+    c = lay.conveyor
+    geo = cell_geometry(lay)
+    far = np.linalg.norm(np.asarray(c.centre) - lay.robot.base) > 10 * lay.robot.reach
+    assert far == (radius > 1)
+    np.testing.assert_array_equal(geo["origin"], lay.robot.base if far else c.centre)
+    e1, e2 = np.asarray(c.start), np.cross(c.axis, c.start)
+    for lam, chain in zip(geo["lam"], geo["chains"]):
+        t = lam / radius
+        np.testing.assert_allclose(chain[-1], np.asarray(c.centre) + radius * (np.cos(t) * e1 + np.sin(t) * e2), atol=ON_BELT)
+    fig = dtl_jax.plot_cell(lay)
+    FigureCanvasAgg(fig).draw()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            assert axis.get_offset_text().get_text() == ""
+            ticks = [t for t in axis.get_majorticklocs() if axis.get_view_interval()[0] <= t <= axis.get_view_interval()[1]]
+            assert max(abs(t) for t in ticks) < 2  # the view's numbers: within a few reaches of its origin
+        assert ax.get_xlabel().endswith(", from the first joint") == far
