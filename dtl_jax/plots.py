@@ -113,7 +113,8 @@ def workspace_points(layout: Layout, samples: int = 200_000, seed: int = 0) -> n
 
     Returns:
         (samples, 2) coordinates [m]: along ``direction`` and along ``normal``, from ``origin``
-        (an arc's: along ``start`` and ``axis x start``, from ``centre``).
+        (an arc's: along ``start`` and ``axis x start``, from ``centre``, or from the first
+        joint where the centre is more than ``FAR_CENTRE_REACHES`` reaches from it).
     """
     rob = layout.robot
     rng = np.random.default_rng(seed)
@@ -126,13 +127,31 @@ def workspace_points(layout: Layout, samples: int = 200_000, seed: int = 0) -> n
     return np.stack([rel @ e1, rel @ e2], axis=1)
 
 
+#: An arc whose centre lies farther than this many reaches from the first joint is drawn in
+#: coordinates from the first joint (the centre's would be long numbers for a view of the arm).
+FAR_CENTRE_REACHES = 10.0
+
+
+def _arc_origin(layout: Layout) -> np.ndarray:
+    """(3,) where an arc's drawings measure from [m]: its centre, or the first joint where the
+    centre is more than ``FAR_CENTRE_REACHES`` reaches from it (a 1 km arc's ticks would read
+    1000.15 m, with matplotlib's "+1e3" offset text over the axis label)."""
+    centre, base = np.asarray(layout.conveyor.centre, float), np.asarray(layout.robot.base, float)
+    return base if np.linalg.norm(centre - base) > FAR_CENTRE_REACHES * layout.robot.reach else centre
+
+
+def _from(layout: Layout) -> str:
+    """What an arc's plane coordinates are measured from, for axis labels."""
+    return "from the centre" if np.array_equal(_arc_origin(layout), layout.conveyor.centre) else "from the first joint"
+
+
 def _plane(layout: Layout):
     """The conveyor plane's axes and origin: a line's direction and normal from its origin; an
-    arc's start and axis x start from its centre."""
+    arc's start and axis x start from its centre (or the first joint: ``_arc_origin``)."""
     c = layout.conveyor
     if c.path == "arc":
         e1 = np.asarray(c.start, float)
-        return e1, np.cross(np.asarray(c.axis, float), e1), np.asarray(c.centre, float)
+        return e1, np.cross(np.asarray(c.axis, float), e1), _arc_origin(layout)
     return np.asarray(c.direction, float), np.asarray(c.normal, float), np.asarray(c.origin, float)
 
 
@@ -140,7 +159,9 @@ def _arc_xy(layout: Layout, lam, radius=None):
     """Plane coordinates (workspace_points') of an arc's points at lam (any shape), radius r."""
     r = layout.conveyor.radius if radius is None else radius
     t = np.asarray(lam, float) / r
-    return r * np.cos(t), r * np.sin(t)
+    e1, e2, o = _plane(layout)
+    shift = np.asarray(layout.conveyor.centre, float) - o  # the centre in those coordinates
+    return shift @ e1 + r * np.cos(t), shift @ e2 + r * np.sin(t)
 
 
 def _site_positions(rob: _robot.Robot, q: jax.Array) -> jax.Array:
@@ -176,7 +197,7 @@ def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion]
         ax.plot([0], [0], "k+", ms=10)
         ax.set_aspect("equal")
         e1, e2, _ = _plane(layout)
-        ax.set_xlabel(f"{'from the centre along start' if c.path == 'arc' else 'along conveyor'} {tuple(round(float(x), 3) + 0.0 for x in e1)} [m]")
+        ax.set_xlabel(f"{_from(layout) + ' along start' if c.path == 'arc' else 'along conveyor'} {tuple(round(float(x), 3) + 0.0 for x in e1)} [m]")
         ax.set_ylabel(f"{'along axis x start' if c.path == 'arc' else 'offset along'} {tuple(round(float(x), 3) + 0.0 for x in e2)} [m]")
         ax.set_title(f"({tag}) v = {reg.speed:g} m/s, area {reg.area:.3f} m$^2$", fontsize=10)
         ax.grid(alpha=0.3)
@@ -282,11 +303,6 @@ def _poses_label(geo) -> str:
     return f"arm at the longest {what} interval's ends and middle" if len(ivs) > 1 else f"arm at the {what}'s ends and middle"
 
 
-#: An arc whose centre lies farther than this many reaches from the first joint is drawn in
-#: coordinates from the first joint (the centre's would be long numbers for a view of the arm).
-FAR_CENTRE_REACHES = 10.0
-
-
 def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
     """What :func:`plot_cell` draws, as numbers: the belt, its GTL and DTL(v) stretches, the arm's
     chain of body positions (MuJoCo's ``mj_kinematics``) at the DTL's ends and middle (the GTL's
@@ -316,10 +332,7 @@ def cell_geometry(layout: Layout, speed: float | None = None) -> dict:
         e1, ax = np.asarray(c.start, float), np.asarray(c.axis, float)
         e2 = np.cross(ax, e1)
         b, n, up = e1, e2, ax
-        centre = origin = np.asarray(c.centre, float)
-        if np.linalg.norm(centre - np.asarray(rob.base, float)) > FAR_CENTRE_REACHES * rob.reach:
-            # A large arc's centre is far outside the view: its coordinates would read 1000.15 m.
-            origin = np.asarray(rob.base, float)
+        centre, origin = np.asarray(c.centre, float), _arc_origin(layout)
 
         def at(lam):
             t = np.asarray(lam, float)[:, None] / c.radius
@@ -387,7 +400,7 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
     arc = geo["path"] == "arc"
     names_top = ("start", "axis x start") if arc else ("along the belt", "offset")
     names_side = ("start", "axis") if arc else ("along the belt", "up")
-    frm = ", from the first joint" if arc and np.array_equal(o, geo["base"]) else ""
+    frm = ", from the first joint" if arc and _from(layout) == "from the first joint" else ""
     for ax, axes, names in ((top, (0, 1), names_top), (side, (0, 2), names_side)):
         belt = coords(geo["belt"], axes)
         ax.plot(belt[:, 0], belt[:, 1], color="0.55", lw=7, solid_capstyle="butt", alpha=0.5, label="belt (searched stretch)")

@@ -348,6 +348,7 @@ def test_max_line_speed_on_an_arc(tmp_path):
     assert res.speed >= own
 
 
+@pytest.mark.xdist_group("arc-region")  # one worker: the region and map programs compiled once
 def test_tracking_region_over_radii_is_each_arcs_dtl_and_draws(tmp_path):
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5, speed=0.4)
     radii = np.array([0.3, 0.5, 0.7])
@@ -368,6 +369,36 @@ def test_tracking_region_over_radii_is_each_arcs_dtl_and_draws(tmp_path):
     # is 1.237 m from the centre (0.3, 1.2), so the reachable set (radius 2) spans it.
     ws = dtl_jax.plots.workspace_points(lay, samples=2000)
     assert np.max(np.linalg.norm(ws + [0.3, 1.2], axis=1)) <= 2.0 + 1e-9
+
+
+@pytest.mark.xdist_group("arc-region")  # one worker: the region and map programs compiled once
+def test_regions_on_a_far_arc_are_drawn_from_the_first_joint(tmp_path):
+    """A 1 km arc past the paper arm (centre (0, 1001.3), its point at lam = 0 at (0, 1.3), like
+    the paper's line): plot_regions measures from the first joint (``plots.FAR_CENTRE_REACHES``),
+    so its ticks read the view's own numbers, not 1000.3 m with a "+1e3" offset text (as
+    plot_cell, tests/test_cell.py); the workspace and the region are in those coordinates. The
+    same shapes as the test above (3 radii, 65 lam): its programs."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from dtl_jax.plots import _arc_xy, workspace_points
+
+    lay = _arc_layout(tmp_path, (0.0, 1001.3, 0.0), 1000.0, start=(0.0, -1.0, 0.0), speed=0.4)
+    radii = np.array([999.9, 1000.0, 1000.1])
+    reg = dtl_jax.tracking_region(lay, radii, 0.4)
+    assert reg.area > 0
+    cm = dtl_jax.contour_map(lay, radii, np.linspace(-2.2, 2.2, 65), progress=False)
+    # From the first joint (the origin) along start (0, -1) and axis x start (1, 0).
+    np.testing.assert_allclose(_arc_xy(lay, 0.0), (-1.3, 0.0), atol=1e-9)
+    np.testing.assert_allclose(_arc_xy(lay, 1000.0 * np.pi / 2), (-1001.3, 1000.0), atol=1e-9)  # world (1000, 1001.3)
+    assert np.max(np.linalg.norm(workspace_points(lay, samples=2000), axis=1)) <= 2.0 + 1e-9
+    fig = dtl_jax.plot_regions(lay, cm, [reg])
+    FigureCanvasAgg(fig).draw()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            assert axis.get_offset_text().get_text() == ""
+            lo, hi = axis.get_view_interval()
+            assert max(abs(t) for t in axis.get_majorticklocs() if lo <= t <= hi) < 5
+        assert ax.get_xlabel().startswith("from the first joint along start")
 
 
 #: Surrogate gradients on an arc against central differences: the objective is a max over grid

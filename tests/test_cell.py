@@ -72,7 +72,7 @@ def test_an_arc_is_drawn_from_its_centre_or_from_the_first_joint_where_the_centr
     """The bundled turntable (r = 0.3 m, centre 0.75 m out) is drawn in its plane from the centre;
     a 1 km arc past the same SCARA (centre 1000.45 m out) from the first joint, so that the ticks
     read the view's own numbers (they read 1000.15 m with a "+1e3" offset text over the axis
-    label before). Either way the drawn tool is on the arc at the poses' lam."""
+    label before; plot_regions': tests/test_arc.py). Either way the drawn tool is on the arc at the poses' lam."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     lay = dtl_jax.load_layout(LAYOUTS / "scara_turntable.toml")
@@ -92,6 +92,6 @@ def test_an_arc_is_drawn_from_its_centre_or_from_the_first_joint_where_the_centr
     for ax in fig.axes:
         for axis in (ax.xaxis, ax.yaxis):
             assert axis.get_offset_text().get_text() == ""
-            ticks = [t for t in axis.get_majorticklocs() if axis.get_view_interval()[0] <= t <= axis.get_view_interval()[1]]
-            assert max(abs(t) for t in ticks) < 2  # the view's numbers: within a few reaches of its origin
+            lo, hi = axis.get_view_interval()
+            assert max(abs(t) for t in axis.get_majorticklocs() if lo <= t <= hi) < 2  # the view's own numbers
         assert ax.get_xlabel().endswith(", from the first joint") == far
