@@ -117,7 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", required=True, type=Path, help="PNG file")
     cp.add_argument("--npz", type=Path, help="also write the arrays as NPZ")
 
-    wp = add("draw", "Draw the workcell: top and side views of the belt with its GTL and DTL(v), the arm at the DTL's ends and middle, the first joint and the reach.")
+    wp = add("draw", "Draw the workcell: top and side views of the belt with its GTL and DTL(v), the arm at the DTL's ends and middle, the first joint and the reach bound (where it is in view).")
     wp.add_argument("layout", type=Path)
     wp.add_argument("--offset", type=float, help="conveyor offset d [m] (default: the layout's)")
     wp.add_argument("--speed", type=float, help="line speed v [m/s] (default: the layout's)")
@@ -194,7 +194,8 @@ def _check_writable(path: Path, flag: str, directory: bool) -> None:
         with tempfile.TemporaryFile(dir=target):
             pass
     except OSError as exc:
-        raise UsageError(f"{flag} {path}: the directory {target} is not writable ({exc.strerror or exc})") from None
+        # The system's reason as its own words: on /proc it is "No such file or directory".
+        raise UsageError(f"{flag} {path}: the directory {target} is not writable (creating a file there failed: {exc.strerror or exc})") from None
 
 
 def _distinct_outputs(args) -> None:
@@ -326,7 +327,9 @@ def _run(args) -> None:
     lay = _layout(args)
     if args.command == "draw":
         dtl_jax.save_figure(dtl_jax.plot_cell(lay), args.out)
-        print(f"wrote {args.out}")
+        print(f"wrote {args.out}", flush=True)
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay)  # the figure's stretches (its query again: compiled)
+        _note_empty(lay, gtl, None, dtl)
         return
     if args.command == "profile":
         _point_count(args.points, "--points")
@@ -540,6 +543,8 @@ def _sweep(args) -> None:
 
 
 def _optimise(args) -> None:
+    import dataclasses
+
     import numpy as np
 
     import dtl_jax
@@ -568,7 +573,10 @@ def _optimise(args) -> None:
             res = dtl_jax.optimise_placement(lay, args.speed, objective=args.objective, **kw)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    dtl_jax.save_layout(res.layout, args.out)
+    params = ", ".join(f"{k} {v:.6g} {dtl_jax.optimise.UNITS[k]}" for k, v in res.params.items())
+    # The input's description no longer says where the conveyor is: the file says it was moved.
+    placed = f"conveyor placed by dtl-jax optimise ({params})"
+    dtl_jax.save_layout(dataclasses.replace(res.layout, description=f"{lay.description}; {placed}" if lay.description else placed), args.out)
     if args.figure:
         goal = f"window {args.window:g} m" if args.window is not None else f"v = {res.speed:g} m/s"
         dtl_jax.save_figure(dtl_jax.plot_placement(res, title=f"{lay.name}: placement for {goal}"), args.figure)
@@ -583,7 +591,6 @@ def _optimise(args) -> None:
             "line_evaluations": res.line_evaluations, "restarts": res.restarts, "seconds": res.seconds, "out": str(args.out),
             "history": {"vary": list(res.vary), "params": np.asarray(res.history["params"]).tolist(), "value": np.asarray(res.history["value"]).tolist()},
         })
-    params = ", ".join(f"{k} {v:.6g} {dtl_jax.optimise.UNITS[k]}" for k, v in res.params.items())
     if not res.dtl:
         print(f"no placement within the bounds has a DTL ({params} came closest); wrote {args.out}")
         return

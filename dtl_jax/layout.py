@@ -294,7 +294,7 @@ def far_reach_error(robot: _robot.Robot, what: str, value: float) -> str | None:
     bound = FAR_REACHES * robot.reach
     if value <= bound:
         return None
-    return f"{what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach {robot.reach:.6g} m), got {value:.6g} m"
+    return f"{what} must be at most {bound:.6g} m ({FAR_REACHES:g} x the robot's reach bound {robot.reach:.6g} m), got {value:.6g} m"
 
 
 def unheld_motion_error(robot: _robot.Robot, what: str, vectors) -> str | None:
@@ -711,12 +711,17 @@ def load_layout(path: str | os.PathLike) -> Layout:
 
 
 def layout_dict(layout: Layout, relative_to: str | os.PathLike | None = None) -> dict:
-    """The layout as the TOML table ``load_layout`` reads; the MJCF path relative to
-    ``relative_to`` (a directory) where possible, else absolute."""
+    """The layout as the TOML table ``load_layout`` reads; the robot file's path relative to
+    ``relative_to`` (a directory) where the two share a folder below the file system's root
+    (a project's results/ and layouts/), else absolute (a file written to /tmp naming a robot
+    in the installed package: ../../usr/lib/... would break as soon as the file moved)."""
     mjcf = Path(layout.mjcf)
     if relative_to is not None:
+        here = Path(relative_to).resolve()
         try:
-            mjcf = Path(os.path.relpath(mjcf, Path(relative_to).resolve()))
+            shared = Path(os.path.commonpath([mjcf.resolve(), here]))
+            if shared != Path(shared.anchor):
+                mjcf = Path(os.path.relpath(mjcf, here))
         except ValueError:  # another drive (Windows): keep it absolute
             pass
     c = layout.conveyor
@@ -775,8 +780,9 @@ def _from_layout(layout: Layout, key: str) -> bool:
 def save_layout(layout: Layout, path: str | os.PathLike) -> Path:
     """Write ``layout`` as a TOML file that ``load_layout`` reads back to an equal layout.
 
-    Floats are written with repr (shortest round-trip form), so every number is exact; the MJCF
-    path is written relative to the file's directory. The file is replaced atomically.
+    Floats are written with repr (shortest round-trip form), so every number is exact; the robot
+    file's path is written relative to the file's directory where they share a folder below the
+    file system's root, else absolute. The file is replaced atomically.
     """
     import tomli_w
 

@@ -710,7 +710,7 @@ def warn_if_coarse_search(layout, vary, bounds) -> None:
     if 2 * reach < SEARCH_POINTS_IN_REACH * cell:
         top = (SEARCH_GRID - 1) * 2 * reach / (SEARCH_POINTS_IN_REACH * 2 * np.pi)
         warnings.warn(f"the placement search grids each arc's whole circle on {SEARCH_GRID} points, {cell:.3g} m apart at radius {r:g} m, against the "
-                      f"arm's reach of {reach:.3g} m: windows between grid points can be missed; keep the radius at most {top:.3g} m "
+                      f"arm's reach bound of {reach:.3g} m: windows between grid points can be missed; keep the radius at most {top:.3g} m "
                       "(bounds, CLI --bounds radius=LO:HI), or search a straight line near the arm", _tracking.CoarseGridWarning, stacklevel=4)
 
 

@@ -363,7 +363,7 @@ def warn_if_coarse_arc(layout: Layout, grid: int, radius=None) -> None:
     spacing = width / (grid - 1)
     if 2 * reach < ARC_POINTS_IN_REACH * spacing:
         need = int(np.ceil(ARC_POINTS_IN_REACH * width / (2 * reach))) + 1
-        warnings.warn(f"the arc of radius {radii[k]:g} m is gridded over {width:.3g} m, {spacing:.3g} m apart, against the arm's reach of {reach:.3g} m: "
+        warnings.warn(f"the arc of radius {radii[k]:g} m is gridded over {width:.3g} m, {spacing:.3g} m apart, against the arm's reach bound of {reach:.3g} m: "
                       f"GTL/DTL pieces between grid points can be missed, split or merged; pass grid >= {need} to the query (CLI: --grid {need})",
                       CoarseGridWarning, stacklevel=3)
 

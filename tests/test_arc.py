@@ -161,7 +161,11 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
     np.testing.assert_allclose(np.load(tmp_path / "m.npz")["lam"][[0, -1]], [-np.pi * 0.7, np.pi * 0.7], rtol=1e-12)
     assert cli.main(["optimise", str(lay.source), "--starts", "2", "--steps", "2", "--out", str(tmp_path / "best.toml"), "--figure", str(tmp_path / "f.png")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 20_000
-    assert dtl_jax.load_layout(tmp_path / "best.toml").conveyor.path == "arc"
+    best = dtl_jax.load_layout(tmp_path / "best.toml")
+    assert best.conveyor.path == "arc"
+    # The description says the conveyor moved, and where to (it kept the input's words only).
+    assert best.description.startswith(lay.description + "; conveyor placed by dtl-jax optimise (centre_u ")
+    assert f"radius {best.conveyor.radius:.6g} m" in best.description
     capsys.readouterr()
     # --offset is a line's: on an arc it is refused, naming the flag (not a key the file lacks).
     assert cli.main(["dtl", str(lay.source), "--offset", "0.2"]) == 2
@@ -644,7 +648,7 @@ def test_an_arc_whose_reachable_stretch_crosses_the_seam_is_one_interval(tmp_pat
     np.testing.assert_allclose(reg.intervals[1], dtl, atol=1e-12)
     need = int(np.ceil(ARC_POINTS_IN_REACH * (hi - lo) / (2 * 2.0))) + 1
     assert need == 66
-    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"gridded over 4 m, 0\.571 m apart, against the arm's reach of 2 m: .* pass grid >= 66 to the query \(CLI: --grid 66\)"):
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"gridded over 4 m, 0\.571 m apart, against the arm's reach bound of 2 m: .* pass grid >= 66 to the query \(CLI: --grid 66\)"):
         dtl_jax.geometric_tracking_line(lay, grid=8)
 
 
@@ -693,7 +697,7 @@ def test_a_placement_search_over_radii_too_large_for_its_grid_warns(tmp_path):
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5)
     top = (SEARCH_GRID - 1) * 4.0 / (16 * 2 * np.pi)
     assert abs(top - 20.33) < 0.01
-    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"1\.23 m apart at radius 100 m, against the arm's reach of 2 m: .* at most 20\.3 m"):
+    with pytest.warns(dtl_jax.CoarseGridWarning, match=r"1\.23 m apart at radius 100 m, against the arm's reach bound of 2 m: .* at most 20\.3 m"):
         with pytest.raises(ValueError, match="objective"):
             dtl_jax.optimise_placement(lay, bounds={"radius": (1.0, 100.0)}, objective="bogus")
     with warnings.catch_warnings():

@@ -44,10 +44,16 @@ def test_a_line_beyond_reach_draws_the_belt_and_no_arm():
     assert len(fig.axes) == 2
 
 
-def test_draw_writes_the_figure(tmp_path):
+def test_draw_writes_the_figure(tmp_path, capsys):
     out = tmp_path / "cell.png"
     assert cli.main(["draw", str(LAYOUTS / "paper_2link.toml"), "--speed", "0.7", "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+    assert "note" not in capsys.readouterr().err
+    # A speed no point allows: the figure has no DTL, and draw says why, as profile and dtl do
+    # (the paper line's vbar peaks near 1.01 m/s, at its middle: Fig. 2).
+    assert cli.main(["draw", str(LAYOUTS / "paper_2link.toml"), "--speed", "5", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "dtl-jax: note: DTL(5) is empty: on the GTL vbar is at most 1.0" in err, err
 
 
 def test_with_a_dtl_in_pieces_the_poses_are_in_its_longest_interval():

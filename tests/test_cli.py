@@ -90,7 +90,7 @@ CASES = [
     (["dtl", LAY, "--grid", "1"], "--grid 1: from 2 to 1e+08"),
     # An absolute path into a missing folder that happens to be called layouts is a missing file.
     (["dtl", "{tmp}/layouts/paper_2link.toml"], "{tmp}/layouts/paper_2link.toml: file: cannot be read"),
-    (["profile", LAY, "--out", "/proc/p.png"], "--out /proc/p.png: the directory /proc is not writable"),
+    (["profile", LAY, "--out", "/proc/p.png"], "--out /proc/p.png: the directory /proc is not writable (creating a file there failed: "),
     # A sweep origin 5 m above the planar arm's plane: computed as if in it, before.
     (["sweep", LAY, "--origins", "0,0,0;0,0,5", "--out", "{tmp}/out/s.npz"], "origins[1] + offsets[0] * normal[0] puts the line at z = 5 m, but the tool is at z = 0 m"),
 ]
@@ -180,7 +180,7 @@ def test_a_conveyor_far_from_the_robot_is_bad_input(tmp_path, capsys):
     far.write_text((LAYOUTS / "paper_2link.toml").read_text().replace("origin = [0.0, 0.0, 0.0]", "origin = [1e17, 0.0, 0.0]"))
     assert cli.main(["dtl", str(far)]) == 2
     err = capsys.readouterr().err
-    assert err == f"dtl-jax: error: {far}: conveyor.origin: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach 2 m), got 1e+17 m\n"
+    assert err == f"dtl-jax: error: {far}: conveyor.origin: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach bound 2 m), got 1e+17 m\n"
 
 
 def test_a_conveyor_too_far_for_float32_is_bad_input_there_only(tmp_path, capsys):
@@ -238,6 +238,11 @@ def test_outputs_that_cannot_be_written_are_refused_before_computing(tmp_path, c
     long = tmp_path / ("a" * 240 + ".json")
     assert cli.main(["profile", LAY, "--points", "11", "--out", str(tmp_path / "p.png"), "--json", str(long)]) == 0
     assert long.is_file() and sorted(x.name for x in tmp_path.iterdir() if x.name.startswith(".")) == []
+    # eps = inf at the ends (outside the GTL: the profile pads it by 3 %) is JSON's null, as the
+    # README says, where vbar is 0.
+    data = json.loads(long.read_text())
+    assert data["eps"][0] is None and data["eps"][-1] is None and data["vbar"][0] == 0.0
+    assert all((e is None) == (v == 0.0) for e, v in zip(data["eps"], data["vbar"]))
 
 
 def test_a_run_too_large_for_memory_exits_2(tmp_path, capsys, monkeypatch):
@@ -280,8 +285,8 @@ def test_an_analysis_without_an_answer_exits_2_but_other_runtime_errors_propagat
 @pytest.mark.parametrize(
     ("flag", "value", "message"),
     [
-        ("--offsets", "0.5:3e5:3", "offsets[2]: |offset| must be at most 200000 m (100000 x the robot's reach 2 m), got 300000 m"),
-        ("--origins", "0,0,0;0,-3e5,0", "origins[1]: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach 2 m), got 300000 m"),
+        ("--offsets", "0.5:3e5:3", "offsets[2]: |offset| must be at most 200000 m (100000 x the robot's reach bound 2 m), got 300000 m"),
+        ("--origins", "0,0,0;0,-3e5,0", "origins[1]: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach bound 2 m), got 300000 m"),
     ],
 )
 def test_a_sweep_far_from_the_robot_is_bad_input(tmp_path, capsys, flag, value, message):

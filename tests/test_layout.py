@@ -204,9 +204,31 @@ def test_save_layout_round_trip(name, tmp_path):
     back = dtl_jax.load_layout(out)
     assert back.source == out != changed.source
     assert back == changed and hash(back) == hash(changed)  # every value exact; where it was read from is not compared
-    assert "../" in out.read_text()  # the MJCF path is relative to the saved file
     if name.startswith("paper"):
         assert dtl_jax.dynamic_tracking_line(back) == dtl_jax.dynamic_tracking_line(changed)
+
+
+def test_a_saved_layout_names_its_robot_relative_within_a_project_else_absolute(tmp_path):
+    """A layout saved into a folder beside its robot's (a project's results/ and robots/) names
+    the robot relative to itself, so that the project can move; one whose folder shares only
+    the file system's root with the robot names it absolutely (a file in /tmp naming a robot of
+    the installed package wrote ../../../usr/..., broken as soon as the file moved)."""
+    import shutil
+
+    proj = tmp_path / "proj"
+    (proj / "robots").mkdir(parents=True)
+    shutil.copy(LAYOUTS / "robots" / "planar_2r.xml", proj / "robots")
+    shutil.copy(LAYOUTS / "paper_2link.toml", proj)
+    lay = dtl_jax.load_layout(proj / "paper_2link.toml")
+    out = proj / "results" / "best.toml"
+    out.parent.mkdir()
+    dtl_jax.save_layout(lay, out)
+    assert 'mjcf = "../robots/planar_2r.xml"' in out.read_text()
+    moved = tmp_path / "elsewhere" / "proj"
+    shutil.copytree(proj, moved)
+    assert dtl_jax.load_layout(moved / "results" / "best.toml").mjcf == (moved / "robots" / "planar_2r.xml").resolve()
+    # Only the root in common (/proc is never a project): the absolute path.
+    assert dtl_jax.layout.layout_dict(lay, relative_to="/proc")["robot"]["mjcf"] == (proj / "robots" / "planar_2r.xml").resolve().as_posix()
 
 
 def test_a_planar_arm_in_a_tilted_plane_tracks_a_belt_in_that_plane(write, tmp_path):
