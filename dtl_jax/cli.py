@@ -367,7 +367,10 @@ def _run(args) -> None:
             from dtl_jax.sweep import arc_lam_range
 
             lam = np.linspace(*(arc_lam_range(lay, offsets) if c.path == "arc" else dtl_jax.search_range(lay)), 201)
-        cm = dtl_jax.contour_map(lay, offsets, lam)
+        try:
+            cm = dtl_jax.contour_map(lay, offsets, lam)
+        except ValueError as exc:  # the axes' checks, in the flags' words
+            raise UsageError(_flag_words(str(exc))) from None
         dtl_jax.save_figure(dtl_jax.plot_contour(cm, title=rf"{lay.name}: $\bar v$ [m/s]"), args.out)
         if args.npz:
             import json
@@ -483,10 +486,12 @@ def _grid(grid: int | None) -> int:
 
 
 def _flag_words(msg: str) -> str:
-    """A placement check's message (``vary: ...``, ``bounds['radius']: ...``) with the CLI's flags."""
+    """A check's message (``vary: ...``, ``bounds['radius']: ...``, ``offsets[2]: ...``) with the CLI's flags."""
     import re
 
     msg = re.sub(r"^bounds\['(\w+)'\]", r"--bounds \1", msg)
+    # A sweep's or contour map's axes (``offsets[2]: ...``): the flags that gave them.
+    msg = re.sub(r"^(offsets|lam|directions|origins)(\[\d+\])?(?=[: ])", r"--\1\2", msg)
     return re.sub(r"^(vary|bounds):", r"--\1:", msg)
 
 
@@ -528,6 +533,8 @@ def _sweep(args) -> None:
     previous = {n: signal.signal(n, handler) for n in signums} if main_thread else {}
     try:
         s = dtl_jax.sweep(lay, checkpoint=partial, resume=args.resume, stop=handler.stop, **kw)
+    except ValueError as exc:  # the axes' checks, in the flags' words
+        raise UsageError(_flag_words(str(exc))) from None
     except KeyboardInterrupt as exc:
         terminated = isinstance(exc, Terminated) or handler.signum == signal.SIGTERM
         how = "terminated" if terminated else "interrupted"
@@ -539,7 +546,8 @@ def _sweep(args) -> None:
                 signal.signal(n, h)
     s.save(args.out)
     partial.unlink(missing_ok=True)
-    print(f"wrote {args.out}: {'x'.join(map(str, s.shape))} points (origins x directions x offsets x lam)")
+    axes = "centres x 1 x radii x lam" if lay.conveyor.path == "arc" else "origins x directions x offsets x lam"
+    print(f"wrote {args.out}: {'x'.join(map(str, s.shape))} points ({axes})")
 
 
 def _optimise(args) -> None:

@@ -9,6 +9,7 @@ from conftest import LAYOUTS
 from dtl_jax import cli
 
 LAY = str(LAYOUTS / "paper_2link.toml")
+TURNTABLE = str(LAYOUTS / "scara_turntable.toml")
 
 # (arguments, text the message must contain); {tmp} is the test's directory. Every output path
 # is under {tmp}/out, which must stay empty.
@@ -28,7 +29,11 @@ CASES = [
     (["dtl", LAY, "--offset", "inf"], "--offset inf"),
     (["sweep", LAY, "--directions", "1,0", "--out", "{tmp}/out/s.npz"], "--directions '1,0': expected 'x,y,z;x,y,z;...'"),
     (["sweep", LAY, "--directions", "-1,0", "--out", "{tmp}/out/s.npz"], "--directions '-1,0': expected"),
-    (["sweep", LAY, "--directions", "0,1,0", "--out", "{tmp}/out/s.npz"], "parallel to the layout's conveyor.normal"),
+    (["sweep", LAY, "--directions", "0,1,0", "--out", "{tmp}/out/s.npz"], "--directions[0] is parallel to the layout's conveyor.normal"),
+    # An arc's axes in the flags' words (they said "offsets: ...", the API's argument).
+    (["sweep", TURNTABLE, "--offsets", "0:0.6:7", "--out", "{tmp}/out/s.npz"], "--offsets: an arc's radii must be > 0"),
+    (["contour", TURNTABLE, "--offsets", "0:0.6:7", "--out", "{tmp}/out/c.png"], "--offsets: an arc's radii must be > 0"),
+    (["sweep", TURNTABLE, "--directions", "0,1,0", "--out", "{tmp}/out/s.npz"], "--directions: an arc conveyor has none to sweep"),
     (["sweep", LAY, "--directions", "2,0,0", "--out", "{tmp}/out/s.npz"], "unit vector"),
     (["sweep", LAY, "--origins", "0,0,nan", "--out", "{tmp}/out/s.npz"], "--origins"),
     (["sweep", LAY, "--lam=2:1:5", "--out", "{tmp}/out/s.npz"], "A < B"),
@@ -198,7 +203,7 @@ def test_a_conveyor_too_far_for_float32_is_bad_input_there_only(tmp_path, capsys
     err = capsys.readouterr().err
     assert err.startswith(f"dtl-jax: error: {far}: conveyor.origin: ") and "float32 numbers are 0.0156 m apart" in err, err
     assert cli.main(["sweep", str(LAYOUTS / "paper_2link.toml"), "--float32", "--lam=-190001:-189998:11", "--out", str(tmp_path / "s.npz")]) == 2
-    assert "lam: the largest of lam is 190001 m, where float32 numbers are 0.0156 m apart" in capsys.readouterr().err
+    assert "--lam: the largest of lam is 190001 m, where float32 numbers are 0.0156 m apart" in capsys.readouterr().err
     assert not (tmp_path / "s.npz").exists()
     import jax
 
@@ -285,8 +290,8 @@ def test_an_analysis_without_an_answer_exits_2_but_other_runtime_errors_propagat
 @pytest.mark.parametrize(
     ("flag", "value", "message"),
     [
-        ("--offsets", "0.5:3e5:3", "offsets[2]: |offset| must be at most 200000 m (100000 x the robot's reach bound 2 m), got 300000 m"),
-        ("--origins", "0,0,0;0,-3e5,0", "origins[1]: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach bound 2 m), got 300000 m"),
+        ("--offsets", "0.5:3e5:3", "--offsets[2]: |offset| must be at most 200000 m (100000 x the robot's reach bound 2 m), got 300000 m"),
+        ("--origins", "0,0,0;0,-3e5,0", "--origins[1]: the distance of the origin from the robot's base must be at most 200000 m (100000 x the robot's reach bound 2 m), got 300000 m"),
     ],
 )
 def test_a_sweep_far_from_the_robot_is_bad_input(tmp_path, capsys, flag, value, message):
