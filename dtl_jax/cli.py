@@ -336,6 +336,8 @@ def _run(args) -> None:
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay, grid=_grid(args.grid))
         lo, hi = (gtl[0][0], gtl[-1][1]) if gtl else dtl_jax.search_range(lay)
         pad = 0.03 * (hi - lo)
+        if lay.conveyor.path == "arc":  # at most one turn: padding a whole circle drew its ends twice
+            pad = max(0.0, min(pad, 0.5 * (2 * np.pi * lay.conveyor.radius - (hi - lo))))
         prof = dtl_jax.speed_profile(lay, np.linspace(lo - pad, hi + pad, args.points))
         v = lay.conveyor.speed
         dtl_jax.save_figure(dtl_jax.plot_profile(prof, gtl, {v: dtl}, title=_where(lay)), args.out)

@@ -154,6 +154,9 @@ def test_what_takes_lines_only_says_so_and_the_cli_profiles_an_arc(tmp_path, cap
     assert (tmp_path / "p.png").stat().st_size > 10_000
     data = json.loads((tmp_path / "p.json").read_text())
     assert data["radius"] == 0.5 and "offset" not in data  # (it wrote "offset": null)
+    # The whole circle is the GTL here: the profile spans one turn, not 6 % more (which drew
+    # the points past the seam a second time).
+    assert data["gtl"] == [[-np.pi * 0.5, np.pi * 0.5]] and data["lam"][-1] - data["lam"][0] <= 2 * np.pi * 0.5 + 1e-12
     # The default lam: every circle once, +-pi r of the largest (it was +-pi r of the layout's
     # 0.5 m circle: 0.7 m's covered to 71 %).
     assert cli.main(["contour", str(lay.source), "--out", str(tmp_path / "m.png"), "--offsets", "0.3:0.7:5", "--npz", str(tmp_path / "m.npz")]) == 0
