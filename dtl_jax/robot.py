@@ -212,6 +212,11 @@ def _chain_joints(m: mujoco.MjModel, site_id: int) -> list[int]:
     return [j for b in reversed(chain) for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])]
 
 
+#: Joint axes this close to parallel (|a x b| of unit axes) make a chain whose reach bound
+#: separates the plane of the turns from the axis (``_reach``).
+PARALLEL_AXES_TOL = 1e-12
+
+
 def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     """A reach bound [m] and the first joint's anchor (3,) [m]: the distance from the anchor to
     the site is at most the sum of the distances between consecutive joint anchors along the
@@ -224,11 +229,26 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     mujoco.mj_kinematics(m, d)
     points = [d.xanchor[j] for j in joints] + [d.site_xpos[site_id]]
     base = points[0].copy()
-    total = float(sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:])))
-    for j in joints:
-        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
-            lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf)
-            total += float(max(abs(lo), abs(hi)))
+    segments = np.diff(np.asarray(points), axis=0)
+    slides = [j for j in joints if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE]
+    ranges = [m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in slides]
+    total = float(np.linalg.norm(segments, axis=1).sum()) + float(sum(max(abs(lo), abs(hi)) for lo, hi in ranges))
+    axes = np.asarray([d.xaxis[j] for j in joints])
+    axis = axes[0] / np.linalg.norm(axes[0])
+    turns_or_slides = all(int(m.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)) for j in joints)
+    if turns_or_slides and np.all(np.linalg.norm(np.cross(axes, axis), axis=1) < PARALLEL_AXES_TOL):
+        # Every axis parallel (a SCARA): hinges turn the segments about it, keeping each one's
+        # component along it and the length of the rest; slides add to the component along it.
+        # |sum| <= sqrt((sum of the turning parts)^2 + (largest |component along|)^2), where the
+        # bound above adds the slides' travel to the plane's lengths (the SCARA's 0.81 m
+        # against 0.636 m).
+        along = segments @ axis
+        across = float(np.linalg.norm(segments - np.outer(along, axis), axis=1).sum())
+        moves = [np.array([lo, hi]) - m.qpos0[m.jnt_qposadr[j]] for j, (lo, hi) in zip(slides, ranges)]
+        moves = [mv * np.sign(d.xaxis[j] @ axis) for j, mv in zip(slides, moves)]  # along ``axis``
+        low = float(along.sum() + sum(min(a, b) for a, b in moves))
+        high = float(along.sum() + sum(max(a, b) for a, b in moves))
+        total = min(total, float(np.hypot(across, max(abs(low), abs(high)))))
     return total, base
 
 

@@ -144,7 +144,8 @@ def test_reach_bounds_every_configuration_of_the_shipped_robots():
     """``Robot.reach`` (consecutive joint anchors, then the site) bounds the site's distance from
     the first joint's anchor at every configuration (MuJoCo C's kinematics at 2000 random ones
     within the ranges, seed 0), and it is the chain's length: the UR5e's is its DH lengths
-    d1 + a2 + a3 + d4 + d5 + d6 (the old bound summed body and joint offsets: 2.46 m)."""
+    d1 + a2 + a3 + d4 + d5 + d6 (the old bound summed body and joint offsets: 2.46 m); where
+    every joint axis is parallel, the plane's and the axis's parts add as a right triangle."""
     import dtl_jax
     from conftest import LAYOUTS
 
@@ -164,6 +165,14 @@ def test_reach_bounds_every_configuration_of_the_shipped_robots():
         assert far > 0.7 * rob.reach, (name, far, rob.reach)  # a bound, not a loose one
     ur = dtl_jax.load_layout(LAYOUTS / "ur5e_conveyor.toml").robot
     assert abs(ur.reach - (0.1625 + 0.425 + 0.3922 + 0.1333 + 0.0997 + 0.0996)) < 1e-12
+    # Every axis parallel: the lengths turning in the plane, and along the axis the fixed offsets
+    # with the slides' travel. SCARA: links 0.325 + 0.275 m, the quill's 0.21 m (it was 0.81 m,
+    # the travel added to the plane's lengths); the planar 3R: a2 + a3 + d5 in the plane, d4 + d6
+    # along the axes (it was 1.0705 m).
+    scara = dtl_jax.load_layout(LAYOUTS / "scara_conveyor.toml").robot
+    assert abs(scara.reach - np.hypot(0.325 + 0.275, 0.21)) < 1e-12
+    planar = dtl_jax.load_layout(LAYOUTS / "ur5e_planar3r_conveyor.toml").robot
+    assert abs(planar.reach - np.hypot(0.425 + 0.3922 + 0.0997, 0.1333 + 0.0996)) < 1e-12
 
 
 @pytest.mark.xdist_group("scara")  # beside the other SCARA queries: one compile
@@ -192,3 +201,35 @@ def test_a_layout_without_a_seed_is_seeded_off_the_stretched_arm(tmp_path):
     np.testing.assert_allclose(dtl_jax.geometric_tracking_line(lay), ref, atol=SCARA_END_TOL)
     paper = dtl_jax.load_layout(LAYOUTS / "paper_2link.toml").robot
     np.testing.assert_array_equal(paper.default_seed, (paper.q_lower + paper.q_upper) / 2)
+
+
+def test_the_reach_of_a_parallel_axis_chain_with_a_slide_bounds_and_nearly_meets_every_pose():
+    """An inline chain of two hinges about y, a slide along -y with a reference position off its
+    range's middle and offsets along the axis (MuJoCo C's kinematics at 20000 random
+    configurations within the ranges, seed 1): the parallel-axis bound, the right triangle of the
+    turning lengths 0.5 + 0.3 + 0.05 m and the largest offset along the axis (0.22 m), holds at
+    every one and is met to 2 % (the lengths plus the travel would give 1.1 m)."""
+    import mujoco
+
+    from dtl_jax import robot as R
+
+    xml = """<mujoco><worldbody><body pos="0 0.1 0">
+      <joint type="hinge" axis="0 1 0" range="-3 3"/><geom size="0.01" mass="1"/>
+      <body pos="0.5 0 0"><joint type="hinge" axis="0 1 0" range="-3 3"/><geom size="0.01" mass="1"/>
+        <body pos="0.3 -0.02 0"><joint type="slide" axis="0 -1 0" range="-0.05 0.25" ref="0.05"/><geom size="0.01" mass="1"/>
+          <site name="tip" pos="0.05 0 0"/></body></body></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    sid = m.site("tip").id
+    reach, base = R._reach(m, sid)
+    # Along +y from the first anchor: -0.02 fixed, and the slide moves the tip by -(q - 0.05) for
+    # q in [-0.05, 0.25] (from its reference): from +0.08 to -0.22 m.
+    along = np.array([-0.02 - (q - 0.05) for q in (-0.05, 0.25)])
+    assert abs(reach - np.hypot(0.5 + 0.3 + 0.05, np.abs(along).max())) < 1e-12
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    far = 0.0
+    for q in rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1], (20000, 3)):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        far = max(far, np.linalg.norm(d.site_xpos[sid] - base))
+    assert far <= reach + 1e-12 and far > 0.98 * reach, (far, reach)
