@@ -57,7 +57,8 @@ class Robot:
         q_lower: (n,) lower joint range [rad or m]; -inf where the joint is unlimited.
         q_upper: (n,) upper joint range; +inf where unlimited.
         reach: upper bound [m] on the distance between the first joint anchor and the site (the
-            chain's length: consecutive joint anchors, then the site, plus slide travel).
+            chain's length: consecutive joint anchors, then the site, plus slide travel; where
+            every joint axis is parallel, the plane's and the axis's parts as a right triangle).
         base: (3,) world position [m] of the first joint's anchor at qpos0.
         backend: ``"chain"`` or ``"mjx"`` (:data:`BACKENDS`).
         fmt: the robot file's format, ``"mjcf"`` or ``"urdf"`` (xacro expanded).
@@ -223,7 +224,8 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     chain, then to the site, at qpos0, plus the slides' travel. A hinge turns the rest of the
     chain about its own anchor, so the distance from it to the next anchor (fixed in the frame
     it turns) never changes; a slide changes it by at most its travel (every slide has a range:
-    :func:`build_robot` refuses one without, whose reach would be unbounded)."""
+    :func:`build_robot` refuses one without, whose reach would be unbounded). Where every axis
+    is parallel, the smaller of that and the parallel-axis bound below."""
     joints = _chain_joints(m, site_id)
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
