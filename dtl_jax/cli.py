@@ -326,10 +326,12 @@ def _run(args) -> None:
         return _sweep(args)
     lay = _layout(args)
     if args.command == "draw":
-        dtl_jax.save_figure(dtl_jax.plot_cell(lay), args.out)
+        from dtl_jax.plots import cell_geometry, draw_cell
+
+        geo = cell_geometry(lay)
+        dtl_jax.save_figure(draw_cell(lay, geo), args.out)
         print(f"wrote {args.out}", flush=True)
-        gtl, dtl = dtl_jax.tracking.tracking_lines(lay)  # the figure's stretches (its query again: compiled)
-        _note_empty(lay, gtl, None, dtl)
+        _note_empty(lay, geo["gtl"], None, geo["dtl"])  # the figure's own stretches
         return
     if args.command == "profile":
         _point_count(args.points, "--points")

@@ -21,7 +21,7 @@ from dtl_jax.layout import Layout
 from dtl_jax.speed import BINDING_NAMES, OUTSIDE_NAMES, SpeedProfile
 from dtl_jax.sweep import ContourMap, TrackingRegion
 
-__all__ = ["cell_geometry", "plot_cell", "plot_contour", "plot_placement", "plot_profile", "plot_regions", "save_figure", "workspace_points"]
+__all__ = ["cell_geometry", "draw_cell", "plot_cell", "plot_contour", "plot_placement", "plot_profile", "plot_regions", "save_figure", "workspace_points"]
 
 _BINDING_COLOURS = ("tab:blue", "tab:orange", "tab:green")
 
@@ -132,17 +132,17 @@ def workspace_points(layout: Layout, samples: int = 200_000, seed: int = 0) -> n
 FAR_CENTRE_REACHES = 10.0
 
 
-def _arc_origin(layout: Layout) -> np.ndarray:
-    """(3,) where an arc's drawings measure from [m]: its centre, or the first joint where the
-    centre is more than ``FAR_CENTRE_REACHES`` reaches from it (a 1 km arc's ticks would read
-    1000.15 m, with matplotlib's "+1e3" offset text over the axis label)."""
+def _from_first_joint(layout: Layout) -> bool:
+    """Whether an arc's drawings measure from the first joint, not the centre: where the centre
+    is more than ``FAR_CENTRE_REACHES`` reaches from it (a 1 km arc's ticks would read 1000.15 m,
+    with matplotlib's "+1e3" offset text over the axis label)."""
     centre, base = np.asarray(layout.conveyor.centre, float), np.asarray(layout.robot.base, float)
-    return base if np.linalg.norm(centre - base) > FAR_CENTRE_REACHES * layout.robot.reach else centre
+    return bool(np.linalg.norm(centre - base) > FAR_CENTRE_REACHES * layout.robot.reach)
 
 
-def _from(layout: Layout) -> str:
-    """What an arc's plane coordinates are measured from, for axis labels."""
-    return "from the centre" if np.array_equal(_arc_origin(layout), layout.conveyor.centre) else "from the first joint"
+def _arc_origin(layout: Layout) -> np.ndarray:
+    """(3,) where an arc's drawings measure from [m]: its centre or the first joint."""
+    return np.asarray(layout.robot.base if _from_first_joint(layout) else layout.conveyor.centre, float)
 
 
 def _plane(layout: Layout):
@@ -197,7 +197,10 @@ def plot_regions(layout: Layout, cmap: ContourMap, regions: list[TrackingRegion]
         ax.plot([0], [0], "k+", ms=10)
         ax.set_aspect("equal")
         e1, e2, _ = _plane(layout)
-        ax.set_xlabel(f"{_from(layout) + ' along start' if c.path == 'arc' else 'along conveyor'} {tuple(round(float(x), 3) + 0.0 for x in e1)} [m]")
+        along = "along conveyor"
+        if c.path == "arc":
+            along = f"from the {'first joint' if _from_first_joint(layout) else 'centre'} along start"
+        ax.set_xlabel(f"{along} {tuple(round(float(x), 3) + 0.0 for x in e1)} [m]")
         ax.set_ylabel(f"{'along axis x start' if c.path == 'arc' else 'offset along'} {tuple(round(float(x), 3) + 0.0 for x in e2)} [m]")
         ax.set_title(f"({tag}) v = {reg.speed:g} m/s, area {reg.area:.3f} m$^2$", fontsize=10)
         ax.grid(alpha=0.3)
@@ -389,7 +392,12 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
         speed: the line speed of the DTL [m/s] (default: the layout's).
         title: figure title (default: the layout's name, offset and speed).
     """
-    geo = cell_geometry(layout, speed)
+    return draw_cell(layout, cell_geometry(layout, speed), title)
+
+
+def draw_cell(layout: Layout, geo: dict, title: str = "") -> Figure:
+    """:func:`plot_cell`'s figure from ``geo``, :func:`cell_geometry`'s result for ``layout``
+    (for a caller that also reports its GTL and DTL: one query, not two)."""
     F, o = geo["frame"], geo["origin"]
 
     def coords(p, axes):
@@ -400,7 +408,7 @@ def plot_cell(layout: Layout, speed: float | None = None, title: str = "") -> Fi
     arc = geo["path"] == "arc"
     names_top = ("start", "axis x start") if arc else ("along the belt", "offset")
     names_side = ("start", "axis") if arc else ("along the belt", "up")
-    frm = ", from the first joint" if arc and _from(layout) == "from the first joint" else ""
+    frm = ", from the first joint" if arc and _from_first_joint(layout) else ""
     for ax, axes, names in ((top, (0, 1), names_top), (side, (0, 2), names_side)):
         belt = coords(geo["belt"], axes)
         ax.plot(belt[:, 0], belt[:, 1], color="0.55", lw=7, solid_capstyle="butt", alpha=0.5, label="belt (searched stretch)")

@@ -235,10 +235,9 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
     slides = [j for j in joints if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE]
     ranges = [m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in slides]
     total = float(np.linalg.norm(segments, axis=1).sum()) + float(sum(max(abs(lo), abs(hi)) for lo, hi in ranges))
-    axes = np.asarray([d.xaxis[j] for j in joints])
+    axes = np.asarray([d.xaxis[j] for j in joints])  # (build_robot: every joint a hinge or a slide)
     axis = axes[0] / np.linalg.norm(axes[0])
-    turns_or_slides = all(int(m.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)) for j in joints)
-    if turns_or_slides and np.all(np.linalg.norm(np.cross(axes, axis), axis=1) < PARALLEL_AXES_TOL):
+    if np.all(np.linalg.norm(np.cross(axes, axis), axis=1) < PARALLEL_AXES_TOL):
         # Every axis parallel (a SCARA): hinges turn the segments about it, keeping each one's
         # component along it and the length of the rest; slides add to the component along it.
         # |sum| <= sqrt((sum of the turning parts)^2 + (largest |component along|)^2), where the
@@ -246,8 +245,8 @@ def _reach(m: mujoco.MjModel, site_id: int) -> tuple[float, np.ndarray]:
         # against 0.636 m).
         along = segments @ axis
         across = float(np.linalg.norm(segments - np.outer(along, axis), axis=1).sum())
-        moves = [np.array([lo, hi]) - m.qpos0[m.jnt_qposadr[j]] for j, (lo, hi) in zip(slides, ranges)]
-        moves = [mv * np.sign(d.xaxis[j] @ axis) for j, mv in zip(slides, moves)]  # along ``axis``
+        # Each slide's reach along ``axis`` from its reference position (qpos0).
+        moves = [(np.array([lo, hi]) - m.qpos0[m.jnt_qposadr[j]]) * np.sign(d.xaxis[j] @ axis) for j, (lo, hi) in zip(slides, ranges)]
         low = float(along.sum() + sum(min(a, b) for a, b in moves))
         high = float(along.sum() + sum(max(a, b) for a, b in moves))
         total = min(total, float(np.hypot(across, max(abs(low), abs(high)))))

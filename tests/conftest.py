@@ -220,3 +220,19 @@ def central_differences(f, theta, hs, rows: int | None = None, **kw):
     g = ev.gradient[: S * B].reshape(S, B, P)[:, 0]
     fds = [(J[:, 1 + 2 * P * i : 1 + P * (2 * i + 1)] - J[:, 1 + P * (2 * i + 1) : 1 + 2 * P * (i + 1)]) / (2 * h) for i, h in enumerate(hs)]
     return g, fds, ev, [slice(i * B, (i + 1) * B) for i in range(S)]
+
+
+def drawn_axes(fig, largest_tick: float):
+    """The axes of ``fig`` once drawn (Agg), each checked to read its view's own numbers: no
+    offset text ("+1e3") on either axis, and every tick in view below ``largest_tick`` [m] in
+    magnitude."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            assert axis.get_offset_text().get_text() == ""
+            lo, hi = axis.get_view_interval()
+            assert max(abs(t) for t in axis.get_majorticklocs() if lo <= t <= hi) < largest_tick
+    return fig.axes
+

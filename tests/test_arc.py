@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dtl_jax
-from conftest import LAYOUTS, SCARA_END_TOL, central_differences, scara_gtl
+from conftest import LAYOUTS, SCARA_END_TOL, central_differences, drawn_axes, scara_gtl
 from twolink_reference import TwoLink, bisect
 
 #: eps from two exact evaluations (closed form, float64; dtl_jax's IK converged to ~1e-13 m):
@@ -385,8 +385,6 @@ def test_regions_on_a_far_arc_are_drawn_from_the_first_joint(tmp_path):
     so its ticks read the view's own numbers, not 1000.3 m with a "+1e3" offset text (as
     plot_cell, tests/test_cell.py); the workspace and the region are in those coordinates. The
     same shapes as the test above (3 radii, 65 lam): its programs."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     from dtl_jax.plots import _arc_xy, workspace_points
 
     lay = _arc_layout(tmp_path, (0.0, 1001.3, 0.0), 1000.0, start=(0.0, -1.0, 0.0), speed=0.4)
@@ -398,13 +396,7 @@ def test_regions_on_a_far_arc_are_drawn_from_the_first_joint(tmp_path):
     np.testing.assert_allclose(_arc_xy(lay, 0.0), (-1.3, 0.0), atol=1e-9)
     np.testing.assert_allclose(_arc_xy(lay, 1000.0 * np.pi / 2), (-1001.3, 1000.0), atol=1e-9)  # world (1000, 1001.3)
     assert np.max(np.linalg.norm(workspace_points(lay, samples=2000), axis=1)) <= 2.0 + 1e-9
-    fig = dtl_jax.plot_regions(lay, cm, [reg])
-    FigureCanvasAgg(fig).draw()
-    for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            assert axis.get_offset_text().get_text() == ""
-            lo, hi = axis.get_view_interval()
-            assert max(abs(t) for t in axis.get_majorticklocs() if lo <= t <= hi) < 5
+    for ax in drawn_axes(dtl_jax.plot_regions(lay, cm, [reg]), 5.0):
         assert ax.get_xlabel().startswith("from the first joint along start")
 
 

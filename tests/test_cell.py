@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import dtl_jax
-from conftest import LAYOUTS
+from conftest import LAYOUTS, drawn_axes
 from dtl_jax import cli
 from dtl_jax.plots import cell_geometry
 
@@ -79,8 +79,6 @@ def test_an_arc_is_drawn_from_its_centre_or_from_the_first_joint_where_the_centr
     a 1 km arc past the same SCARA (centre 1000.45 m out) from the first joint, so that the ticks
     read the view's own numbers (they read 1000.15 m with a "+1e3" offset text over the axis
     label before; plot_regions': tests/test_arc.py). Either way the drawn tool is on the arc at the poses' lam."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     lay = dtl_jax.load_layout(LAYOUTS / "scara_turntable.toml")
     if radius != 0.3:
         lay = lay.with_conveyor(radius=radius, centre=[0.45 + radius, 0.0, 0.25])
@@ -93,11 +91,5 @@ def test_an_arc_is_drawn_from_its_centre_or_from_the_first_joint_where_the_centr
     for lam, chain in zip(geo["lam"], geo["chains"]):
         t = lam / radius
         np.testing.assert_allclose(chain[-1], np.asarray(c.centre) + radius * (np.cos(t) * e1 + np.sin(t) * e2), atol=ON_BELT)
-    fig = dtl_jax.plot_cell(lay)
-    FigureCanvasAgg(fig).draw()
-    for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            assert axis.get_offset_text().get_text() == ""
-            lo, hi = axis.get_view_interval()
-            assert max(abs(t) for t in axis.get_majorticklocs() if lo <= t <= hi) < 2  # the view's own numbers
+    for ax in drawn_axes(dtl_jax.plot_cell(lay), 2.0):  # the view's own numbers
         assert ax.get_xlabel().endswith(", from the first joint") == far
