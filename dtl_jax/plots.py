@@ -62,7 +62,7 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
         dtls: {speed v [m/s]: DTL(v) intervals}.
         title: figure title.
     """
-    fig = Figure(figsize=(7, 4.2))
+    fig = Figure(figsize=(8.4, 4.2))
     ax = fig.subplots()
     lam, vbar = profile.lam, np.where(profile.in_gtl, profile.vbar, 0.0)
     ax.plot(lam, vbar, color="0.25", lw=1.0, zorder=2, label=r"$\bar v(\lambda)$")
@@ -96,7 +96,8 @@ def plot_profile(profile: SpeedProfile, gtl, dtls: dict[float, list], title: str
     ax.set_ylabel(r"$\bar v$ [m/s]")
     ax.set_ylim(-0.16 * top, 1.15 * top)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=7, markerscale=3)
+    # Beside the axes, never over the curve (savefig's tight box takes it in).
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7, markerscale=3)
     ax.set_title(title)
     return fig
 

@@ -43,5 +43,11 @@ def test_profile_hatches_the_joint_range_stretch(paper_layout):
     prof = dtl_jax.speed_profile(lay, lam)
     assert _runs(prof.outside == OUTSIDE_NAMES.index("joint range")) == _runs(np.array(out_of_range)) and len(_runs(np.array(out_of_range))) == 1
     gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.4)
-    labels = [t.get_text() for t in dtl_jax.plot_profile(prof, gtl, {0.4: dtl}).axes[0].get_legend().get_texts()]
-    assert labels.count("out of the GTL: joint range") == 1
+    fig = dtl_jax.plot_profile(prof, gtl, {0.4: dtl})
+    legend = fig.axes[0].get_legend()
+    assert [t.get_text() for t in legend.get_texts()].count("out of the GTL: joint range") == 1
+    # The legend lies beside the axes, so it never covers the curve.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    r = FigureCanvasAgg(fig).get_renderer()
+    assert legend.get_window_extent(r).x0 > fig.axes[0].get_window_extent(r).x1
