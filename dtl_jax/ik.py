@@ -351,6 +351,92 @@ def range_violation(robot: Robot, q: jax.Array) -> jax.Array:
     return jnp.where(circ, on_circle, jnp.where(wide, 0.0, plain))
 
 
+class RangeStops(NamedTuple):
+    """:func:`range_stops` along a grid of N points (n joints)."""
+
+    stop: jax.Array  # (N - 1,) bool: a joint reaches its range end between points i and i + 1
+    turns: jax.Array  # (N, n): the continuous angle theta = q + 2 pi turns (0 for slides)
+    k_lo: jax.Array  # (N, n): the shifts k (theta + 2 pi k in the range) the interval up to i allows
+    k_hi: jax.Array  # (N, n): their upper end (+-inf where a range end is unlimited)
+
+
+def _shifts(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(n,), (n,): the turns m with q + 2 pi m in each joint's range (an integer range; -inf, inf
+    for slides, whose q is never shifted, and for unlimited ends), a rounding's worth of
+    ``RANGE_SHIFT_TOL`` wide at each end."""
+    lo = jnp.asarray(robot.q_lower, q.dtype)
+    hi = jnp.asarray(robot.q_upper, q.dtype)
+    two_pi = 2 * jnp.pi
+    tol = RANGE_SHIFT_TOL * jnp.finfo(q.dtype).eps
+    hinge = jnp.asarray(robot.hinge)
+    a = jnp.where(jnp.isfinite(lo), jnp.ceil((jnp.where(jnp.isfinite(lo), lo, 0.0) - q) / two_pi - tol), -jnp.inf)
+    b = jnp.where(jnp.isfinite(hi), jnp.floor((jnp.where(jnp.isfinite(hi), hi, 0.0) - q) / two_pi + tol), jnp.inf)
+    return jnp.where(hinge, a, -jnp.inf), jnp.where(hinge, b, jnp.inf)
+
+
+def _turns_between(robot: Robot, q_a: jax.Array, q_b: jax.Array) -> jax.Array:
+    """(n,) whole turns to add to q_b so that it continues q_a (neighbours on one branch move
+    less than half a turn): 0 for slides."""
+    return jnp.where(jnp.asarray(robot.hinge), jnp.round((q_a - q_b) / (2 * jnp.pi)), 0.0)
+
+
+#: Rounding allowed [machine epsilons, of turns] where an angle sits at a range end.
+RANGE_SHIFT_TOL = 16
+
+
+def range_stops(robot: Robot, q: jax.Array, cut: jax.Array) -> RangeStops:
+    """Where a tracking motion along a grid hits a joint's range end that every point's own check
+    passes: a hinge moves continuously, so a range of a turn or more (say [-pi, pi]) holds every
+    angle after a shift by 2 pi, but the joint cannot jump a turn mid-track; nor can one whose
+    range is a little less than a turn pass the gap between its ends that the grid stepped over.
+
+    Along each run of neighbours not ``cut``, the continuous angle theta (``q`` unwrapped) must
+    stay in the range after one shift 2 pi k for the whole interval. From the run's first point
+    on, the shifts each point allows are intersected; where none is left, the interval ends
+    there and the next starts at that point (the longest interval from each start: where a range
+    is wider than a turn the end could lie anywhere in the overlap, and the first is taken).
+
+    Args:
+        robot: the arm (static).
+        q: (N, n) configurations along the grid (each point's own wrap, ``PointState.q``).
+        cut: (N - 1,) bool, True where points i and i + 1 are not one motion (either is outside
+            the intervals, or a singular point or a change of branch lies between them).
+
+    Returns:
+        RangeStops: the stops (never at a cut) and, per point, the turns and shifts for finding
+        the stop between grid points (``tracking.refine_intervals``).
+    """
+    a0, b0 = _shifts(robot, q[0])
+
+    def step(c, x):
+        q_prev, t_prev, k_lo, k_hi = c
+        q_i, cut_i = x
+        t = jnp.where(cut_i, 0.0, t_prev + _turns_between(robot, q_prev, q_i))
+        a, b = _shifts(robot, q_i)
+        a, b = a - t, b - t  # theta = q_i + 2 pi t, so theta + 2 pi k in range for k in [a - t, b - t]
+        lo, hi = jnp.maximum(k_lo, a), jnp.minimum(k_hi, b)
+        stop = ~cut_i & jnp.any(lo > hi)
+        fresh = cut_i | stop
+        c = (q_i, t, jnp.where(fresh, a, lo), jnp.where(fresh, b, hi))
+        return c, (stop, t, c[2], c[3])
+
+    zero = jnp.zeros_like(q[0])
+    _, (stop, t, k_lo, k_hi) = jax.lax.scan(step, (q[0], zero, a0, b0), (q[1:], cut))
+    return RangeStops(stop, jnp.concatenate([zero[None], t]), jnp.concatenate([a0[None], k_lo]), jnp.concatenate([b0[None], k_hi]))
+
+
+def within_shifts(robot: Robot, q_ref: jax.Array, t_ref: jax.Array, k_lo: jax.Array, k_hi: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Whether q, continuing q_ref (whose theta is q_ref + 2 pi t_ref), still fits one of the
+    shifts [k_lo, k_hi] of every joint (:func:`range_stops`); and q's turns.
+
+    Returns:
+        bool; (n,) turns of q.
+    """
+    t = t_ref + _turns_between(robot, q_ref, q)
+    a, b = _shifts(robot, q)
+    return jnp.all(jnp.maximum(k_lo, a - t) <= jnp.minimum(k_hi, b - t)), t
+
+
 #: Levenberg-Marquardt damping of :func:`nearest_reachable`: the first, as a fraction of the
 #: Gauss-Newton curvature's mean diagonal, and the factors it falls by on an accepted step and
 #: rises by on a rejected one (Nielsen's 1/3 and 2, as in Madsen, Nielsen & Tingleff 2004).

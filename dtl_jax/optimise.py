@@ -197,10 +197,12 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     s_val = jnp.where(use_in, m_in[i_in], m_out[i_out])
     aux.update(i_in=i_in, use_in=use_in, e_out=e[i_out], r_out=r[i_out], i_out=i_out, q_out=q_lm[i_out])
     # The best window of window_k cells (window_k + 1 points), by its slowest point; 0 where the
-    # window leaves the GTL, crosses a singular split or has v_min above that speed.
+    # window leaves the GTL, crosses a singular split or a joint's range end, or has v_min above
+    # that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
     cell_bad = ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
+    cell_bad = cell_bad | _ik.range_stops(robot, states.q, cell_bad).stop  # a joint's range end each point passes
     N = lam.shape[0]
     k = jnp.clip(window_k, 1, N - 1)
     starts = jnp.arange(N)

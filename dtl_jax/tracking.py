@@ -11,7 +11,9 @@ along the branch: it splits the GTL there, and every DTL with it. So is one that
 touches (an arc tangent to the reach sphere: the arm straightens and bends back on its branch),
 by a golden-section search of rcond about its dips on the grid. Pieces of the GTL past a gap
 come from further walks (``ik.walk_pieces``); two that touch but are not one branch are split where
-they meet. Other intervals narrower than the grid spacing can be missed (``grid`` sets the spacing).
+they meet. So are intervals where a joint reaches a range end that every point's own (modulo 2 pi)
+check passes (``ik.range_stops``: a hinge's range of a turn or more). Other intervals narrower
+than the grid spacing can be missed (``grid`` sets the spacing).
 """
 
 from __future__ import annotations
@@ -182,11 +184,16 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
     (jk,) = jnp.nonzero(touch, size=max_intervals, fill_value=0)
     st_k = jax.vmap(lambda k: _ik.solve_point(robot, line, lam[k + 1], states.q[k]))(jk)
-    same = st_k.converged & (jnp.max(jnp.abs(st_k.q - states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
+    # (on the circle: each point's q has its own wrap; a joint's range end between them is found next)
+    same = st_k.converged & (jnp.max(_ik.joint_gap(robot, st_k.q, states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
     junction = touch.at[jk].set(touch[jk] & ~same)
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
     dip_e, lam_dip = _touching_singular_points(robot, line, lam, states, p)
-    split = flip_e | dip_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
+    # A joint's range end that each point's own check passes (a hinge's range of a turn, or one
+    # whose gap between its ends the grid stepped over): the robot cannot track through it.
+    stops = _ik.range_stops(robot, states.q, ~(p[:-1] & p[1:]) | flip | junction | dip_e[1:-1])
+    stop_e = jnp.concatenate([jnp.array([False]), stops.stop, jnp.array([False])])  # (N+1,)
+    split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
     # split's start. Starts and ends still alternate.
     slots = jnp.stack([change | split, split], axis=1).reshape(-1)
@@ -216,25 +223,27 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         a, b, _ = jax.lax.fori_loop(0, bisect_steps, step, (a_true, b_false, q_true))
         return 0.5 * (a + b)
 
-    def singular_point(a, b, q, s):
-        """The det J = 0 crossing in [a, b] (either order), walking from a with q and sign s."""
+    def singular_point(a, b, q, s, t, k_lo, k_hi):
+        """The det J = 0 crossing or the range end (``ik.range_stops``) in [a, b] (either order),
+        whichever comes first walking from a with q (its turns t, shifts [k_lo, k_hi]) and sign s."""
 
         def step(_, c):
-            a, b, q = c
+            a, b, q, t = c
             mid = 0.5 * (a + b)
             st = _ik.solve_point(robot, line, mid, q)
-            same = st.converged & (st.sign == s)
-            return jnp.where(same, mid, a), jnp.where(same, b, mid), jnp.where(same, st.q, q)
+            fits, t_mid = _ik.within_shifts(robot, q, t, k_lo, k_hi, st.q)
+            same = st.converged & (st.sign == s) & fits
+            return jnp.where(same, mid, a), jnp.where(same, b, mid), jnp.where(same, st.q, q), jnp.where(same, t_mid, t)
 
-        a, b, _ = jax.lax.fori_loop(0, bisect_steps, step, (a, b, q))
+        a, b, _, _ = jax.lax.fori_loop(0, bisect_steps, step, (a, b, q, t))
         return 0.5 * (a + b)
 
     a = lam[true_i]
     b = jnp.where(rising, lam[lo_i], lam[hi_i])
     # For a singular split, the false end is the singular point itself, found from the split's
     # left side; at a change of branch each side's stretch is bisected towards the other.
-    lam_sing = jax.vmap(singular_point)(lam[lo_i], lam[hi_i], states.q[lo_i], states.sign[lo_i])
-    b = jnp.where(flip_e[idx], lam_sing, jnp.where(dip_e[idx], lam_dip[idx], b))
+    lam_sing = jax.vmap(singular_point)(lam[lo_i], lam[hi_i], states.q[lo_i], states.sign[lo_i], stops.turns[lo_i], stops.k_lo[lo_i], stops.k_hi[lo_i])
+    b = jnp.where(flip_e[idx] | stop_e[idx], lam_sing, jnp.where(dip_e[idx], lam_dip[idx], b))
     root = jax.vmap(bisect)(a, b, states.q[true_i])
     root = jnp.where(at_edge, lam[true_i], root)
     start = root[0::2]

@@ -111,6 +111,17 @@ def paper_layout() -> dtl_jax.Layout:
     return dtl_jax.load_layout(LAYOUTS / "paper_2link.toml")
 
 
+def q1_opened_layout(folder: Path, lo: float, hi: float) -> dtl_jax.Layout:
+    """The paper arm with q1's range set to [lo, hi] [rad], written into ``folder``, on the line
+    x = -1.3 along y (where q1 passes pi at lam ~ -0.93: ``twolink_reference.q1_level_on_x_line``)."""
+    paper = dtl_jax.load_layout(LAYOUTS / "paper_2link.toml")
+    arm = paper.mjcf.read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo!r} {hi!r}"')
+    assert f'range="{lo!r} {hi!r}"' in arm
+    (folder / "arm.xml").write_text(arm)
+    (folder / "l.toml").write_text(paper.source.read_text().replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"'))
+    return dtl_jax.load_layout(folder / "l.toml").with_conveyor(direction=[0.0, 1.0, 0.0], normal=[1.0, 0.0, 0.0], offset=-1.3)
+
+
 #: A yaw-pitch-pitch arm: shoulder at z = 0.4, links 0.4 and 0.3 m, the site at the tip.
 RRR = """<mujoco model="rrr"><compiler angle="radian" autolimits="true"/><option gravity="0 0 -9.81"/>
   <worldbody><body name="l1" pos="0 0 0.3"><joint name="j1" axis="0 0 1" range="-2.8 2.8"/>

@@ -307,6 +307,34 @@ def test_the_longest_interval_objective_against_the_closed_form(paper_layout, ob
         optimise.placement_objective(paper_layout, VARY, objective="mean")
 
 
+def test_the_longest_interval_and_the_window_end_at_a_joint_stop(tmp_path):
+    """q1's range [-pi, pi] on the line x = -1.3 along y: every point passes its own range check,
+    but q1 reaches pi at lam* ~ -0.93, splitting DTL(0.4) (``tracking``'s test of it). The
+    longest interval is the right one (lam*, its end), against the closed form; a window of
+    2.6 m fits the whole GTL (3.04 m) but neither piece (0.59, 2.45 m): its speed is 0; one of
+    2.0 m fits the right piece, at the speed of its slowest point (the closed form's dense grid)."""
+    from conftest import q1_opened_layout
+    from twolink_reference import dtl_reference, q1_level_on_x_line
+
+    lay = q1_opened_layout(tmp_path, -np.pi, np.pi)
+    f = optimise.placement_objective(lay, ["offset"], bounds={"offset": (-2.5, 2.5)}, objective="longest")
+    free = TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5))  # vbar of the same line, rotated (symmetric arm)
+    (_, d_hi), = dtl_reference(free, 1.3, 0.4)
+    cut = q1_level_on_x_line(np.pi)
+    theta = np.full((1, 1), -1.3)
+    np.testing.assert_allclose(f(theta, 0.4).objective[0], d_hi - cut, atol=1e-9)
+    assert f(theta, 0.4, window=2.6).window_speed[0] == 0.0
+    b = np.array([1.0, 0.0])
+    lam = np.arange(cut, np.sqrt(4 - 1.3**2), 1e-3)
+    vbar = np.array([1 / free.eps(np.array([x, 1.3]), b)[0] for x in lam])
+    k = int(round(2.0 / 1e-3))
+    ref = sliding_window_view(vbar, k + 1).min(-1).max()
+    # The search grid's 8 mm spacing: its windows start and end up to a cell off the reference's
+    # 1 mm ones, where vbar falls ~1 m/s per m at the DTL's ends (measured 0.0045 m/s off; the
+    # window across the stop read 0.765).
+    np.testing.assert_allclose(f(theta, 0.4, window=2.0).window_speed[0], ref, atol=0.01)
+
+
 def test_bounds_for_parameters_not_varied_are_accepted_by_the_api(paper_layout):
     """A full ``default_bounds`` dict with one bound changed (the natural way to adjust one) is
     accepted: only the varied parameters' bounds are used (the CLI refuses a --bounds entry for

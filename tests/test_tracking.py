@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import dtl_jax
-from conftest import LAYOUTS, SCARA_END_TOL, rrr_layout, scara_gtl
-from twolink_reference import TwoLink, dtl_reference, gtl_reference
+from conftest import LAYOUTS, SCARA_END_TOL, q1_opened_layout, rrr_layout, scara_gtl
+from twolink_reference import TwoLink, dtl_reference, gtl_reference, q1_level_on_x_line
 
 REF = TwoLink()
 
@@ -140,6 +140,45 @@ def test_a_change_of_branch_between_walks_splits_the_gtl(tmp_path, paper_layout)
         assert abs(iv[0][0] + half) < GTL_TOL and abs(iv[-1][1] - half) < GTL_TOL
     k = int(np.argmax(right))  # the right piece's first grid point
     assert float(lam[k - 1]) <= two[0][1] <= two[1][0] <= float(lam[k])  # split between them, disjoint
+
+
+#: The paper arm's q1 range opened to (lo, hi) [rad], and the continuous-q1 levels where the GTL
+#: on x = -1.3 splits (the two intervals' inner ends; none: one interval).
+STOP_CASES = {
+    "a turn, [-pi, pi]": ((-np.pi, np.pi), (np.pi, np.pi)),
+    # The gap (6 mm of the line) between grid points only on the coarse grid (17 mm).
+    "a hair under a turn": ((-np.pi + 2e-3, np.pi - 2e-3), (np.pi + 2e-3, np.pi - 2e-3)),
+    # Wider than a turn, the chord's q1 (1.9 to 4.0 rad) fits no one shift: the first interval
+    # from the left end is the longest one (k = -1 up to q1 = 2 pi - 3.5), the second goes on.
+    "wider, [-3.5, 3.5]": ((-3.5, 3.5), (2 * np.pi - 3.5, 2 * np.pi - 3.5)),
+    "wider, [-4.2, 4.2]": ((-4.2, 4.2), None),  # one shift fits the whole chord
+}
+
+
+@pytest.mark.parametrize("case", list(STOP_CASES))
+def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_layout, case):
+    """A hinge's range of a turn or more holds every angle after a shift by 2 pi, and one a
+    hair under a turn has a gap between its ends that the grid steps over, so each point passes
+    its own range check; but the joint moves continuously and cannot jump a turn mid-track. The
+    paper arm with q1's range opened, on the line x = -1.3 along y, where q1 passes pi at
+    lam ~ -0.93: the GTL and DTL(0.4) split where the closed form's continuous q1 reaches the
+    range's end (on the default grid; the gap a hair under a turn leaves on a coarse one)."""
+    (lo, hi), levels = STOP_CASES[case]
+    lay = q1_opened_layout(tmp_path, lo, hi)
+    half = np.sqrt(4 - 1.3**2)
+    # The arm is symmetric about its base (no gravity in its plane): this line's vbar is that of
+    # y = 1.3 along x at the same lam, whose DTL the closed form gives (q1 unbounded there).
+    (d_lo, d_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, 0.4)
+    cut = None if levels is None else (q1_level_on_x_line(levels[0]), q1_level_on_x_line(levels[1]))
+    for grid in (256,) if "hair" in case else (dtl_jax.tracking.GRID,):
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.4, grid=grid)
+        if cut is None:
+            np.testing.assert_allclose(gtl, [(-half, half)], atol=GTL_TOL)
+            np.testing.assert_allclose(dtl, [(d_lo, d_hi)], atol=ROOT_TOL)
+        else:
+            assert d_lo < cut[0] - 0.1 and cut[1] + 0.1 < d_hi  # the split lies inside the DTL
+            np.testing.assert_allclose(gtl, [(-half, cut[0]), (cut[1], half)], atol=GTL_TOL)
+            np.testing.assert_allclose(dtl, [(d_lo, cut[0]), (cut[1], d_hi)], atol=ROOT_TOL)
 
 
 def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout, no_program_cache):

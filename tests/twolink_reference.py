@@ -158,3 +158,19 @@ def gtl_reference(arm: TwoLink, d: float, spacing: float = 1e-3):
     ok = np.array([inside(x) for x in lam])
     roots = [bisect(lambda x: 1.0 if inside(x) else -1.0, lam[i], lam[i + 1]) for i in np.nonzero(np.diff(ok.astype(int)))[0]]
     return list(zip(roots[0::2], roots[1::2]))
+
+
+def q1_level_on_x_line(level: float, d: float = 1.3) -> float:
+    """For l1 = l2 = 1 on the line x = -d along y (elbow q2 >= 0): the lam in [-sqrt(4 - d^2), 0]
+    where the continuous q1(lam) = atan2(lam, -d) - q2 / 2 (atan2 unwrapped past pi) equals
+    level, by bisection; q1 falls from about 4.0 rad at the chord's left end to pi at lam = 0."""
+
+    def q1(lam):
+        return np.pi - np.arctan(lam / d) - 0.5 * np.arccos(np.clip((d**2 + lam**2 - 2.0) / 2.0, -1, 1))
+
+    a, b = -np.sqrt(4 - d**2), 0.0
+    assert q1(a) > level > q1(b)
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        a, b = (m, b) if q1(m) > level else (a, m)
+    return 0.5 * (a + b)
