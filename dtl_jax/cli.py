@@ -437,7 +437,10 @@ def _note_empty(lay, gtl, prof=None, dtl=None, grid=None) -> None:
             else:
                 why = "no speed is feasible on the GTL: at every point the speed needed against gravity (v_min) exceeds the largest one the limits allow (vbar)"
     elif top < v:
-        why = f"on the GTL vbar is at most {top:.4g} m/s (at lam = {float(prof.lam[i]):.4g} m)"
+        # The grid's peak, not the line's: a DTL about a sharper peak may lie between its points.
+        h = float(np.max(np.diff(np.sort(np.asarray(prof.lam))))) if prof.lam.size > 1 else 0.0
+        why = (f"on the GTL vbar is at most {top:.6g} m/s at the {prof.lam.size} grid points (at lam = {float(prof.lam[i]):.6g} m; "
+               f"a DTL narrower than their {h * 1e3:.3g} mm spacing about a peak can be missed)")
     elif v < low:
         why = f"on the GTL v_min is at least {low:.4g} m/s (at lam = {float(prof.lam[j]):.4g} m): slower, the torques cannot hold the part against gravity"
     else:

@@ -53,7 +53,7 @@ def test_draw_writes_the_figure(tmp_path, capsys):
     # (the paper line's vbar peaks near 1.01 m/s, at its middle: Fig. 2).
     assert cli.main(["draw", str(LAYOUTS / "paper_2link.toml"), "--speed", "5", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "dtl-jax: note: DTL(5) is empty: on the GTL vbar is at most 1.0" in err, err
+    assert "dtl-jax: note: DTL(5) is empty: on the GTL vbar is at most 1.01" in err and "at the 2048 grid points" in err, err
 
 
 def test_with_a_dtl_in_pieces_the_poses_are_in_its_longest_interval():
