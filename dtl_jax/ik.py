@@ -358,6 +358,9 @@ class RangeStops(NamedTuple):
     turns: jax.Array  # (N, n): the continuous angle theta = q + 2 pi turns (0 for slides)
     k_lo: jax.Array  # (N, n): the shifts k (theta + 2 pi k in the range) the interval up to i allows
     k_hi: jax.Array  # (N, n): their upper end (+-inf where a range end is unlimited)
+    # bool: the interval ending at the last point and the one starting at the first fit one
+    # shift joined end to first (a closed path's seam: the same point; ``tracking._wrap``).
+    seam: jax.Array
 
 
 def _shifts(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -384,28 +387,36 @@ def _turns_between(robot: Robot, q_a: jax.Array, q_b: jax.Array) -> jax.Array:
 RANGE_SHIFT_TOL = 16
 
 
-def range_stops(robot: Robot, q: jax.Array, cut: jax.Array) -> RangeStops:
+def motion_cuts(states: PointState) -> jax.Array:
+    """(N - 1,) bool: where grid points i and i + 1 are not one tracking motion: either is out of
+    the GTL, det J changes sign between them (a singular point) or different walks reached them."""
+    return ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
+
+
+def range_stops(robot: Robot, states: PointState) -> RangeStops:
     """Where a tracking motion along a grid hits a joint's range end that every point's own check
     passes: a hinge moves continuously, so a range of a turn or more (say [-pi, pi]) holds every
     angle after a shift by 2 pi, but the joint cannot jump a turn mid-track; nor can one whose
     range is a little less than a turn pass the gap between its ends that the grid stepped over.
 
-    Along each run of neighbours not ``cut``, the continuous angle theta (``q`` unwrapped) must
-    stay in the range after one shift 2 pi k for the whole interval. From the run's first point
-    on, the shifts each point allows are intersected; where none is left, the interval ends
-    there and the next starts at that point (the longest interval from each start: where a range
-    is wider than a turn the end could lie anywhere in the overlap, and the first is taken).
+    Along each run of neighbours (between :func:`motion_cuts`), the continuous angle theta (the
+    points' q unwrapped) must stay in the range after one shift 2 pi k for a whole interval. From
+    the run's first point on, the shifts each point allows are intersected; where none is left,
+    the interval ends there and the next starts at that point (where a range is wider than a
+    turn the end could lie anywhere in the overlap: the first interval from the run's start is
+    the longest one). A function of the GTL's states alone, so that the GTL, every DTL (whose
+    intervals lie in the GTL's) and the search's windows split at the same places.
 
     Args:
         robot: the arm (static).
-        q: (N, n) configurations along the grid (each point's own wrap, ``PointState.q``).
-        cut: (N - 1,) bool, True where points i and i + 1 are not one motion (either is outside
-            the intervals, or a singular point or a change of branch lies between them).
+        states: (N,) the grid's states (each point's own wrap in ``q``).
 
     Returns:
-        RangeStops: the stops (never at a cut) and, per point, the turns and shifts for finding
-        the stop between grid points (``tracking.refine_intervals``).
+        RangeStops: the stops (never at a cut), per point the turns and shifts for finding the
+        stop between grid points (``tracking.refine_intervals``), and whether the seam joins.
     """
+    q = states.q
+    cut = motion_cuts(states)
     a0, b0 = _shifts(robot, q[0])
 
     def step(c, x):
@@ -422,7 +433,15 @@ def range_stops(robot: Robot, q: jax.Array, cut: jax.Array) -> RangeStops:
 
     zero = jnp.zeros_like(q[0])
     _, (stop, t, k_lo, k_hi) = jax.lax.scan(step, (q[0], zero, a0, b0), (q[1:], cut))
-    return RangeStops(stop, jnp.concatenate([zero[None], t]), jnp.concatenate([a0[None], k_lo]), jnp.concatenate([b0[None], k_hi]))
+    t, k_lo, k_hi = (jnp.concatenate([x0[None], x]) for x0, x in ((zero, t), (a0, k_lo), (b0, k_hi)))
+    # The seam: the first interval's shifts (at its last point, e) in the last one's frame,
+    # where the first point continues the last one (the same point of a closed path).
+    N = q.shape[0]
+    ends = stop | cut
+    e = jnp.where(jnp.any(ends), jnp.argmax(ends), N - 1)
+    t0 = t[-1] + _turns_between(robot, q[-1], q[0])
+    seam = jnp.all(jnp.maximum(k_lo[-1], k_lo[e] - t0) <= jnp.minimum(k_hi[-1], k_hi[e] - t0))
+    return RangeStops(stop, t, k_lo, k_hi, seam)
 
 
 def within_shifts(robot: Robot, q_ref: jax.Array, t_ref: jax.Array, k_lo: jax.Array, k_hi: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:

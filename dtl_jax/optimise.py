@@ -201,8 +201,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
-    cell_bad = ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
-    cell_bad = cell_bad | _ik.range_stops(robot, states.q, cell_bad).stop  # a joint's range end each point passes
+    cell_bad = _ik.motion_cuts(states) | _ik.range_stops(robot, states).stop  # (and a joint's range end each point passes)
     N = lam.shape[0]
     k = jnp.clip(window_k, 1, N - 1)
     starts = jnp.arange(N)

@@ -721,7 +721,7 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     intervals = as_lists(iv)
     if windows is not None:  # an arc: in the numbers tracking reports (one interval through the seam)
         gtls = as_lists(gtl) if gtl is not None else intervals
-        intervals = [_tracking.arc_numbers(ivs, a, b, r, g) for ivs, r, g, a, b in zip(intervals, offsets, gtls, *windows)]
+        intervals = [_tracking.arc_numbers(ivs, a, b, r, g, bool(j)) for ivs, r, g, a, b, j in zip(intervals, offsets, gtls, *windows, np.asarray(iv.seam))]
     length = np.asarray(jax.vmap(_tracking.Intervals.length)(iv))
     area = float(np.trapezoid(length, offsets)) if offsets.size > 1 else 0.0
     return TrackingRegion(speed=float(speed), offsets=offsets, intervals=intervals, length=length, area=area)

@@ -67,6 +67,9 @@ class Intervals(NamedTuple):
     end: jax.Array  # (MAX_INTERVALS,) [m]
     count: jax.Array  # int, number of real intervals
     overflow: jax.Array  # bool, more than MAX_INTERVALS changes on the grid
+    # bool: on a closed path, the stretches ending at the grid's last point and starting at its
+    # first may be joined across the seam (no joint's range end between them: ``ik.range_stops``)
+    seam: jax.Array = True
 
     def length(self) -> jax.Array:
         """Total length [m] of the real intervals."""
@@ -184,15 +187,16 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
     (jk,) = jnp.nonzero(touch, size=max_intervals, fill_value=0)
     st_k = jax.vmap(lambda k: _ik.solve_point(robot, line, lam[k + 1], states.q[k]))(jk)
-    # (on the circle: each point's q has its own wrap; a joint's range end between them is found next)
-    same = st_k.converged & (jnp.max(_ik.joint_gap(robot, st_k.q, states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
+    same = st_k.converged & (jnp.max(jnp.abs(st_k.q - states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
     junction = touch.at[jk].set(touch[jk] & ~same)
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
     dip_e, lam_dip = _touching_singular_points(robot, line, lam, states, p)
     # A joint's range end that each point's own check passes (a hinge's range of a turn, or one
     # whose gap between its ends the grid stepped over): the robot cannot track through it.
-    stops = _ik.range_stops(robot, states.q, ~(p[:-1] & p[1:]) | flip | junction | dip_e[1:-1])
-    stop_e = jnp.concatenate([jnp.array([False]), stops.stop, jnp.array([False])])  # (N+1,)
+    # From the GTL's states alone: every DTL splits where the GTL does (a split between two
+    # points in P; one beside a point out of P is already an interval's end).
+    stops = _ik.range_stops(robot, states)
+    stop_e = jnp.concatenate([jnp.array([False]), stops.stop & p[:-1] & p[1:], jnp.array([False])])  # (N+1,)
     split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
     # split's start. Starts and ends still alternate.
@@ -258,6 +262,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         end=jnp.where(k < count, end, 0.0),
         count=count,
         overflow=n_change > 2 * max_intervals,
+        seam=stops.seam,
     )
 
 
@@ -387,8 +392,9 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
     with _cache.in_background(_prepare_refine, rob, args, dtype, shapes):
         states, sp = _speed.evaluate_line_jit(rob, *args)
+    refined = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)) for v in speeds]
     refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
-    out = [refine(v) for v in speeds]
+    out = [iv.as_list() for iv in refined]
     r = layout.conveyor.radius
     if layout.conveyor.path == "arc":
         # The GTL is needed (refined, if not asked for) only where it can run across the seam:
@@ -398,7 +404,8 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
         else:
             needed = any(a >= np.pi * r for ivs in out for a, _ in ivs)
         gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if needed else []
-        out = [arc_numbers(ivs, lo, hi, r, gtl) for ivs in out]
+        seam = bool(refined[0].seam)  # the same for every speed: from the states alone
+        out = [arc_numbers(ivs, lo, hi, r, gtl, seam) for ivs in out]
     return out
 
 
@@ -408,11 +415,11 @@ def whole_circle(lo, hi, radius) -> bool:
     return bool(hi - lo >= 2 * np.pi * radius * (1 - 1e-12))
 
 
-def arc_numbers(ivs: list[tuple[float, float]], lo: float, hi: float, radius: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
+def arc_numbers(ivs: list[tuple[float, float]], lo: float, hi: float, radius: float, gtl: list[tuple[float, float]], seam: bool = True) -> list[tuple[float, float]]:
     """An arc's intervals found on its search range (lo, hi) [m] in the numbers they are
-    reported in (``gtl``: the GTL on the same grid): :func:`_wrap` on a whole circle, else
-    :func:`_fold`."""
-    return _wrap(ivs, lo, hi, gtl) if whole_circle(lo, hi, radius) else _fold(ivs, radius, gtl)
+    reported in (``gtl``: the GTL on the same grid; ``seam``: ``Intervals.seam``): :func:`_wrap`
+    on a whole circle, else :func:`_fold`."""
+    return _wrap(ivs, lo, hi, gtl, seam) if whole_circle(lo, hi, radius) else _fold(ivs, radius, gtl)
 
 
 def _fold(ivs: list[tuple[float, float]], radius: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -425,17 +432,18 @@ def _fold(ivs: list[tuple[float, float]], radius: float, gtl: list[tuple[float, 
     return sorted((a - 2 * top, b - 2 * top) if a >= top and not a < through else (a, b) for a, b in ivs)
 
 
-def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
+def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]], seam: bool = True) -> list[tuple[float, float]]:
     """On a closed path (an arc's full circle, lam in [lo, hi] = [-pi r, pi r]): a stretch that
     ends at hi and one that starts at lo are one stretch across lam = pi r, reported as
-    (its start, the other's end + 2 pi r), last. The whole circle stays (lo, hi).
+    (its start, the other's end + 2 pi r), last, unless ``seam`` is False (a joint reaches its
+    range end there: ``ik.range_stops``): then they stay two. The whole circle stays (lo, hi).
 
     ``gtl`` is the GTL on [lo, hi] (as ``ivs`` are, before this): where it runs across the seam,
     an interval of ``ivs`` in its piece from lo is reported past pi r (+ 2 pi r) as that stretch
     is, so that every DTL interval lies within the GTL interval that holds it, in its numbers
     (a profile or figure over that stretch shows it where it is)."""
     tol = 1e-12 * (hi - lo)
-    crosses = lambda x: len(x) >= 2 and x[0][0] <= lo + tol and x[-1][1] >= hi - tol  # noqa: E731
+    crosses = lambda x: seam and len(x) >= 2 and x[0][0] <= lo + tol and x[-1][1] >= hi - tol  # noqa: E731
     if crosses(ivs):
         ivs = ivs[1:-1] + [(ivs[-1][0], ivs[0][1] + (hi - lo))]
     if crosses(gtl):

@@ -63,6 +63,35 @@ def _eps_ref(centre, radius, start, lam):
     return max(np.max(np.abs(fl) / np.asarray(ARM.vel)), np.sqrt(np.max(np.abs(fll) / np.asarray(ARM.acc))), np.sqrt(np.max(np.abs(h) / tau)))
 
 
+def test_a_whole_circle_is_not_joined_across_the_seam_past_a_joint_stop(tmp_path):
+    """The paper arm with q1's range [-1.4 - 2 pi, -0.5] (wider than a turn, too narrow for the
+    circle's q1 with one shift) on the whole circle about (1.2, 0) of radius 0.5 (the seam at its
+    near point): q1 = atan2(y, x) - acos(|p| / 2) runs from -1.49 to -0.42 rad, so shift 0 fails
+    where q1 > -0.5 and shift -1 where q1 < -1.4. From the seam on, the first interval takes shift
+    0 up to q1 = -0.5 (lam1 = 0.1062 m, the closed form's root), the second shift -1 to the seam;
+    they take different shifts, so they are not joined across it (a review: joined, they read
+    one full turn that no shift fits). Each reported interval's closed-form q1 fits one shift."""
+    lo_q, hi_q = -1.4 - 2 * np.pi, -0.5
+    (tmp_path / "arm.xml").write_text((LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo_q!r} {hi_q!r}"'))
+    conveyor = '[conveyor]\npath = "arc"\ncentre = [1.2, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstart = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.1\n'
+    text = PAPER[: PAPER.index("[conveyor]")] + conveyor + '[ik]\nseed = [-0.5, 1.2]\n'
+    (tmp_path / "l.toml").write_text(text.replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"'))
+    lay = dtl_jax.load_layout(tmp_path / "l.toml")
+    centre, r = (1.2, 0.0, 0.0), 0.5
+
+    def q1(lam):
+        p = _arc(centre, r, (1.0, 0.0, 0.0), lam)[0]
+        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
+
+    lam1 = bisect(lambda x: q1(x) + 0.5, 0.0, 0.4)
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.1)
+    np.testing.assert_allclose(gtl, [(-np.pi * r, lam1), (lam1, np.pi * r)], atol=ROOT_TOL)
+    assert dtl == gtl  # vbar >= 0.1 m/s all round
+    for a, b in gtl:
+        th = np.array([q1(x) for x in np.linspace(a, b, 2001)[1:-1]])
+        assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in (-1, 0)), (a, b)
+
+
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
                          ids=["inside", "concentric", "leaves-the-workspace"])
 def test_vbar_on_arcs_matches_the_closed_form(tmp_path, centre, radius):

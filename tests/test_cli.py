@@ -6,6 +6,7 @@ import json
 import pytest
 
 from conftest import LAYOUTS
+import dtl_jax
 from dtl_jax import cli
 
 LAY = str(LAYOUTS / "paper_2link.toml")
@@ -327,11 +328,14 @@ def test_an_empty_dtl_says_how_fast_the_line_can_go(capsys):
     assert cli.main(["dtl", str(LAYOUTS / "paper_2link.toml"), "--speed", "1.2"]) == 0
     out, err = capsys.readouterr()
     assert json.loads(out)["dtl"] == [] and json.loads(out)["gtl"] != []
-    m = re.fullmatch(r"dtl-jax: note: DTL\(1.2\) is empty: on the GTL vbar is at most (\S+) m/s \(at lam = (\S+) m\)\n", err)
+    m = re.fullmatch(r"dtl-jax: note: DTL\(1.2\) is empty: on the GTL vbar is at most (\S+) m/s at the 2048 grid points \(at lam = (\S+) m; "
+                     r"a DTL narrower than their (\S+) mm spacing about a peak can be missed\)\n", err)
     assert m, err
     # The search grid (2048 points over 4 m: 2 mm apart) samples vbar near its flat maximum:
     # within 1e-3 m/s of it, at a lam within a few spacings of the closed form's.
     assert abs(float(m.group(1)) - vbar.max()) < 1e-3 and abs(float(m.group(2)) - lam[np.argmax(vbar)]) < 0.02, (m.groups(), vbar.max(), lam[np.argmax(vbar)])
+    lo, hi = dtl_jax.search_range(dtl_jax.load_layout(LAYOUTS / "paper_2link.toml"))
+    assert float(m.group(3)) == float(f"{(hi - lo) / 2047 * 1e3:.3g}")  # the query grid's spacing
 
 
 def test_an_empty_dtl_from_a_limit_too_small_for_floats_says_so(tmp_path, capsys):

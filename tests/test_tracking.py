@@ -161,7 +161,7 @@ def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_la
     hair under a turn has a gap between its ends that the grid steps over, so each point passes
     its own range check; but the joint moves continuously and cannot jump a turn mid-track. The
     paper arm with q1's range opened, on the line x = -1.3 along y, where q1 passes pi at
-    lam ~ -0.93: the GTL and DTL(0.4) split where the closed form's continuous q1 reaches the
+    lam ~ -0.93: the GTL, DTL(0.4) and DTL(0.7) split where the closed form's continuous q1 reaches the
     range's end (on the default grid; the gap a hair under a turn leaves on a coarse one)."""
     (lo, hi), levels = STOP_CASES[case]
     lay = q1_opened_layout(tmp_path, lo, hi)
@@ -171,7 +171,7 @@ def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_la
     (d_lo, d_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, 0.4)
     cut = None if levels is None else (q1_level_on_x_line(levels[0]), q1_level_on_x_line(levels[1]))
     for grid in (256,) if "hair" in case else (dtl_jax.tracking.GRID,):
-        gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.4, grid=grid)
+        gtl, dtl, dtl_fast = dtl_jax.tracking._line_intervals(lay, (0.0, 0.4, 0.7), grid)
         if cut is None:
             np.testing.assert_allclose(gtl, [(-half, half)], atol=GTL_TOL)
             np.testing.assert_allclose(dtl, [(d_lo, d_hi)], atol=ROOT_TOL)
@@ -179,6 +179,12 @@ def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_la
             assert d_lo < cut[0] - 0.1 and cut[1] + 0.1 < d_hi  # the split lies inside the DTL
             np.testing.assert_allclose(gtl, [(-half, cut[0]), (cut[1], half)], atol=GTL_TOL)
             np.testing.assert_allclose(dtl, [(d_lo, cut[0]), (cut[1], d_hi)], atol=ROOT_TOL)
+            # DTL(0.7) splits where the GTL does, also where its own start (q1 = 3.37 rad) fits
+            # either shift of [-3.5, 3.5] (the stops are a function of the GTL's states: a DTL
+            # interval lies in one GTL interval; a review found it ran across the split).
+            (f_lo, f_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, 0.7)
+            assert f_lo < cut[0] < f_hi
+            np.testing.assert_allclose(dtl_fast, [(f_lo, cut[0]), (cut[1], f_hi)], atol=ROOT_TOL)
 
 
 def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout, no_program_cache):
