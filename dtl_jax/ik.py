@@ -599,6 +599,10 @@ def wrap_to_range(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     lo_fin = jnp.where(jnp.isfinite(lo), lo, 0.0)
     wrapped = lo_fin + jnp.mod(q - lo_fin, two_pi)
     hinge = jnp.asarray(robot.hinge) & jnp.isfinite(lo)
+    # A range of a turn or more holds every angle: a q a hair below lo wraps to lo + 2 pi, which
+    # rounding can put a hair above hi (float32, [pi/2, pi/2 + 2 pi]): clipped into the range.
+    turn = hinge & (hi - lo >= two_pi * (1 - 4 * jnp.finfo(q.dtype).eps))
+    wrapped = jnp.where(turn, jnp.clip(wrapped, lo, hi), wrapped)
     q = jnp.where(hinge & (q < lo) | hinge & (q > hi), wrapped, q)
     return q, jnp.all((q >= lo) & (q <= hi))
 

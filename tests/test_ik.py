@@ -357,3 +357,19 @@ def test_nearest_reachable_on_a_planar_3r_against_an_independent_minimiser():
         best = min(np.linalg.norm(least_squares(res, s, args=(t,), xtol=1e-15, ftol=1e-15, gtol=1e-15).fun) for s in starts)
         assert abs(rk - best) < 1e-9, (t, rk, best)
     assert np.all(r > 0.05)  # all beyond reach
+
+
+def test_a_range_of_a_turn_holds_every_angle_in_either_dtype(paper_layout):
+    """q1's range [pi/2, pi/2 + 2 pi] (one turn) holds every angle, wrapped into it by whole turns:
+    also a hair below pi/2 in float32, which wraps to lo + 2 pi and rounds a hair above hi (a
+    review: the UR5e with such a wrist range read 31 float32 GTL pieces with holes of microns)."""
+    import dataclasses
+
+    rob = dataclasses.replace(paper_layout.robot, q_lower=np.array([np.pi / 2, 0.0]), q_upper=np.array([np.pi / 2 + 2 * np.pi, 2.5]))
+    for dtype in (np.float32, np.float64):
+        lo, hi = dtype(np.pi / 2), dtype(np.pi / 2 + 2 * np.pi)
+        for q1 in (np.nextafter(lo, dtype(0)), lo, np.nextafter(lo, dtype(9)), np.nextafter(hi, dtype(9)), hi, dtype(-3.0), dtype(20.0)):
+            qw, ok = ik.wrap_to_range(rob, jnp.asarray([q1, 1.0], dtype))
+            turns = (float(qw[0]) - float(q1)) / (2 * np.pi)
+            # whole turns, to the dtype's rounding of angles up to 20 rad
+            assert bool(ok) and lo <= qw[0] <= hi and abs(turns - round(turns)) < 8 * np.finfo(dtype).eps * 20, (dtype, q1, qw)
