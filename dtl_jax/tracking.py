@@ -392,8 +392,8 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
     shapes = _speed.evaluate_line_jit.out_shapes(rob, *args)
     with _cache.in_background(_prepare_refine, rob, args, dtype, shapes):
         states, sp = _speed.evaluate_line_jit(rob, *args)
-    refined = [_refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)) for v in speeds]
-    refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype)).as_list()  # noqa: E731
+    refine = lambda v: _refine_jit(rob, *args, states, sp, jnp.asarray(v, dtype))  # noqa: E731
+    refined = [refine(v) for v in speeds]
     out = [iv.as_list() for iv in refined]
     r = layout.conveyor.radius
     if layout.conveyor.path == "arc":
@@ -403,7 +403,7 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
             needed = bool(states.valid[0]) and bool(states.valid[-1])
         else:
             needed = any(a >= np.pi * r for ivs in out for a, _ in ivs)
-        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if needed else []
+        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0).as_list() if needed else []
         seam = bool(refined[0].seam)  # the same for every speed: from the states alone
         out = [arc_numbers(ivs, lo, hi, r, gtl, seam) for ivs in out]
     return out
