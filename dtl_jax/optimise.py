@@ -179,8 +179,16 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
+    # On a closed path (an arc's whole circle) an interval from the grid's first point and one to
+    # its last are one stretch through the seam, as the query reports it (``tracking._wrap``):
+    # the last counts the first's length too, where no joint's range end is at the seam.
+    closed = _closed(line, lam)
+    last = jnp.maximum(iv.count - 1, 0)
+    span_tol = 1e-12 * (lam[-1] - lam[0])
+    join = closed & iv.seam & (iv.count >= 2) & (iv.start[0] <= lam[0] + span_tol) & (iv.end[last] >= lam[-1] - span_tol)
+    lengths = lengths.at[last].add(jnp.where(join, lengths[0], 0.0))
     i_long = jnp.argmax(lengths)
-    aux = dict(iv=iv, states=states, i_long=i_long)
+    aux = dict(iv=iv, states=states, i_long=i_long, join=join & (i_long == last))
     # Inside the GTL: reach * (speed margin) / FLOOR at every grid point, in [-reach, 0];
     # outside: -reach - (distance to the reachable set), on every REACH_STRIDE-th grid point.
     # The surrogate is the best of them: metres, like the length it stands in for.
@@ -202,20 +210,34 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
     cell_bad = _ik.motion_cuts(states) | _ik.range_stops(robot, states).stop  # (and a joint's range end each point passes)
+    # On a closed path a window may run through the seam (where the intervals join there): the
+    # grid's points and cells twice over (its last point is its first), windows starting in the
+    # first turn.
     N = lam.shape[0]
-    k = jnp.clip(window_k, 1, N - 1)
-    starts = jnp.arange(N)
-    w_min = _window_reduce(vb, k + 1, jnp.minimum, jnp.inf)
-    w_lo = _window_reduce(vlo, k + 1, jnp.maximum, -jnp.inf)
-    w_bad = jnp.concatenate([_window_reduce(cell_bad.astype(vb.dtype), k, jnp.maximum, 1.0), jnp.ones(1, vb.dtype)])
-    fits = starts + k <= N - 1
+    M = N - 1  # cells
+    k = jnp.clip(window_k, 1, M)
+    vb2, vlo2 = jnp.concatenate([vb, vb[1:]]), jnp.concatenate([vlo, vlo[1:]])
+    bad2 = jnp.concatenate([cell_bad, cell_bad]).astype(vb.dtype)
+    starts = jnp.arange(2 * M + 1)
+    w_min = _window_reduce(vb2, k + 1, jnp.minimum, jnp.inf)
+    w_lo = _window_reduce(vlo2, k + 1, jnp.maximum, -jnp.inf)
+    w_bad = jnp.concatenate([_window_reduce(bad2, k, jnp.maximum, 1.0), jnp.ones(1, vb.dtype)])
+    fits = jnp.where(closed & iv.seam, starts < M, starts + k <= M)
     V = jnp.where(fits & (w_bad == 0) & (w_lo <= w_min) & jnp.isfinite(w_min) & (window_k > 0), w_min, 0.0)
     i_w = jnp.argmax(V)
     in_win = (starts >= i_w) & (starts <= i_w + k)
-    aux.update(j_w=jnp.argmin(jnp.where(in_win, vb, jnp.inf)))
+    j_w = jnp.argmin(jnp.where(in_win, vb2, jnp.inf))
+    aux.update(j_w=jnp.where(j_w > M, j_w - M, j_w))  # the same point in the first turn
     w_val = V[i_w]
     m = Measures(iv.length(), lengths[i_long], s_val, w_val)
     return m, aux
+
+
+def _closed(path, lam) -> jax.Array:
+    """Whether the grid lam (N,) [m] is a closed path's whole turn (an arc's, its ends one point)."""
+    if not isinstance(path, _ik.Arc):
+        return jnp.asarray(False)
+    return lam[-1] - lam[0] >= 2 * jnp.pi * path.radius * (1 - 1e-9)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
@@ -265,11 +287,13 @@ def _line_measures_jvp(robot, n_iv, primals, tangents):
     q_near = jnp.concatenate([states.q[inside], states.q[pts]])
     tan, d_margin, d_vbar = jax.vmap(lambda r, qn, dl: _point_tangents(robot, limits, seed, speed, r, qn, path, dl, dpath, dspeed))(at, q_near, d_at)
     # A root at the grid's end is the search range's end and moves with it: by the centre's
-    # motion on a line, by -+pi dr on an arc's [-pi r, pi r] (the seam: a stretch through it is cut there).
+    # motion on a line, by -+pi dr on an arc's [-pi r, pi r] (a stretch through the seam: its two
+    # pieces' ends there, pi dr + pi dr, the growth of the circle's length).
     end_tan = jnp.where(roots <= lam[0], dlam[0], dlam[-1])
     tan = jnp.where(mask, jnp.where(at_grid_end, end_tan, tan[: 2 * n_iv]), 0.0)
     d_total = jnp.sum(sign * tan)
     d_longest = jnp.where(iv.count > 0, tan[n_iv + aux["i_long"]] - tan[aux["i_long"]], 0.0)
+    d_longest += jnp.where(aux["join"], tan[n_iv] - tan[0], 0.0)  # the first interval's part, through the seam
     dm_in, dv = d_margin[2 * n_iv], d_vbar[2 * n_iv + 1]
     d_win = jnp.where((m.window_speed > 0) & jnp.isfinite(dv), dv, 0.0)
     # Outside: r = |[e; w viol]| at its minimum over q, so dr = e/r . de with de the residual's

@@ -63,6 +63,20 @@ def _eps_ref(centre, radius, start, lam):
     return max(np.max(np.abs(fl) / np.asarray(ARM.vel)), np.sqrt(np.max(np.abs(fll) / np.asarray(ARM.acc))), np.sqrt(np.max(np.abs(h) / tau)))
 
 
+#: q1's range for _q1_stop_layout: wider than a turn, too narrow for its circle's q1 with one shift.
+Q1_STOP_RANGE = (-1.4 - 2 * np.pi, -0.5)
+
+
+def _q1_stop_layout(tmp_path):
+    """The paper arm with q1 in Q1_STOP_RANGE on the whole circle about (1.2, 0) of radius 0.5."""
+    lo_q, hi_q = Q1_STOP_RANGE
+    (tmp_path / "arm.xml").write_text((LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo_q!r} {hi_q!r}"'))
+    conveyor = '[conveyor]\npath = "arc"\ncentre = [1.2, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstart = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.1\n'
+    text = PAPER[: PAPER.index("[conveyor]")] + conveyor + '[ik]\nseed = [-0.5, 1.2]\n'
+    (tmp_path / "l.toml").write_text(text.replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"'))
+    return dtl_jax.load_layout(tmp_path / "l.toml")
+
+
 def test_a_whole_circle_is_not_joined_across_the_seam_past_a_joint_stop(tmp_path):
     """The paper arm with q1's range [-1.4 - 2 pi, -0.5] (wider than a turn, too narrow for the
     circle's q1 with one shift) on the whole circle about (1.2, 0) of radius 0.5 (the seam at its
@@ -71,12 +85,7 @@ def test_a_whole_circle_is_not_joined_across_the_seam_past_a_joint_stop(tmp_path
     0 up to q1 = -0.5 (lam1 = 0.1062 m, the closed form's root), the second shift -1 to the seam;
     they take different shifts, so they are not joined across it (a review: joined, they read
     one full turn that no shift fits). Each reported interval's closed-form q1 fits one shift."""
-    lo_q, hi_q = -1.4 - 2 * np.pi, -0.5
-    (tmp_path / "arm.xml").write_text((LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo_q!r} {hi_q!r}"'))
-    conveyor = '[conveyor]\npath = "arc"\ncentre = [1.2, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstart = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.1\n'
-    text = PAPER[: PAPER.index("[conveyor]")] + conveyor + '[ik]\nseed = [-0.5, 1.2]\n'
-    (tmp_path / "l.toml").write_text(text.replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"'))
-    lay = dtl_jax.load_layout(tmp_path / "l.toml")
+    lay, (lo_q, hi_q) = _q1_stop_layout(tmp_path), Q1_STOP_RANGE
     centre, r = (1.2, 0.0, 0.0), 0.5
 
     def q1(lam):
@@ -350,6 +359,55 @@ def test_placement_gradient_on_an_arc_against_central_differences(tmp_path):
     # The horizontal arm, the tool not held in rotation: turning the start only relabels lam.
     np.testing.assert_allclose(g[:, 3], 0.0, atol=1e-6)
     np.testing.assert_allclose(ev.length[0], f(np.repeat([[0.0, 0.0, 0.5, 0.7]], ARC_BATCH, axis=0)).length[0], atol=1e-9)
+
+
+@pytest.mark.xdist_group("arc-placement")
+def test_the_search_joins_a_stretch_through_the_seam_as_the_query_does(tmp_path):
+    """The 1 m circle whose stretch within reach runs across lam = pi r (as above): the search
+    grids the whole circle [-pi r, pi r], where its GTL and DTL(0.4) come in two pieces, one at
+    each end of the grid. Its objectives join them as the query does: the longest interval is
+    the DTL's one interval (it read half of it, 0.8908 m against the query's 1.6640 m, a review
+    found), with the gradient of central differences (h = 1e-5, as above); a window through the
+    seam scores between the exact speeds (bisected on the query's DTL) of windows one search
+    cell longer and of the window itself (the grid's window is a whole number of cells, at most
+    one more than the window: every one of its points is in the DTL at the first speed), and a
+    window longer than either piece fits (1.0 m read 0.133 m/s, 1.5 m 0)."""
+    from dtl_jax.optimise import SEARCH_GRID, _window_speed
+
+    lay = _arc_layout(tmp_path, (0.0, 2.3, 0.0), 1.0, start=(0.0, 1.0, 0.0), speed=0.4, name="seam.toml")
+    dtl = dtl_jax.dynamic_tracking_line(lay)
+    assert len(dtl) == 1 and dtl[0][0] < np.pi < dtl[0][1]
+    theta = np.array([[0.0, 0.0, 1.0, 0.0]])
+    H = 1e-5
+    f = dtl_jax.placement_objective(lay, vary=ARC_VARY, objective="longest")
+    g, (fd,), ev, _ = central_differences(f, theta, (H,), rows=ARC_BATCH)
+    np.testing.assert_allclose([ev.longest[0], ev.length[0]], dtl[0][1] - dtl[0][0], atol=1e-9)
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6)
+    assert abs(g[0, 2]) > 0.1
+    cell = 2 * np.pi * 1.0 / (SEARCH_GRID - 1)
+    f = dtl_jax.placement_objective(lay, vary=ARC_VARY)
+    for w in (1.0, 1.5):
+        g, (fd,), ev, _ = central_differences(f, theta, (H,), rows=ARC_BATCH, window=w)
+        lo, hi = (_window_speed(lay, x, 1e-7, 0.0, 0.0) for x in (w + cell, w))
+        assert lo * (1 - 1e-6) <= ev.window_speed[0] <= hi * (1 + 1e-6), (w, lo, ev.window_speed[0], hi)
+        assert ev.window_speed[0] > 0.44  # (the exact speeds: 0.540 and 0.452)
+        np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6)
+
+
+def test_the_search_does_not_join_through_the_seam_past_a_joint_stop(tmp_path):
+    """The q1 stop's circle (above): the GTL's two pieces meet at the seam but take different
+    shifts of q1, so the search's longest interval is the longer piece, not the whole circle,
+    and a window longer than either piece does not fit (joined, they read 2 pi r = 3.14 m)."""
+    lay = _q1_stop_layout(tmp_path)
+    gtl = dtl_jax.geometric_tracking_line(lay)
+    assert len(gtl) == 2 and gtl[0][0] == -np.pi * 0.5 and gtl[1][1] == np.pi * 0.5
+    f = dtl_jax.placement_objective(lay, vary=("radius",), objective="longest")
+    ev = f([[0.5]], speed=0.1)
+    np.testing.assert_allclose(ev.longest[0], max(b - a for a, b in gtl), atol=1e-9)
+    np.testing.assert_allclose(ev.length[0], np.pi, atol=1e-9)
+    longer = max(b - a for a, b in gtl) + 0.05
+    assert f([[0.5]], window=longer).window_speed[0] == 0.0
+    assert f([[0.5]], window=longer - 0.1).window_speed[0] > 0.1
 
 
 @pytest.mark.xdist_group("arc-placement")
