@@ -358,8 +358,9 @@ class RangeStops(NamedTuple):
     turns: jax.Array  # (N, n): the continuous angle theta = q + 2 pi turns (0 for slides)
     k_lo: jax.Array  # (N, n): the shifts k (theta + 2 pi k in the range) the interval up to i allows
     k_hi: jax.Array  # (N, n): their upper end (+-inf where a range end is unlimited)
-    # bool: the interval ending at the last point and the one starting at the first fit one
-    # shift joined end to first (a closed path's seam: the same point; ``tracking._wrap``).
+    # bool: the interval ending at the last point and the one starting at the first are one
+    # motion joined end to first (a closed path's seam, the same point: one configuration, on
+    # one branch, and one shift fits both; ``tracking._wrap``).
     seam: jax.Array
 
 
@@ -385,6 +386,10 @@ def _turns_between(robot: Robot, q_a: jax.Array, q_b: jax.Array) -> jax.Array:
 
 #: Rounding allowed [machine epsilons, of turns] where an angle sits at a range end.
 RANGE_SHIFT_TOL = 16
+#: A closed path's two grid ends (one point) are one configuration where every joint agrees to
+#: this [rad, or m for slides] after whole turns: two solves of one branch agree to about
+#: converge_tol / |J| (1e-5 in float32), two branches at a regular point differ by far more.
+SEAM_Q_TOL = 1e-3
 
 
 def motion_cuts(states: PointState) -> jax.Array:
@@ -439,8 +444,13 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     N = q.shape[0]
     ends = stop | cut
     e = jnp.where(jnp.any(ends), jnp.argmax(ends), N - 1)
-    t0 = t[-1] + _turns_between(robot, q[-1], q[0])
+    tb = _turns_between(robot, q[-1], q[0])
+    t0 = t[-1] + tb
     seam = jnp.all(jnp.maximum(k_lo[-1], k_lo[e] - t0) <= jnp.minimum(k_hi[-1], k_hi[e] - t0))
+    # ...and the two ends are one configuration (q[0] continues q[-1]: the same branch; the
+    # walks that reached them may differ, as the walk from the seed does not run through it).
+    same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
+    seam = seam & same
     return RangeStops(stop, t, k_lo, k_hi, seam)
 
 

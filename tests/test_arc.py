@@ -330,6 +330,30 @@ def test_a_stretch_across_the_seam_of_the_circle_is_one_interval(tmp_path):
     assert abs(dtl_jax.dtl_length(lay.with_speed(1e-3)) - r * 4 * np.pi / 3) < 1e-8
 
 
+def test_the_seam_joins_only_one_configuration_on_one_branch(tmp_path):
+    """``ik.range_stops``'s seam flag on the concentric r = 1.5 circle (its GTL runs through the
+    seam, above): the grid's two ends are one point, reached by the walk's two ends on one
+    branch (their q agree to rounding), so they join; with the last point's q moved 0.01 rad
+    (another configuration there: a cuspidal arm's other branch of the same det J sign) or its
+    det J sign flipped (the other elbow), they do not."""
+    import jax.numpy as jnp
+
+    from dtl_jax import ik, speed
+
+    lay = _arc_layout(tmp_path, (0.0, 0.0, 0.0), 1.5)
+    lam = jnp.linspace(-np.pi * 1.5, np.pi * 1.5, 256)
+    states, _ = speed.evaluate_line(lay.robot, speed.limits_of(lay, jnp.float64), speed.line_of(lay, jnp.float64), lam,
+                                    jnp.asarray(speed.seed_of(lay, lay.robot)), entries=False)
+    assert bool(states.valid[0]) and bool(states.valid[-1])
+    assert float(np.max(np.abs(np.asarray(states.q[0] - states.q[-1])))) < 1e-12
+    assert bool(ik.range_stops(lay.robot, states).seam)
+    moved = states._replace(q=states.q.at[-1, 1].add(0.01))
+    assert not bool(ik.range_stops(lay.robot, moved).seam)
+    assert bool(ik.range_stops(lay.robot, states._replace(q=states.q.at[-1, 1].add(0.5 * ik.SEAM_Q_TOL))).seam)
+    flipped = states._replace(sign=states.sign.at[-1].multiply(-1))
+    assert not bool(ik.range_stops(lay.robot, flipped).seam)
+
+
 #: The arc placement tests' variables and batch: every call evaluates ARC_BATCH placements, so
 #: the two gradient tests share one compiled program (and the searches theirs: 2 starts).
 ARC_VARY = ("centre_u", "centre_v", "radius", "angle")
