@@ -385,6 +385,38 @@ def test_placement_gradient_on_an_arc_against_central_differences(tmp_path):
     np.testing.assert_allclose(ev.length[0], f(np.repeat([[0.0, 0.0, 0.5, 0.7]], ARC_BATCH, axis=0)).length[0], atol=1e-9)
 
 
+_arc_placements = st.lists(st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(0.04, 3.0), st.floats(-np.pi, np.pi)),
+                           min_size=ARC_BATCH, max_size=ARC_BATCH)
+
+
+@pytest.mark.xdist_group("arc-placement")
+@settings(max_examples=3, deadline=None, derandomize=True)
+@given(theta=_arc_placements)
+def test_the_search_measures_each_arc_placement_as_the_query_does(tmp_path_factory, theta):
+    """At arc placements drawn over the default bounds (centre moved +-2 m, radius 0.04-3 m, any
+    start angle), the search's DTL(0.4) total and longest interval (its 512 points over each
+    whole circle, pieces joined through the seam) equal the query's on its own grid and range
+    (both bisected to ~1e-12 m), but where the query has a piece or a gap within two search cells
+    (2 pi r / 511) of its size, which the search's grid can miss (at r = 2.25 m, a piece of
+    8.9 mm on 27.7 mm cells: hypothesis found it). Most placements compare. Of 18 such
+    placements one crossed the seam, where the longest read short before."""
+    from dtl_jax.optimise import SEARCH_GRID, placement_layout
+
+    lay = _arc_layout(tmp_path_factory.mktemp("arc"), (0.3, 1.2, 0.0), 0.5, speed=0.4)
+    theta = np.array(theta)
+    ev = dtl_jax.placement_objective(lay, vary=ARC_VARY, objective="longest")(theta, speed=0.4)
+    compared = 0
+    for t, longest, total in zip(theta, ev.longest, ev.length):
+        dtl = dtl_jax.dynamic_tracking_line(placement_layout(lay, dict(zip(ARC_VARY, t))))
+        cell = 2 * np.pi * t[2] / (SEARCH_GRID - 1)
+        sizes = [b - a for a, b in dtl] + [c - b for (_, b), (c, _) in zip(dtl, dtl[1:])]
+        if any(x < 2 * cell for x in sizes):
+            continue
+        compared += 1
+        np.testing.assert_allclose([longest, total], [max((b - a for a, b in dtl), default=0.0), sum(b - a for a, b in dtl)], atol=1e-9, err_msg=str(t))
+    assert compared >= len(theta) // 2
+
+
 @pytest.mark.xdist_group("arc-placement")
 def test_the_search_joins_a_stretch_through_the_seam_as_the_query_does(tmp_path):
     """The 1 m circle whose stretch within reach runs across lam = pi r (as above): the search
