@@ -222,7 +222,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     w_min = _window_reduce(vb2, k + 1, jnp.minimum, jnp.inf)
     w_lo = _window_reduce(vlo2, k + 1, jnp.maximum, -jnp.inf)
     w_bad = jnp.concatenate([_window_reduce(bad2, k, jnp.maximum, 1.0), jnp.ones(1, vb.dtype)])
-    fits = jnp.where(closed & iv.seam, starts < M, starts + k <= M)
+    fits = jnp.where(closed & iv.seam, starts < M, starts + k <= M) & (window_k <= M)  # (a window past a whole turn: none)
     V = jnp.where(fits & (w_bad == 0) & (w_lo <= w_min) & jnp.isfinite(w_min) & (window_k > 0), w_min, 0.0)
     i_w = jnp.argmax(V)
     in_win = (starts >= i_w) & (starts <= i_w + k)
@@ -234,10 +234,15 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
 
 
 def _closed(path, lam) -> jax.Array:
-    """Whether the grid lam (N,) [m] is a closed path's whole turn (an arc's, its ends one point)."""
+    """Whether the grid lam (N,) [m] is a closed path's whole turn (an arc's, its ends one point),
+    to a rounding of its dtype (in float32 linspace(-pi r, pi r) spans up to an ulp short)."""
     if not isinstance(path, _ik.Arc):
         return jnp.asarray(False)
-    return lam[-1] - lam[0] >= 2 * jnp.pi * path.radius * (1 - 1e-9)
+    return lam[-1] - lam[0] >= 2 * jnp.pi * path.radius * (1 - CLOSED_RTOL * jnp.finfo(lam.dtype).eps)
+
+
+#: Rounding [machine epsilons, relative] allowed in a whole turn's span (``_closed``).
+CLOSED_RTOL = 64
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
@@ -489,7 +494,7 @@ def _objective_batch(robot, vary, limits, rot, seed, half, frame, lo, hi, speed,
             lam = path.radius * half  # its ends move with r: line_measures' grid-end roots use that
             # The window in grid cells of this circle (its spacing is 2 pi r / (N - 1)).
             cell = 2 * jnp.pi * jax.lax.stop_gradient(path.radius) / (half.shape[0] - 1)
-            wk = jnp.clip(jnp.ceil(window / cell - 1e-9), 0, half.shape[0] - 1).astype(jnp.int32)
+            wk = jnp.clip(jnp.ceil(window / cell - 1e-9), 0, half.shape[0]).astype(jnp.int32)  # N: longer than the circle
         else:
             foot, b, _ = placement_line(frame, full)
             # The grid is centred on the base's projection and moves with the line: the

@@ -467,6 +467,42 @@ def test_the_search_does_not_join_through_the_seam_past_a_joint_stop(tmp_path):
 
 
 @pytest.mark.xdist_group("arc-placement")
+def test_a_window_longer_than_the_circle_does_not_fit(tmp_path):
+    """The paper arm reaches the whole circle of r = 0.3 m about (0, 1.3) (1.885 m long): the
+    search finds a window of 1.8 m on it, but none of 1.9 or 5 m, as the query's DTL (one
+    interval, the circle) has none (they read 0.329 m/s, the window clipped to the circle, a
+    review found)."""
+    from dtl_jax.optimise import _window_speed
+
+    lay = _arc_layout(tmp_path, (0.0, 1.3, 0.0), 0.3, speed=0.5, name="small.toml")
+    assert dtl_jax.geometric_tracking_line(lay) == [(-np.pi * 0.3, np.pi * 0.3)]
+    f = dtl_jax.placement_objective(lay, vary=ARC_VARY)
+    theta = np.repeat([[0.0, 0.0, 0.3, 0.0]], ARC_BATCH, axis=0)
+    assert f(theta, window=1.8).window_speed[0] > 0.3
+    for w in (1.9, 5.0):
+        assert f(theta, window=w).window_speed[0] == 0.0 and _window_speed(lay, w, 1e-6, 0.0, 0.0) == 0.0
+
+
+def test_a_whole_circle_grid_is_closed_to_its_dtypes_rounding():
+    """``optimise._closed`` on the natural whole-circle grid linspace(-pi r, pi r): in float32 it
+    spans up to an ulp short of 2 pi r (at r = 0.982 m), which a tolerance of 1e-9 (rounded away
+    in float32) read as a partial arc, so nothing was joined through the seam (line_measures'
+    longest 0.871 m against the query's 1.620 m, a review found). Not closed a cell short."""
+    import jax
+    import jax.numpy as jnp
+
+    from dtl_jax.ik import Arc
+    from dtl_jax.optimise import _closed
+
+    with jax.enable_x64(False):
+        for r in np.linspace(0.1, 3.0, 300):
+            lam = jnp.linspace(-np.pi * r, np.pi * r, 512, dtype=jnp.float32)
+            arc = Arc(jnp.zeros(3), jnp.array([0.0, 0.0, 1.0]), jnp.array([1.0, 0.0, 0.0]), jnp.float32(r), jnp.eye(3), jnp.float32(0.0))
+            assert bool(_closed(arc, lam)), r
+            assert not bool(_closed(arc, lam[:-1]))
+
+
+@pytest.mark.xdist_group("arc-placement")
 def test_optimise_placement_on_an_arc_lengthens_the_dtl(tmp_path):
     lay = _arc_layout(tmp_path, (0.3, 1.2, 0.0), 0.5, speed=0.4)
     before = dtl_jax.dtl_length(lay)
