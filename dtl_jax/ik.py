@@ -356,8 +356,11 @@ class RangeStops(NamedTuple):
 
     stop: jax.Array  # (N - 1,) bool: a joint reaches its range end between points i and i + 1
     turns: jax.Array  # (N, n): the continuous angle theta = q + 2 pi turns (0 for slides)
-    k_lo: jax.Array  # (N, n): the shifts k (theta + 2 pi k in the range) the interval up to i allows
-    k_hi: jax.Array  # (N, n): their upper end (+-inf where a range end is unlimited)
+    # (N - 1,) bool: the stop in cell i is found walking from point i + 1 towards i (the interval
+    # on its right is the one kept whole), else from point i towards i + 1.
+    from_right: jax.Array
+    walk_lo: jax.Array  # (N - 1, n): the shifts k (theta + 2 pi k in the range) of the interval walked from
+    walk_hi: jax.Array  # (N - 1, n): their upper end (+-inf where a range end is unlimited)
     # bool: the interval ending at the last point and the one starting at the first are one
     # motion joined end to first (a closed path's seam, the same point: one configuration, on
     # one branch, and one shift fits both; ``tracking._wrap``).
@@ -405,11 +408,12 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     range is a little less than a turn pass the gap between its ends that the grid stepped over.
 
     Along each run of neighbours (between :func:`motion_cuts`), the continuous angle theta (the
-    points' q unwrapped) must stay in the range after one shift 2 pi k for a whole interval. From
-    the run's first point on, the shifts each point allows are intersected; where none is left,
-    the interval ends there and the next starts at that point (where a range is wider than a
-    turn the end could lie anywhere in the overlap: the first interval from the run's start is
-    the longest one). A function of the GTL's states alone, so that the GTL, every DTL (whose
+    points' q unwrapped) must stay in the range after one shift 2 pi k for a whole interval.
+    Where a range is wider than a turn the split could lie anywhere where two shifts overlap, so
+    it is placed canonically: the run's longest stretch that one shift holds (in grid points,
+    the first of equals) is one interval, whole; from its end on each interval runs as far as
+    one shift fits, and so, mirrored, from its start back (stretches of equal length elsewhere
+    may be cut). A function of the GTL's states alone, so that the GTL, every DTL (whose
     intervals lie in the GTL's) and the search's windows split at the same places.
 
     Args:
@@ -417,41 +421,96 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
         states: (N,) the grid's states (each point's own wrap in ``q``).
 
     Returns:
-        RangeStops: the stops (never at a cut), per point the turns and shifts for finding the
-        stop between grid points (``tracking.refine_intervals``), and whether the seam joins.
+        RangeStops: the stops (never at a cut), per point the turns, per cell the side and the
+        shifts for finding the stop between grid points (``tracking.refine_intervals``), and
+        whether the seam joins.
     """
     q = states.q
+    N = q.shape[0]
     cut = motion_cuts(states)
-    a0, b0 = _shifts(robot, q[0])
+    zero = jnp.zeros_like(q[0])
 
-    def step(c, x):
-        q_prev, t_prev, k_lo, k_hi = c
+    def turn_step(c, x):
+        q_prev, t_prev = c
         q_i, cut_i = x
         t = jnp.where(cut_i, 0.0, t_prev + _turns_between(robot, q_prev, q_i))
-        a, b = _shifts(robot, q_i)
-        a, b = a - t, b - t  # theta = q_i + 2 pi t, so theta + 2 pi k in range for k in [a - t, b - t]
-        lo, hi = jnp.maximum(k_lo, a), jnp.minimum(k_hi, b)
-        stop = ~cut_i & jnp.any(lo > hi)
-        fresh = cut_i | stop
-        c = (q_i, t, jnp.where(fresh, a, lo), jnp.where(fresh, b, hi))
-        return c, (stop, t, c[2], c[3])
+        return (q_i, t), t
 
-    zero = jnp.zeros_like(q[0])
-    _, (stop, t, k_lo, k_hi) = jax.lax.scan(step, (q[0], zero, a0, b0), (q[1:], cut))
-    t, k_lo, k_hi = (jnp.concatenate([x0[None], x]) for x0, x in ((zero, t), (a0, k_lo), (b0, k_hi)))
-    # The seam: the first interval's shifts (at its last point, e) in the last one's frame,
-    # where the first point continues the last one (the same point of a closed path).
-    N = q.shape[0]
+    _, t = jax.lax.scan(turn_step, (q[0], zero), (q[1:], cut))
+    t = jnp.concatenate([zero[None], t])
+    a, b = jax.vmap(lambda x: _shifts(robot, x))(q)
+    a, b = a - t, b - t  # theta_i = q_i + 2 pi t_i, in range for k in [a_i, b_i]
+    run = jnp.concatenate([jnp.zeros(1, jnp.int32), jnp.cumsum(cut).astype(jnp.int32)])  # (N,) run ids, ascending
+    idx = jnp.arange(N)
+    # Each point's forward reach f(i): the last point j of its run with one shift over i..j, by
+    # binary lifting on tables of max a / min b over 2^l points.
+    A, B = [a], [b]
+    while (1 << len(A)) <= N:
+        w = 1 << (len(A) - 1)
+        A.append(jnp.maximum(A[-1], jnp.concatenate([A[-1][w:], jnp.full((w,) + a.shape[1:], jnp.inf, a.dtype)])))
+        B.append(jnp.minimum(B[-1], jnp.concatenate([B[-1][w:], jnp.full((w,) + b.shape[1:], -jnp.inf, b.dtype)])))
+
+    def reach(i):
+        lo, hi, pos = a[i], b[i], i
+        for lvl in reversed(range(len(A))):
+            nxt = pos + 1
+            end = nxt + (1 << lvl) - 1
+            lo2, hi2 = jnp.maximum(lo, A[lvl][jnp.minimum(nxt, N - 1)]), jnp.minimum(hi, B[lvl][jnp.minimum(nxt, N - 1)])
+            ok = (end <= N - 1) & (run[jnp.minimum(end, N - 1)] == run[i]) & jnp.all(lo2 <= hi2)
+            lo, hi, pos = jnp.where(ok, lo2, lo), jnp.where(ok, hi2, hi), jnp.where(ok, end, pos)
+        return pos
+
+    f = jax.vmap(reach)(idx)
+    # Each run's longest (its first of equals): s[run] its start.
+    key = (f - idx) * (N + 1) + (N - idx)
+    best = jax.ops.segment_max(key, run, num_segments=N)
+    star = key == best[run]
+    s_run = jax.ops.segment_max(jnp.where(star, idx, -1), run, num_segments=N)
+    s = s_run[run]  # (N,) the start of each point's run's longest stretch
+
+    def scan_stops(a_, b_, cut_, fresh_):
+        """Greedy over points 1..: (stop per cell, the shifts accumulated at each point)."""
+
+        def step(c, x):
+            k_lo, k_hi = c
+            a_i, b_i, cut_i, fresh_i = x
+            lo, hi = jnp.maximum(k_lo, a_i), jnp.minimum(k_hi, b_i)
+            stop = ~cut_i & ~fresh_i & jnp.any(lo > hi)
+            new = cut_i | stop | fresh_i
+            c = (jnp.where(new, a_i, lo), jnp.where(new, b_i, hi))
+            return c, (stop, c[0], c[1])
+
+        _, (stop, k_lo, k_hi) = jax.lax.scan(step, (a_[0], b_[0]), (a_[1:], b_[1:], cut_, fresh_))
+        return stop, jnp.concatenate([a_[:1], k_lo]), jnp.concatenate([b_[:1], k_hi])
+
+    # Forward from each longest stretch's start (fresh there), backward (mirrored) from the point
+    # before it (fresh there); a cell is the forward pass's from s on, the backward one's before.
+    f_stop, f_lo, f_hi = scan_stops(a, b, cut, star[1:])
+    r_stop, r_lo, r_hi = scan_stops(a[::-1], b[::-1], cut[::-1], star[::-1][:-1])
+    b_stop, b_lo, b_hi = r_stop[::-1], r_lo[::-1], r_hi[::-1]  # cell i; at point i, the interval from its right
+    cell = idx[:-1]
+    s_c = s[:-1]  # (a cell's left point's run: a cut cell is its run's end, >= s)
+    stop = jnp.where(cell >= s_c, f_stop, jnp.where(cell == s_c - 1, True, b_stop)) & ~cut
+    from_right = cell < s_c
+    # The stop just before the longest stretch is walked from its start with its whole shifts
+    # (accumulated at its end f(s)); one further back with the shifts of the interval on its right.
+    f_s = f[s_c]
+    walk_lo = jnp.where((cell == s_c - 1)[:, None], f_lo[f_s], jnp.where(from_right[:, None], b_lo[1:], f_lo[:-1]))
+    walk_hi = jnp.where((cell == s_c - 1)[:, None], f_hi[f_s], jnp.where(from_right[:, None], b_hi[1:], f_hi[:-1]))
+    # The seam: the first interval's shifts (backward from it where the first run's longest
+    # stretch starts later, else forward to its last point e) in the last one's frame, where the
+    # first point continues the last one (the same point of a closed path).
     ends = stop | cut
     e = jnp.where(jnp.any(ends), jnp.argmax(ends), N - 1)
+    first_lo = jnp.where(s[0] > 0, b_lo[0], f_lo[e])
+    first_hi = jnp.where(s[0] > 0, b_hi[0], f_hi[e])
     tb = _turns_between(robot, q[-1], q[0])
     t0 = t[-1] + tb
-    seam = jnp.all(jnp.maximum(k_lo[-1], k_lo[e] - t0) <= jnp.minimum(k_hi[-1], k_hi[e] - t0))
+    seam = jnp.all(jnp.maximum(f_lo[-1], first_lo - t0) <= jnp.minimum(f_hi[-1], first_hi - t0))
     # ...and the two ends are one configuration (q[0] continues q[-1]: the same branch; the
     # walks that reached them may differ, as the walk from the seed does not run through it).
     same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
-    seam = seam & same
-    return RangeStops(stop, t, k_lo, k_hi, seam)
+    return RangeStops(stop, t, from_right, walk_lo, walk_hi, seam & same)
 
 
 def within_shifts(robot: Robot, q_ref: jax.Array, t_ref: jax.Array, k_lo: jax.Array, k_hi: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:

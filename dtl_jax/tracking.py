@@ -246,7 +246,11 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     b = jnp.where(rising, lam[lo_i], lam[hi_i])
     # For a singular split, the false end is the singular point itself, found from the split's
     # left side; at a change of branch each side's stretch is bisected towards the other.
-    lam_sing = jax.vmap(singular_point)(lam[lo_i], lam[hi_i], states.q[lo_i], states.sign[lo_i], stops.turns[lo_i], stops.k_lo[lo_i], stops.k_hi[lo_i])
+    # (A joint's stop kept whole on its right, ``ik.range_stops``, is walked from there.)
+    cell = jnp.clip(idx - 1, 0, N - 2)
+    right = stop_e[idx] & ~flip_e[idx] & stops.from_right[cell]
+    w0, w1 = jnp.where(right, hi_i, lo_i), jnp.where(right, lo_i, hi_i)
+    lam_sing = jax.vmap(singular_point)(lam[w0], lam[w1], states.q[w0], states.sign[w0], stops.turns[w0], stops.walk_lo[cell], stops.walk_hi[cell])
     b = jnp.where(flip_e[idx] | stop_e[idx], lam_sing, jnp.where(dip_e[idx], lam_dip[idx], b))
     root = jax.vmap(bisect)(a, b, states.q[true_i])
     root = jnp.where(at_edge, lam[true_i], root)

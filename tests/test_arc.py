@@ -81,10 +81,12 @@ def test_a_whole_circle_is_not_joined_across_the_seam_past_a_joint_stop(tmp_path
     """The paper arm with q1's range [-1.4 - 2 pi, -0.5] (wider than a turn, too narrow for the
     circle's q1 with one shift) on the whole circle about (1.2, 0) of radius 0.5 (the seam at its
     near point): q1 = atan2(y, x) - acos(|p| / 2) runs from -1.49 to -0.42 rad, so shift 0 fails
-    where q1 > -0.5 and shift -1 where q1 < -1.4. From the seam on, the first interval takes shift
-    0 up to q1 = -0.5 (lam1 = 0.1062 m, the closed form's root), the second shift -1 to the seam;
-    they take different shifts, so they are not joined across it (a review: joined, they read
-    one full turn that no shift fits). Each reported interval's closed-form q1 fits one shift."""
+    where q1 > -0.5 and shift -1 where q1 < -1.4. On the grid from the seam, shift -1 holds the
+    longest stretch, from q1 = -1.4 (lam1 = -0.9629 m, the closed form's root) to the seam
+    (2.53 m), kept whole; shift 0 the one before it, from the seam (left-greedy, the split was at
+    q1 = -0.5, lam = 0.1062 m: longest 1.68 m). They take different shifts, so they are not
+    joined across the seam (a review: joined, they read one full turn that no shift fits). Each
+    reported interval's closed-form q1 fits one shift."""
     lay, (lo_q, hi_q) = _q1_stop_layout(tmp_path), Q1_STOP_RANGE
     centre, r = (1.2, 0.0, 0.0), 0.5
 
@@ -92,7 +94,7 @@ def test_a_whole_circle_is_not_joined_across_the_seam_past_a_joint_stop(tmp_path
         p = _arc(centre, r, (1.0, 0.0, 0.0), lam)[0]
         return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
 
-    lam1 = bisect(lambda x: q1(x) + 0.5, 0.0, 0.4)
+    lam1 = bisect(lambda x: q1(x) + 1.4, -1.0, -0.9)
     gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.1)
     np.testing.assert_allclose(gtl, [(-np.pi * r, lam1), (lam1, np.pi * r)], atol=ROOT_TOL)
     assert dtl == gtl  # vbar >= 0.1 m/s all round

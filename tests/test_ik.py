@@ -373,3 +373,40 @@ def test_a_range_of_a_turn_holds_every_angle_in_either_dtype(paper_layout):
             turns = (float(qw[0]) - float(q1)) / (2 * np.pi)
             # whole turns, to the dtype's rounding of angles up to 20 rad
             assert bool(ok) and lo <= qw[0] <= hi and abs(turns - round(turns)) < 8 * np.finfo(dtype).eps * 20, (dtype, q1, qw)
+
+
+def test_range_stops_keep_the_longest_stretch_whole_and_split_greedily_from_it(paper_layout):
+    """``ik.range_stops`` on synthetic states of the paper arm with q1's range [-pi - 0.3,
+    pi + 0.3] (a turn and 0.6 rad): along 4001 points q1's continuous angle theta runs
+    7 pi sqrt(x) over x in [0, 1] (slower to the right), each q wrapped into the range. Shift k
+    holds theta in [-pi - 0.3 - 2 pi k, pi + 0.3 - 2 pi k]; the longest such stretch (in points)
+    is k = -3 from theta = 5 pi - 0.3 to the end, kept whole; back from it each interval runs as
+    far as one shift fits: stops at theta = 5 pi - 0.3, 3 pi - 0.3 and pi - 0.3 (left-greedy,
+    they were at pi + 0.3, 3 pi + 0.3 and 5 pi + 0.3), each within a grid step."""
+    import dataclasses
+
+    rob = dataclasses.replace(paper_layout.robot, q_lower=np.array([-np.pi - 0.3, 0.0]), q_upper=np.array([np.pi + 0.3, 2.5]))
+    N = 4001
+    x = np.linspace(0.0, 1.0, N)
+    theta = 7 * np.pi * np.sqrt(x)
+    q1 = np.mod(theta + np.pi, 2 * np.pi) - np.pi  # in [-pi, pi): within the range
+    q = jnp.asarray(np.stack([q1, np.full(N, 1.0)], axis=1))
+    yes = jnp.ones(N, bool)
+    states = ik.PointState(q=q, converged=yes, in_range=yes, regular=yes, sign=jnp.ones(N), piece=jnp.zeros(N, jnp.int32), rcond=jnp.ones(N))
+    st = ik.range_stops(rob, states)
+    cells = np.flatnonzero(np.asarray(st.stop))
+    # A stop's cell holds the level theta crosses (between its two points).
+    want = [np.pi - 0.3, 3 * np.pi - 0.3, 5 * np.pi - 0.3]
+    assert len(cells) == 3
+    for c, level in zip(cells, want):
+        assert theta[c] <= level <= theta[c + 1] + 1e-12, (c, theta[c], level, theta[c + 1])
+    # Each interval fits one shift of its own (theta + 2 pi k within the range).
+    bounds = [0, *(cells + 1), N]
+    for i0, i1 in zip(bounds[:-1], bounds[1:]):
+        th = theta[i0:i1]
+        assert any(np.all((th + 2 * np.pi * k >= -np.pi - 0.3) & (th + 2 * np.pi * k <= np.pi + 0.3)) for k in range(-4, 1)), (i0, i1)
+    # The walks: the cell before the longest stretch from its right with k = -3 (shifts in the
+    # run's frame, theta = q + 2 pi turns), the others from their right too; none from the left.
+    assert np.all(np.asarray(st.from_right)[cells])
+    k3 = np.asarray(st.walk_lo)[cells[-1], 0], np.asarray(st.walk_hi)[cells[-1], 0]
+    assert k3 == (-3.0, -3.0)

@@ -148,9 +148,11 @@ STOP_CASES = {
     "a turn, [-pi, pi]": ((-np.pi, np.pi), (np.pi, np.pi)),
     # The gap (6 mm of the line) between grid points only on the coarse grid (17 mm).
     "a hair under a turn": ((-np.pi + 2e-3, np.pi - 2e-3), (np.pi + 2e-3, np.pi - 2e-3)),
-    # Wider than a turn, the chord's q1 (1.9 to 4.0 rad) fits no one shift: the first interval
-    # from the left end is the longest one (k = -1 up to q1 = 2 pi - 3.5), the second goes on.
-    "wider, [-3.5, 3.5]": ((-3.5, 3.5), (2 * np.pi - 3.5, 2 * np.pi - 3.5)),
+    # Wider than a turn, the chord's q1 (4.0 down to 1.9 rad) fits no one shift: k = -1 holds
+    # it from the left end down to q1 = 2 pi - 3.5 (0.94 m), k = 0 from q1 = 3.5 on to the right
+    # end (2.80 m): the longer is kept whole, the other ends where it starts (left-greedy, the
+    # split was at q1 = 2 pi - 3.5 and the longest interval 2.10 m).
+    "wider, [-3.5, 3.5]": ((-3.5, 3.5), (3.5, 3.5)),
     "wider, [-4.2, 4.2]": ((-4.2, 4.2), None),  # one shift fits the whole chord
 }
 
@@ -176,15 +178,18 @@ def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_la
             np.testing.assert_allclose(gtl, [(-half, half)], atol=GTL_TOL)
             np.testing.assert_allclose(dtl, [(d_lo, d_hi)], atol=ROOT_TOL)
         else:
-            assert d_lo < cut[0] - 0.1 and cut[1] + 0.1 < d_hi  # the split lies inside the DTL
+            assert d_lo < cut[0] - 0.05 and cut[1] + 0.05 < d_hi  # the split lies inside the DTL (by 0.069 m or more)
             np.testing.assert_allclose(gtl, [(-half, cut[0]), (cut[1], half)], atol=GTL_TOL)
             np.testing.assert_allclose(dtl, [(d_lo, cut[0]), (cut[1], d_hi)], atol=ROOT_TOL)
             # DTL(0.7) splits where the GTL does, also where its own start (q1 = 3.37 rad) fits
             # either shift of [-3.5, 3.5] (the stops are a function of the GTL's states: a DTL
-            # interval lies in one GTL interval; a review found it ran across the split).
+            # interval lies in one GTL interval; a review found it ran across the split). On
+            # [-3.5, 3.5] the GTL's longest interval, kept whole, holds all of it (2.23 m; split
+            # left-greedy at q1 = 2 pi - 3.5, its longest piece was 1.64 m).
             (f_lo, f_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, 0.7)
-            assert f_lo < cut[0] < f_hi
-            np.testing.assert_allclose(dtl_fast, [(f_lo, cut[0]), (cut[1], f_hi)], atol=ROOT_TOL)
+            want = [(f_lo, cut[0]), (cut[1], f_hi)] if f_lo < cut[0] else [(f_lo, f_hi)]
+            assert (len(want) == 1) == ("3.5" in case)
+            np.testing.assert_allclose(dtl_fast, want, atol=ROOT_TOL)
 
 
 def test_a_query_compiles_each_of_its_programs_once(tmp_path, paper_layout, no_program_cache):
