@@ -401,7 +401,7 @@ def motion_cuts(states: PointState) -> jax.Array:
     return ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
 
 
-def range_stops(robot: Robot, states: PointState) -> RangeStops:
+def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     """Where a tracking motion along a grid hits a joint's range end that every point's own check
     passes: a hinge moves continuously, so a range of a turn or more (say [-pi, pi]) holds every
     angle after a shift by 2 pi, but the joint cannot jump a turn mid-track; nor can one whose
@@ -413,12 +413,16 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     it is placed canonically: the run's longest stretch that one shift holds (in grid points,
     the first of equals) is one interval, whole; from its end on each interval runs as far as
     one shift fits, and so, mirrored, from its start back (stretches of equal length elsewhere
-    may be cut). A function of the GTL's states alone, so that the GTL, every DTL (whose
-    intervals lie in the GTL's) and the search's windows split at the same places.
+    may be cut). On a closed path (``closed``: the grid is a whole turn, its ends one point) where
+    the two ends are one configuration, the grid is taken round: from a cut, or where there is
+    none from the circle's longest stretch, so that where the seam lies changes nothing. A
+    function of the GTL's states alone, so that the GTL, every DTL (whose intervals lie in the
+    GTL's) and the search's windows split at the same places.
 
     Args:
         robot: the arm (static).
         states: (N,) the grid's states (each point's own wrap in ``q``).
+        closed: bool (traced, or False: no closed-path pass is built), from :func:`closed_grid`.
 
     Returns:
         RangeStops: the stops (never at a cut), per point the turns, per cell the side and the
@@ -428,6 +432,84 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     q = states.q
     N = q.shape[0]
     cut = motion_cuts(states)
+    sp = _split(robot, q, cut)
+    # The seam: the first interval's shifts (backward from it where the first run's longest
+    # stretch starts later, else forward to its last point e) in the last one's frame, where the
+    # first point continues the last one (the same point of a closed path).
+    ends = sp.stop | cut
+    e = jnp.where(jnp.any(ends), jnp.argmax(ends), N - 1)
+    first_lo = jnp.where(sp.s0 > 0, sp.b_lo[0], sp.f_lo[e])
+    first_hi = jnp.where(sp.s0 > 0, sp.b_hi[0], sp.f_hi[e])
+    tb = _turns_between(robot, q[-1], q[0])
+    t0 = sp.t[-1] + tb
+    seam = jnp.all(jnp.maximum(sp.f_lo[-1], first_lo - t0) <= jnp.minimum(sp.f_hi[-1], first_hi - t0))
+    # ...and the two ends are one configuration (q[0] continues q[-1]: the same branch; the
+    # walks that reached them may differ, as the walk from the seed does not run through it).
+    same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
+    linear = RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, seam & same)
+    if closed is False:
+        return linear
+    # Round the circle (M points, M cells; the grid's last point is its first): the points twice
+    # over, then the grid rolled to start after the first cut, or where none at the longest
+    # stretch round it (capped at a turn), and split there; its last cell (back to its start)
+    # is a stop where that stretch is not the whole turn.
+    M = N - 1
+    cyc = jnp.asarray(closed) & same & states.valid[0] & states.valid[-1]
+    qd = jnp.concatenate([q[:M], q[:M], q[:1]])
+    cutd = jnp.concatenate([cut, cut])
+    fd = _reach(robot, qd, cutd)[3]
+    r_long = jnp.argmax(jnp.minimum(fd[:M] - jnp.arange(M), M))
+    r = jnp.where(jnp.any(cut), (jnp.argmax(cut) + 1) % M, r_long)
+    j = r + jnp.arange(M + 1)
+    qr = qd[j]
+    sr = _split(robot, qr, cutd[j[:-1]])
+    wrap = ~jnp.any(cut) & (sr.f[0] < M)
+    stop_r = sr.stop.at[M - 1].set(sr.stop[M - 1] | wrap)
+    right_r = sr.from_right.at[M - 1].set(sr.from_right[M - 1] | wrap)
+    lo_r = sr.walk_lo.at[M - 1].set(jnp.where(wrap, sr.f_lo[sr.f[0]], sr.walk_lo[M - 1]))
+    hi_r = sr.walk_hi.at[M - 1].set(jnp.where(wrap, sr.f_hi[sr.f[0]], sr.walk_hi[M - 1]))
+    # Back to the grid: cell c is rolled cell c - r, point i rolled point i - r (mod M; the last
+    # point as the first, the rolled start's frame, from which the cell before it is walked).
+    cells = (jnp.arange(M) - r) % M
+    pts = jnp.concatenate([cells, ((M - r) % M)[None]])
+    t_o = sr.t[pts] + jax.vmap(lambda qa, qb: _turns_between(robot, qa, qb))(qr[pts], q)
+    pick = lambda x_c, x_l: jnp.where(cyc.reshape((1,) * x_l.ndim), x_c, x_l)  # noqa: E731
+    return RangeStops(pick(stop_r[cells], sp.stop), pick(t_o, sp.t), pick(right_r[cells], sp.from_right),
+                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), jnp.where(jnp.asarray(closed), cyc, seam & same))
+
+
+def closed_grid(path, lam: jax.Array):
+    """Whether the grid lam (N,) [m] is a closed path's whole turn (an arc's, its ends one point),
+    to a rounding of its dtype (in float32 linspace(-pi r, pi r) spans up to an ulp short); False
+    (a Python bool) for a line."""
+    if not isinstance(path, Arc):
+        return False
+    return lam[-1] - lam[0] >= 2 * jnp.pi * path.radius * (1 - CLOSED_RTOL * jnp.finfo(lam.dtype).eps)
+
+
+#: Rounding [machine epsilons, relative] allowed in a whole turn's span (:func:`closed_grid`).
+CLOSED_RTOL = 64
+
+
+class _Split(NamedTuple):
+    stop: jax.Array
+    t: jax.Array
+    from_right: jax.Array
+    walk_lo: jax.Array
+    walk_hi: jax.Array
+    f: jax.Array  # (N,) each point's forward reach
+    s0: jax.Array  # the first run's longest stretch's start
+    f_lo: jax.Array  # (N, n) shifts accumulated forward at each point
+    f_hi: jax.Array
+    b_lo: jax.Array  # (N, n) backward
+    b_hi: jax.Array
+
+
+def _reach(robot: Robot, q: jax.Array, cut: jax.Array):
+    """Along a grid (N points, cuts (N - 1,)): the turns t, each point's shifts [a, b] in its run's
+    frame, run ids and each point's forward reach f(i): the last point j of its run with one
+    shift over i..j (binary lifting on tables of max a / min b over 2^l points)."""
+    N = q.shape[0]
     zero = jnp.zeros_like(q[0])
 
     def turn_step(c, x):
@@ -441,9 +523,6 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     a, b = jax.vmap(lambda x: _shifts(robot, x))(q)
     a, b = a - t, b - t  # theta_i = q_i + 2 pi t_i, in range for k in [a_i, b_i]
     run = jnp.concatenate([jnp.zeros(1, jnp.int32), jnp.cumsum(cut).astype(jnp.int32)])  # (N,) run ids, ascending
-    idx = jnp.arange(N)
-    # Each point's forward reach f(i): the last point j of its run with one shift over i..j, by
-    # binary lifting on tables of max a / min b over 2^l points.
     A, B = [a], [b]
     while (1 << len(A)) <= N:
         w = 1 << (len(A) - 1)
@@ -453,20 +532,26 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     def reach(i):
         lo, hi, pos = a[i], b[i], i
         for lvl in reversed(range(len(A))):
-            nxt = pos + 1
-            end = nxt + (1 << lvl) - 1
-            lo2, hi2 = jnp.maximum(lo, A[lvl][jnp.minimum(nxt, N - 1)]), jnp.minimum(hi, B[lvl][jnp.minimum(nxt, N - 1)])
+            nxt = jnp.minimum(pos + 1, N - 1)
+            end = pos + (1 << lvl)
+            lo2, hi2 = jnp.maximum(lo, A[lvl][nxt]), jnp.minimum(hi, B[lvl][nxt])
             ok = (end <= N - 1) & (run[jnp.minimum(end, N - 1)] == run[i]) & jnp.all(lo2 <= hi2)
             lo, hi, pos = jnp.where(ok, lo2, lo), jnp.where(ok, hi2, hi), jnp.where(ok, end, pos)
         return pos
 
-    f = jax.vmap(reach)(idx)
-    # Each run's longest (its first of equals): s[run] its start.
+    return t, a, b, jax.vmap(reach)(jnp.arange(N)), run
+
+
+def _split(robot: Robot, q: jax.Array, cut: jax.Array) -> _Split:
+    """:func:`range_stops`' split along a grid (not round it)."""
+    N = q.shape[0]
+    t, a, b, f, run = _reach(robot, q, cut)
+    idx = jnp.arange(N)
+    # Each run's longest (its first of equals): s its start, per point.
     key = (f - idx) * (N + 1) + (N - idx)
     best = jax.ops.segment_max(key, run, num_segments=N)
     star = key == best[run]
-    s_run = jax.ops.segment_max(jnp.where(star, idx, -1), run, num_segments=N)
-    s = s_run[run]  # (N,) the start of each point's run's longest stretch
+    s = jax.ops.segment_max(jnp.where(star, idx, -1), run, num_segments=N)[run]
 
     def scan_stops(a_, b_, cut_, fresh_):
         """Greedy over points 1..: (stop per cell, the shifts accumulated at each point)."""
@@ -495,22 +580,10 @@ def range_stops(robot: Robot, states: PointState) -> RangeStops:
     # The stop just before the longest stretch is walked from its start with its whole shifts
     # (accumulated at its end f(s)); one further back with the shifts of the interval on its right.
     f_s = f[s_c]
-    walk_lo = jnp.where((cell == s_c - 1)[:, None], f_lo[f_s], jnp.where(from_right[:, None], b_lo[1:], f_lo[:-1]))
-    walk_hi = jnp.where((cell == s_c - 1)[:, None], f_hi[f_s], jnp.where(from_right[:, None], b_hi[1:], f_hi[:-1]))
-    # The seam: the first interval's shifts (backward from it where the first run's longest
-    # stretch starts later, else forward to its last point e) in the last one's frame, where the
-    # first point continues the last one (the same point of a closed path).
-    ends = stop | cut
-    e = jnp.where(jnp.any(ends), jnp.argmax(ends), N - 1)
-    first_lo = jnp.where(s[0] > 0, b_lo[0], f_lo[e])
-    first_hi = jnp.where(s[0] > 0, b_hi[0], f_hi[e])
-    tb = _turns_between(robot, q[-1], q[0])
-    t0 = t[-1] + tb
-    seam = jnp.all(jnp.maximum(f_lo[-1], first_lo - t0) <= jnp.minimum(f_hi[-1], first_hi - t0))
-    # ...and the two ends are one configuration (q[0] continues q[-1]: the same branch; the
-    # walks that reached them may differ, as the walk from the seed does not run through it).
-    same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
-    return RangeStops(stop, t, from_right, walk_lo, walk_hi, seam & same)
+    before = (cell == s_c - 1)[:, None]
+    walk_lo = jnp.where(before, f_lo[f_s], jnp.where(from_right[:, None], b_lo[1:], f_lo[:-1]))
+    walk_hi = jnp.where(before, f_hi[f_s], jnp.where(from_right[:, None], b_hi[1:], f_hi[:-1]))
+    return _Split(stop, t, from_right, walk_lo, walk_hi, f, s[0], f_lo, f_hi, b_lo, b_hi)
 
 
 def within_shifts(robot: Robot, q_ref: jax.Array, t_ref: jax.Array, k_lo: jax.Array, k_hi: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -182,7 +182,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # On a closed path (an arc's whole circle) an interval from the grid's first point and one to
     # its last are one stretch through the seam, as the query reports it (``tracking._wrap``):
     # the last counts the first's length too, where no joint's range end is at the seam.
-    closed = _closed(line, lam)
+    closed = jnp.asarray(_ik.closed_grid(line, lam))
     last = jnp.maximum(iv.count - 1, 0)
     span_tol = 1e-12 * (lam[-1] - lam[0])
     join = closed & iv.seam & (iv.count >= 2) & (iv.start[0] <= lam[0] + span_tol) & (iv.end[last] >= lam[-1] - span_tol)
@@ -209,7 +209,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
-    cell_bad = _ik.motion_cuts(states) | _ik.range_stops(robot, states).stop  # (and a joint's range end each point passes)
+    cell_bad = _ik.motion_cuts(states) | _ik.range_stops(robot, states, _ik.closed_grid(line, lam)).stop  # (and a joint's range end each point passes)
     # On a closed path a window may run through the seam (where the intervals join there): the
     # grid's points and cells twice over (its last point is its first), windows starting in the
     # first turn.
@@ -231,18 +231,6 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     w_val = V[i_w]
     m = Measures(iv.length(), lengths[i_long], s_val, w_val)
     return m, aux
-
-
-def _closed(path, lam) -> jax.Array:
-    """Whether the grid lam (N,) [m] is a closed path's whole turn (an arc's, its ends one point),
-    to a rounding of its dtype (in float32 linspace(-pi r, pi r) spans up to an ulp short)."""
-    if not isinstance(path, _ik.Arc):
-        return jnp.asarray(False)
-    return lam[-1] - lam[0] >= 2 * jnp.pi * path.radius * (1 - CLOSED_RTOL * jnp.finfo(lam.dtype).eps)
-
-
-#: Rounding [machine epsilons, relative] allowed in a whole turn's span (``_closed``).
-CLOSED_RTOL = 64
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))

@@ -195,7 +195,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # whose gap between its ends the grid stepped over): the robot cannot track through it.
     # From the GTL's states alone: every DTL splits where the GTL does (a split between two
     # points in P; one beside a point out of P is already an interval's end).
-    stops = _ik.range_stops(robot, states)
+    stops = _ik.range_stops(robot, states, _ik.closed_grid(line, lam))  # (round a whole circle)
     stop_e = jnp.concatenate([jnp.array([False]), stops.stop & p[:-1] & p[1:], jnp.array([False])])  # (N+1,)
     split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a

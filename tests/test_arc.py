@@ -67,40 +67,52 @@ def _eps_ref(centre, radius, start, lam):
 Q1_STOP_RANGE = (-1.4 - 2 * np.pi, -0.5)
 
 
-def _q1_stop_layout(tmp_path):
-    """The paper arm with q1 in Q1_STOP_RANGE on the whole circle about (1.2, 0) of radius 0.5."""
+def _q1_stop_layout(tmp_path, angle=0.0):
+    """The paper arm with q1 in Q1_STOP_RANGE on the whole circle about (1.2, 0) of radius 0.5,
+    its start (lam = 0) at angle [rad] about the centre from +x."""
     lo_q, hi_q = Q1_STOP_RANGE
     (tmp_path / "arm.xml").write_text((LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo_q!r} {hi_q!r}"'))
-    conveyor = '[conveyor]\npath = "arc"\ncentre = [1.2, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstart = [1.0, 0.0, 0.0]\nradius = 0.5\nspeed = 0.1\n'
+    conveyor = f'[conveyor]\npath = "arc"\ncentre = [1.2, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstart = [{float(np.cos(angle))!r}, {float(np.sin(angle))!r}, 0.0]\nradius = 0.5\nspeed = 0.1\n'
     text = PAPER[: PAPER.index("[conveyor]")] + conveyor + '[ik]\nseed = [-0.5, 1.2]\n'
     (tmp_path / "l.toml").write_text(text.replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"'))
     return dtl_jax.load_layout(tmp_path / "l.toml")
 
 
-def test_a_whole_circle_is_not_joined_across_the_seam_past_a_joint_stop(tmp_path):
+@pytest.mark.parametrize("angle", [0.0, 1.5, -2.0])
+def test_a_whole_circle_is_split_at_a_joint_stop_wherever_its_seam_is(tmp_path, angle):
     """The paper arm with q1's range [-1.4 - 2 pi, -0.5] (wider than a turn, too narrow for the
-    circle's q1 with one shift) on the whole circle about (1.2, 0) of radius 0.5 (the seam at its
-    near point): q1 = atan2(y, x) - acos(|p| / 2) runs from -1.49 to -0.42 rad, so shift 0 fails
-    where q1 > -0.5 and shift -1 where q1 < -1.4. On the grid from the seam, shift -1 holds the
-    longest stretch, from q1 = -1.4 (lam1 = -0.9629 m, the closed form's root) to the seam
-    (2.53 m), kept whole; shift 0 the one before it, from the seam (left-greedy, the split was at
-    q1 = -0.5, lam = 0.1062 m: longest 1.68 m). They take different shifts, so they are not
-    joined across the seam (a review: joined, they read one full turn that no shift fits). Each
+    circle's q1 with one shift) on the whole circle about (1.2, 0) of radius 0.5, its start
+    turned by ``angle``: q1 = atan2(y, x) - acos(|p| / 2) runs from -1.49 to -0.42 rad, so shift
+    0 fails where q1 > -0.5 and shift -1 where q1 < -1.4. Round the circle shift -1 holds the
+    longest stretch, between the closed form's two roots of q1 = -1.4 the long way (2.689 m),
+    kept whole; shift 0 the rest (0.452 m), wherever the seam is (split along the grid from the
+    seam, the longest read 2.534, 2.547 and 2.375 m at these angles; left-greedy 1.677, 2.547 and
+    1.620 m; joined across the seam, one full turn that no shift fits, a review found). Each
     reported interval's closed-form q1 fits one shift."""
-    lay, (lo_q, hi_q) = _q1_stop_layout(tmp_path), Q1_STOP_RANGE
+    lay = _q1_stop_layout(tmp_path, angle)
+    lo_q, hi_q = Q1_STOP_RANGE
     centre, r = (1.2, 0.0, 0.0), 0.5
 
-    def q1(lam):
-        p = _arc(centre, r, (1.0, 0.0, 0.0), lam)[0]
+    def q1(lam):  # at the layout's lam (its start turned by angle)
+        p = _arc(centre, r, (1.0, 0.0, 0.0), lam + angle * r)[0]
         return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
 
-    lam1 = bisect(lambda x: q1(x) + 1.4, -1.0, -0.9)
+    a = bisect(lambda x: q1(x - angle * r) + 1.4, -1.5, -1.3)  # in the unturned numbers
+    b = bisect(lambda x: q1(x - angle * r) + 1.4, -1.0, -0.9)
+    assert abs(2 * np.pi * r - (b - a) - 2.689) < 1e-3
     gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.1)
-    np.testing.assert_allclose(gtl, [(-np.pi * r, lam1), (lam1, np.pi * r)], atol=ROOT_TOL)
     assert dtl == gtl  # vbar >= 0.1 m/s all round
-    for a, b in gtl:
-        th = np.array([q1(x) for x in np.linspace(a, b, 2001)[1:-1]])
-        assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in (-1, 0)), (a, b)
+    assert len(gtl) == 2
+    np.testing.assert_allclose(sorted(y - x for x, y in gtl), [b - a, 2 * np.pi * r - (b - a)], atol=ROOT_TOL)
+    # Each end is one of the two roots, round the circle.
+    def apart(x, y):
+        d = np.mod(x - y, 2 * np.pi * r)
+        return min(d, 2 * np.pi * r - d)
+
+    assert all(min(apart(x + angle * r, a), apart(x + angle * r, b)) < ROOT_TOL for iv in gtl for x in iv), gtl
+    for x0, x1 in gtl:
+        th = np.array([q1(x) for x in np.linspace(x0, x1, 2001)[1:-1]])
+        assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in (-1, 0)), (x0, x1)
 
 
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
@@ -453,12 +465,14 @@ def test_the_search_joins_a_stretch_through_the_seam_as_the_query_does(tmp_path)
 
 
 def test_the_search_does_not_join_through_the_seam_past_a_joint_stop(tmp_path):
-    """The q1 stop's circle (above): the GTL's two pieces meet at the seam but take different
-    shifts of q1, so the search's longest interval is the longer piece, not the whole circle,
-    and a window longer than either piece does not fit (joined, they read 2 pi r = 3.14 m)."""
+    """The q1 stop's circle (above): the GTL's two pieces take different shifts of q1, so the
+    search's longest interval is the longer piece (2.689 m through the seam), not the whole
+    circle, and a window longer than either piece does not fit (joined, they read 2 pi r =
+    3.14 m); the longest does not change as the start angle turns (its derivative 0: split along
+    the grid from the seam it was -0.5, a review found)."""
     lay = _q1_stop_layout(tmp_path)
     gtl = dtl_jax.geometric_tracking_line(lay)
-    assert len(gtl) == 2 and gtl[0][0] == -np.pi * 0.5 and gtl[1][1] == np.pi * 0.5
+    assert len(gtl) == 2 and abs(max(b - a for a, b in gtl) - 2.689) < 1e-3
     f = dtl_jax.placement_objective(lay, vary=("radius",), objective="longest")
     ev = f([[0.5]], speed=0.1)
     np.testing.assert_allclose(ev.longest[0], max(b - a for a, b in gtl), atol=1e-9)
@@ -466,6 +480,10 @@ def test_the_search_does_not_join_through_the_seam_past_a_joint_stop(tmp_path):
     longer = max(b - a for a, b in gtl) + 0.05
     assert f([[0.5]], window=longer).window_speed[0] == 0.0
     assert f([[0.5]], window=longer - 0.1).window_speed[0] > 0.1
+    g = dtl_jax.placement_objective(lay, vary=("angle",), objective="longest")
+    ev = g([[0.0], [1.5], [-2.0]], speed=0.1)
+    np.testing.assert_allclose(ev.longest, max(b - a for a, b in gtl), atol=1e-9)
+    np.testing.assert_allclose(ev.gradient, 0.0, atol=1e-9)
 
 
 @pytest.mark.xdist_group("arc-placement")
@@ -486,7 +504,7 @@ def test_a_window_longer_than_the_circle_does_not_fit(tmp_path):
 
 
 def test_a_whole_circle_grid_is_closed_to_its_dtypes_rounding():
-    """``optimise._closed`` on the natural whole-circle grid linspace(-pi r, pi r): in float32 it
+    """``ik.closed_grid`` on the natural whole-circle grid linspace(-pi r, pi r): in float32 it
     spans up to an ulp short of 2 pi r (at r = 0.982 m), which a tolerance of 1e-9 (rounded away
     in float32) read as a partial arc, so nothing was joined through the seam (line_measures'
     longest 0.871 m against the query's 1.620 m, a review found). Not closed a cell short."""
@@ -494,7 +512,7 @@ def test_a_whole_circle_grid_is_closed_to_its_dtypes_rounding():
     import jax.numpy as jnp
 
     from dtl_jax.ik import Arc
-    from dtl_jax.optimise import _closed
+    from dtl_jax.ik import closed_grid as _closed
 
     with jax.enable_x64(False):
         for r in np.linspace(0.1, 3.0, 300):
