@@ -463,7 +463,10 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     j = r + jnp.arange(M + 1)
     qr = qd[j]
     sr = _split(robot, qr, cutd[j[:-1]])
-    wrap = ~jnp.any(cut) & (sr.f[0] < M)
+    # (Also where one shift holds the whole turn but a joint gains turns round it: the turn
+    # from the rolled start back to it is then one interval, not a motion round and round.)
+    laps = jnp.any(sr.t[M] != sr.t[0])
+    wrap = ~jnp.any(cut) & ((sr.f[0] < M) | laps)
     stop_r = sr.stop.at[M - 1].set(sr.stop[M - 1] | wrap)
     right_r = sr.from_right.at[M - 1].set(sr.from_right[M - 1] | wrap)
     lo_r = sr.walk_lo.at[M - 1].set(jnp.where(wrap, sr.f_lo[sr.f[0]], sr.walk_lo[M - 1]))
@@ -547,11 +550,12 @@ def _split(robot: Robot, q: jax.Array, cut: jax.Array) -> _Split:
     N = q.shape[0]
     t, a, b, f, run = _reach(robot, q, cut)
     idx = jnp.arange(N)
-    # Each run's longest (its first of equals): s its start, per point.
-    key = (f - idx) * (N + 1) + (N - idx)
-    best = jax.ops.segment_max(key, run, num_segments=N)
-    star = key == best[run]
-    s = jax.ops.segment_max(jnp.where(star, idx, -1), run, num_segments=N)[run]
+    # Each run's longest (its first of equals): s its start, per point (two passes, not one key
+    # of length and index: that overflows int32 on grids of ~65000 points).
+    length = f - idx
+    best = jax.ops.segment_max(length, run, num_segments=N)
+    s = jax.ops.segment_min(jnp.where(length == best[run], idx, N), run, num_segments=N)[run]
+    star = idx == s
 
     def scan_stops(a_, b_, cut_, fresh_):
         """Greedy over points 1..: (stop per cell, the shifts accumulated at each point)."""

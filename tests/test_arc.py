@@ -67,12 +67,13 @@ def _eps_ref(centre, radius, start, lam):
 Q1_STOP_RANGE = (-1.4 - 2 * np.pi, -0.5)
 
 
-def _q1_stop_layout(tmp_path, angle=0.0):
-    """The paper arm with q1 in Q1_STOP_RANGE on the whole circle about (1.2, 0) of radius 0.5,
-    its start (lam = 0) at angle [rad] about the centre from +x."""
-    lo_q, hi_q = Q1_STOP_RANGE
+def _q1_stop_layout(tmp_path, angle=0.0, q_range=Q1_STOP_RANGE, centre=(1.2, 0.0), radius=0.5):
+    """The paper arm with q1 in q_range on the whole circle about centre of radius [m], its
+    start (lam = 0) at angle [rad] about the centre from +x."""
+    lo_q, hi_q = q_range
     (tmp_path / "arm.xml").write_text((LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo_q!r} {hi_q!r}"'))
-    conveyor = f'[conveyor]\npath = "arc"\ncentre = [1.2, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstart = [{float(np.cos(angle))!r}, {float(np.sin(angle))!r}, 0.0]\nradius = 0.5\nspeed = 0.1\n'
+    conveyor = (f'[conveyor]\npath = "arc"\ncentre = [{float(centre[0])!r}, {float(centre[1])!r}, 0.0]\naxis = [0.0, 0.0, 1.0]\n'
+                f'start = [{float(np.cos(angle))!r}, {float(np.sin(angle))!r}, 0.0]\nradius = {float(radius)!r}\nspeed = 0.1\n')
     text = PAPER[: PAPER.index("[conveyor]")] + conveyor + '[ik]\nseed = [-0.5, 1.2]\n'
     (tmp_path / "l.toml").write_text(text.replace('mjcf = "robots/planar_2r.xml"', 'mjcf = "arm.xml"'))
     return dtl_jax.load_layout(tmp_path / "l.toml")
@@ -113,6 +114,28 @@ def test_a_whole_circle_is_split_at_a_joint_stop_wherever_its_seam_is(tmp_path, 
     for x0, x1 in gtl:
         th = np.array([q1(x) for x in np.linspace(x0, x1, 2001)[1:-1]])
         assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in (-1, 0)), (x0, x1)
+
+
+def test_a_circle_round_which_a_joint_gains_a_turn_is_one_lap(tmp_path):
+    """The paper arm on the circle about (0.3, 0) of r = 1.2 (the base inside it): q1 gains a turn
+    per lap, and its range [1.1626, 7.7457] (a turn and 0.3 rad) holds one lap with one shift but
+    not more. The GTL is one lap (2 pi r) and DTL(0.66) two intervals within it, each fitting one
+    shift of the closed form's q1 (one interval of 6.64 m through the lap's start fitted none,
+    and ran past the GTL, a review found)."""
+    lo_q, hi_q = 1.1625568131471917, 7.745742120326778
+    lay = _q1_stop_layout(tmp_path, 0.0, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=1.2)
+    r = 1.2
+
+    def q1(lam):
+        p = _arc((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), lam)[0]
+        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
+
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.66)
+    assert len(gtl) == 1 and abs(gtl[0][1] - gtl[0][0] - 2 * np.pi * r) < 1e-9
+    assert len(dtl) == 2 and all(gtl[0][0] - 1e-12 <= a < b <= gtl[0][1] + 1e-12 for a, b in dtl)
+    for x0, x1 in dtl:
+        th = np.unwrap(np.array([q1(x) for x in np.linspace(x0, x1, 4001)[1:-1]]))
+        assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in range(-3, 4)), (x0, x1)
 
 
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],

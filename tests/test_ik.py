@@ -375,18 +375,25 @@ def test_a_range_of_a_turn_holds_every_angle_in_either_dtype(paper_layout):
             assert bool(ok) and lo <= qw[0] <= hi and abs(turns - round(turns)) < 8 * np.finfo(dtype).eps * 20, (dtype, q1, qw)
 
 
-def test_range_stops_keep_the_longest_stretch_whole_and_split_greedily_from_it(paper_layout):
+@pytest.mark.parametrize("N, x64", [(4001, True), (80001, False)], ids=["float64", "float32-80001"])
+def test_range_stops_keep_the_longest_stretch_whole_and_split_greedily_from_it(paper_layout, N, x64):
     """``ik.range_stops`` on synthetic states of the paper arm with q1's range [-pi - 0.3,
     pi + 0.3] (a turn and 0.6 rad): along 4001 points q1's continuous angle theta runs
     7 pi sqrt(x) over x in [0, 1] (slower to the right), each q wrapped into the range. Shift k
     holds theta in [-pi - 0.3 - 2 pi k, pi + 0.3 - 2 pi k]; the longest such stretch (in points)
     is k = -3 from theta = 5 pi - 0.3 to the end, kept whole; back from it each interval runs as
     far as one shift fits: stops at theta = 5 pi - 0.3, 3 pi - 0.3 and pi - 0.3 (left-greedy,
-    they were at pi + 0.3, 3 pi + 0.3 and 5 pi + 0.3), each within a grid step."""
+    they were at pi + 0.3, 3 pi + 0.3 and 5 pi + 0.3), each within a grid step. Also in float32
+    on 80001 points (a key of length and index overflowed int32 there, placing a false stop, a
+    review found)."""
+    with jax.enable_x64(x64):
+        _check_range_stops_from_the_longest(paper_layout, N)
+
+
+def _check_range_stops_from_the_longest(paper_layout, N):
     import dataclasses
 
     rob = dataclasses.replace(paper_layout.robot, q_lower=np.array([-np.pi - 0.3, 0.0]), q_upper=np.array([np.pi + 0.3, 2.5]))
-    N = 4001
     x = np.linspace(0.0, 1.0, N)
     theta = 7 * np.pi * np.sqrt(x)
     q1 = np.mod(theta + np.pi, 2 * np.pi) - np.pi  # in [-pi, pi): within the range
@@ -399,7 +406,7 @@ def test_range_stops_keep_the_longest_stretch_whole_and_split_greedily_from_it(p
     want = [np.pi - 0.3, 3 * np.pi - 0.3, 5 * np.pi - 0.3]
     assert len(cells) == 3
     for c, level in zip(cells, want):
-        assert theta[c] <= level <= theta[c + 1] + 1e-12, (c, theta[c], level, theta[c + 1])
+        assert theta[c] - 1e-5 <= level <= theta[c + 1] + 1e-5, (c, theta[c], level, theta[c + 1])  # (float32's rounding of q)
     # Each interval fits one shift of its own (theta + 2 pi k within the range).
     bounds = [0, *(cells + 1), N]
     for i0, i1 in zip(bounds[:-1], bounds[1:]):
