@@ -433,22 +433,14 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     N = q.shape[0]
     cut = motion_cuts(states)
     sp = _split(robot, q, cut)
-    # The seam: the first interval's shifts (backward from it where the first run's longest
-    # stretch starts later, else forward to its last point e) in the last one's frame, where the
-    # first point continues the last one (the same point of a closed path).
-    ends = sp.stop | cut
-    e = jnp.where(jnp.any(ends), jnp.argmax(ends), N - 1)
-    first_lo = jnp.where(sp.s0 > 0, sp.b_lo[0], sp.f_lo[e])
-    first_hi = jnp.where(sp.s0 > 0, sp.b_hi[0], sp.f_hi[e])
+    # The seam joins where the two ends are one configuration (q[0] continues q[-1]: the same
+    # branch; the walks that reached them may differ, as the walk from the seed does not run
+    # through it); where one shift fits both sides is settled round the circle below (only a
+    # whole circle's seam is ever joined: off one, the flag is read by nothing).
     tb = _turns_between(robot, q[-1], q[0])
-    t0 = sp.t[-1] + tb
-    seam = jnp.all(jnp.maximum(sp.f_lo[-1], first_lo - t0) <= jnp.minimum(sp.f_hi[-1], first_hi - t0))
-    # ...and the two ends are one configuration (q[0] continues q[-1]: the same branch; the
-    # walks that reached them may differ, as the walk from the seed does not run through it).
     same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
-    linear = RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, seam & same)
     if closed is False:
-        return linear
+        return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same)
     # Round the circle (M points, M cells; the grid's last point is its first): the points twice
     # over, then the grid rolled to start after the first cut, or where none at the longest
     # stretch round it (capped at a turn), and split there; its last cell (back to its start)
@@ -476,9 +468,9 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     cells = (jnp.arange(M) - r) % M
     pts = jnp.concatenate([cells, ((M - r) % M)[None]])
     t_o = sr.t[pts] + jax.vmap(lambda qa, qb: _turns_between(robot, qa, qb))(qr[pts], q)
-    pick = lambda x_c, x_l: jnp.where(cyc.reshape((1,) * x_l.ndim), x_c, x_l)  # noqa: E731
+    pick = lambda x_c, x_l: jnp.where(cyc, x_c, x_l)  # noqa: E731
     return RangeStops(pick(stop_r[cells], sp.stop), pick(t_o, sp.t), pick(right_r[cells], sp.from_right),
-                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), jnp.where(jnp.asarray(closed), cyc, seam & same))
+                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc)
 
 
 def closed_grid(path, lam: jax.Array):
@@ -501,11 +493,8 @@ class _Split(NamedTuple):
     walk_lo: jax.Array
     walk_hi: jax.Array
     f: jax.Array  # (N,) each point's forward reach
-    s0: jax.Array  # the first run's longest stretch's start
     f_lo: jax.Array  # (N, n) shifts accumulated forward at each point
     f_hi: jax.Array
-    b_lo: jax.Array  # (N, n) backward
-    b_hi: jax.Array
 
 
 def _reach(robot: Robot, q: jax.Array, cut: jax.Array):
@@ -587,7 +576,7 @@ def _split(robot: Robot, q: jax.Array, cut: jax.Array) -> _Split:
     before = (cell == s_c - 1)[:, None]
     walk_lo = jnp.where(before, f_lo[f_s], jnp.where(from_right[:, None], b_lo[1:], f_lo[:-1]))
     walk_hi = jnp.where(before, f_hi[f_s], jnp.where(from_right[:, None], b_hi[1:], f_hi[:-1]))
-    return _Split(stop, t, from_right, walk_lo, walk_hi, f, s[0], f_lo, f_hi, b_lo, b_hi)
+    return _Split(stop, t, from_right, walk_lo, walk_hi, f, f_lo, f_hi)
 
 
 def within_shifts(robot: Robot, q_ref: jax.Array, t_ref: jax.Array, k_lo: jax.Array, k_hi: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:

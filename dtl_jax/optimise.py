@@ -176,13 +176,15 @@ def _window_reduce(x, m, op, pad):
 def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed, entries=False)  # compile time: see ik_along_line
-    iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT)
+    closed = _ik.closed_grid(line, lam)
+    stops = _ik.range_stops(robot, states, closed)  # (once: the refinement and the windows both split there)
+    iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT, stops)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
     # On a closed path (an arc's whole circle) an interval from the grid's first point and one to
     # its last are one stretch through the seam, as the query reports it (``tracking._wrap``):
     # the last counts the first's length too, where no joint's range end is at the seam.
-    closed = jnp.asarray(_ik.closed_grid(line, lam))
+    closed = jnp.asarray(closed)
     last = jnp.maximum(iv.count - 1, 0)
     span_tol = 1e-12 * (lam[-1] - lam[0])
     join = closed & iv.seam & (iv.count >= 2) & (iv.start[0] <= lam[0] + span_tol) & (iv.end[last] >= lam[-1] - span_tol)
@@ -209,7 +211,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
-    cell_bad = _ik.motion_cuts(states) | _ik.range_stops(robot, states, _ik.closed_grid(line, lam)).stop  # (and a joint's range end each point passes)
+    cell_bad = _ik.motion_cuts(states) | stops.stop  # (and a joint's range end each point passes)
     # On a closed path a window may run through the seam (where the intervals join there): the
     # grid's points and cells twice over (its last point is its first), windows starting in the
     # first turn.

@@ -159,7 +159,7 @@ def _predicate(state: _ik.PointState, sp: _speed.PointSpeed, speed: jax.Array) -
     return state.valid & ((speed <= 0) | ((sp.vbar >= speed) & (sp.vmin <= speed)))
 
 
-def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array, max_intervals: int = MAX_INTERVALS, bisect_steps: int = BISECT_STEPS) -> Intervals:
+def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: jax.Array, seed: jax.Array, states: _ik.PointState, speeds: _speed.PointSpeed, speed: jax.Array, max_intervals: int = MAX_INTERVALS, bisect_steps: int = BISECT_STEPS, stops: _ik.RangeStops | None = None) -> Intervals:
     """Intervals of P on one line (see module docstring) from its grid evaluation.
 
     Args:
@@ -172,6 +172,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         speed: line speed v [m/s] for the DTL; 0 for the GTL.
         max_intervals: root slots / 2 (static): every slot is bisected, so fewer is cheaper.
         bisect_steps: bisection steps per root (static).
+        stops: ``ik.range_stops`` of these states on this grid, where the caller has them.
     """
     p = _predicate(states, speeds, speed)
     N = lam.shape[0]
@@ -195,7 +196,8 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # whose gap between its ends the grid stepped over): the robot cannot track through it.
     # From the GTL's states alone: every DTL splits where the GTL does (a split between two
     # points in P; one beside a point out of P is already an interval's end).
-    stops = _ik.range_stops(robot, states, _ik.closed_grid(line, lam))  # (round a whole circle)
+    if stops is None:
+        stops = _ik.range_stops(robot, states, _ik.closed_grid(line, lam))  # (round a whole circle)
     stop_e = jnp.concatenate([jnp.array([False]), stops.stop & p[:-1] & p[1:], jnp.array([False])])  # (N+1,)
     split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
