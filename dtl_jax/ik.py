@@ -515,23 +515,33 @@ def _reach(robot: Robot, q: jax.Array, cut: jax.Array):
     a, b = jax.vmap(lambda x: _shifts(robot, x))(q)
     a, b = a - t, b - t  # theta_i = q_i + 2 pi t_i, in range for k in [a_i, b_i]
     run = jnp.concatenate([jnp.zeros(1, jnp.int32), jnp.cumsum(cut).astype(jnp.int32)])  # (N,) run ids, ascending
-    A, B = [a], [b]
-    while (1 << len(A)) <= N:
-        w = 1 << (len(A) - 1)
-        A.append(jnp.maximum(A[-1], jnp.concatenate([A[-1][w:], jnp.full((w,) + a.shape[1:], jnp.inf, a.dtype)])))
-        B.append(jnp.minimum(B[-1], jnp.concatenate([B[-1][w:], jnp.full((w,) + b.shape[1:], -jnp.inf, b.dtype)])))
+    idx = jnp.arange(N)
+    L = max(1, (N - 1).bit_length())  # levels 0..L-1: 2^(L-1) <= N - 1 points past i at most
+    # Tables stacked (L, N, n) and levels looped (not unrolled): the program stays small whatever
+    # N is (unrolled, a closed path's three passes compiled for ~20 s on CPU).
 
-    def reach(i):
-        lo, hi, pos = a[i], b[i], i
-        for lvl in reversed(range(len(A))):
-            nxt = jnp.minimum(pos + 1, N - 1)
-            end = pos + (1 << lvl)
-            lo2, hi2 = jnp.maximum(lo, A[lvl][nxt]), jnp.minimum(hi, B[lvl][nxt])
-            ok = (end <= N - 1) & (run[jnp.minimum(end, N - 1)] == run[i]) & jnp.all(lo2 <= hi2)
-            lo, hi, pos = jnp.where(ok, lo2, lo), jnp.where(ok, hi2, hi), jnp.where(ok, end, pos)
-        return pos
+    def level(c, w):
+        lo, hi = c
+        j = idx + w
+        inside = (j < N)[:, None]
+        lo = jnp.maximum(lo, jnp.where(inside, lo[jnp.minimum(j, N - 1)], jnp.inf))
+        hi = jnp.minimum(hi, jnp.where(inside, hi[jnp.minimum(j, N - 1)], -jnp.inf))
+        return (lo, hi), (lo, hi)
 
-    return t, a, b, jax.vmap(reach)(jnp.arange(N)), run
+    _, (A, B) = jax.lax.scan(level, (a, b), jnp.left_shift(1, jnp.arange(L - 1, dtype=jnp.int32)))
+    A, B = jnp.concatenate([a[None], A]), jnp.concatenate([b[None], B])
+
+    def step(k, c):
+        lvl = L - 1 - k
+        lo, hi, pos = c
+        nxt = jnp.minimum(pos + 1, N - 1)
+        end = pos + jnp.left_shift(1, lvl)
+        lo2, hi2 = jnp.maximum(lo, A[lvl][nxt]), jnp.minimum(hi, B[lvl][nxt])
+        ok = (end <= N - 1) & (run[jnp.minimum(end, N - 1)] == run) & jnp.all(lo2 <= hi2, axis=-1)
+        return jnp.where(ok[:, None], lo2, lo), jnp.where(ok[:, None], hi2, hi), jnp.where(ok, end, pos)
+
+    f = jax.lax.fori_loop(0, L, step, (a, b, idx))[2]
+    return t, a, b, f, run
 
 
 def _split(robot: Robot, q: jax.Array, cut: jax.Array) -> _Split:
