@@ -415,7 +415,10 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     one shift fits, and so, mirrored, from its start back (stretches of equal length elsewhere
     may be cut). On a closed path (``closed``: the grid is a whole turn, its ends one point) where
     the two ends are one configuration, the grid is taken round: from a cut, or where there is
-    none from the circle's longest stretch, so that where the seam lies changes nothing. A
+    none from the circle's longest stretch, so that where the seam lies changes nothing; a joint
+    with both range ends finite that gains a turn round it stops there (one lap), one with an
+    unlimited end laps on. (Only where some hinge's range is a turn wide, ``TURN_RANGE``:
+    elsewhere each point allows one shift at most, and the split along the grid is the same.) A
     function of the GTL's states alone, so that the GTL, every DTL (whose intervals lie in the
     GTL's) and the search's windows split at the same places.
 
@@ -439,7 +442,11 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     # whole circle's seam is ever joined: off one, the flag is read by nothing).
     tb = _turns_between(robot, q[-1], q[0])
     same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
-    if closed is False:
+    bounded, turn = _turn_ranges(robot)
+    if closed is False or not np.any(turn):
+        # (Off a closed path the seam joins nothing. Where no range is a turn wide, every point
+        # allows at most one shift: the stops are where it changes, wherever a scan starts,
+        # and a joint gaining a turn round a circle passes its range's gap, a stop on the grid.)
         return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same)
     # Round the circle (M points, M cells; the grid's last point is its first): the points twice
     # over, then the grid rolled to start after the first cut, or where none at the longest
@@ -457,7 +464,8 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     sr = _split(robot, qr, cutd[j[:-1]])
     # (Also where one shift holds the whole turn but a joint gains turns round it: the turn
     # from the rolled start back to it is then one interval, not a motion round and round.)
-    laps = jnp.any(sr.t[M] != sr.t[0])
+    # (A joint with an unlimited end fits a shift over any stretch: it may lap.)
+    laps = jnp.any((sr.t[M] != sr.t[0]) & bounded)
     wrap = ~jnp.any(cut) & ((sr.f[0] < M) | laps)
     stop_r = sr.stop.at[M - 1].set(sr.stop[M - 1] | wrap)
     right_r = sr.from_right.at[M - 1].set(sr.from_right[M - 1] | wrap)
@@ -471,6 +479,19 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     pick = lambda x_c, x_l: jnp.where(cyc, x_c, x_l)  # noqa: E731
     return RangeStops(pick(stop_r[cells], sp.stop), pick(t_o, sp.t), pick(right_r[cells], sp.from_right),
                       pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc)
+
+
+#: A hinge's range this wide or wider [rad], both ends finite, may hold an angle with two shifts
+#: (a turn, less the ends' rounding ``RANGE_SHIFT_TOL`` with a wide margin).
+TURN_RANGE = 2 * np.pi * (1 - 1e-3)
+
+
+def _turn_ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) bool, static: the hinges with both range ends finite, and those of them whose range
+    is ``TURN_RANGE`` or wider."""
+    lo, hi = np.asarray(robot.q_lower, float), np.asarray(robot.q_upper, float)
+    bounded = np.asarray(robot.hinge, bool) & np.isfinite(lo) & np.isfinite(hi)
+    return bounded, bounded & (np.where(bounded, hi - lo, 0.0) >= TURN_RANGE)
 
 
 def closed_grid(path, lam: jax.Array):

@@ -50,28 +50,32 @@ def _arc(centre, radius, start, lam):
     return p, -s * e1 + c * e2, -(c * e1 + s * e2) / radius
 
 
-def _eps_ref(centre, radius, start, lam):
+def _eps_ref(centre, radius, start, lam, arm=ARM):
     p, t, k = _arc(centre, radius, start, lam)
-    q = ARM.ik(p)
-    if not ARM.in_gtl(q):
+    q = arm.ik(p)
+    if not arm.in_gtl(q):
         return np.inf
-    J = ARM.jac(q)
+    J = arm.jac(q)
     fl = np.linalg.solve(J, t)
-    fll = np.linalg.solve(J, k - (ARM.djac(q) @ fl) @ fl)
-    h = ARM.mass(q) @ fll + ARM.coriolis(q, fl)
-    tau = np.asarray(ARM.tau)  # g = 0: the arm is horizontal
-    return max(np.max(np.abs(fl) / np.asarray(ARM.vel)), np.sqrt(np.max(np.abs(fll) / np.asarray(ARM.acc))), np.sqrt(np.max(np.abs(h) / tau)))
+    fll = np.linalg.solve(J, k - (arm.djac(q) @ fl) @ fl)
+    h = arm.mass(q) @ fll + arm.coriolis(q, fl)
+    tau = np.asarray(arm.tau)  # g = 0: the arm is horizontal
+    return max(np.max(np.abs(fl) / np.asarray(arm.vel)), np.sqrt(np.max(np.abs(fll) / np.asarray(arm.acc))), np.sqrt(np.max(np.abs(h) / tau)))
 
 
 #: q1's range for _q1_stop_layout: wider than a turn, too narrow for its circle's q1 with one shift.
 Q1_STOP_RANGE = (-1.4 - 2 * np.pi, -0.5)
 
 
-def _q1_stop_layout(tmp_path, angle=0.0, q_range=Q1_STOP_RANGE, centre=(1.2, 0.0), radius=0.5):
-    """The paper arm with q1 in q_range on the whole circle about centre of radius [m], its
-    start (lam = 0) at angle [rad] about the centre from +x."""
-    lo_q, hi_q = q_range
-    (tmp_path / "arm.xml").write_text((LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', f'range="{lo_q!r} {hi_q!r}"'))
+def _q1_stop_layout(tmp_path, angle=0.0, q_range=Q1_STOP_RANGE, centre=(1.2, 0.0), radius=0.5, q2_range=None):
+    """The paper arm with q1 in q_range (None: unlimited) and q2 in q2_range (None: the paper's)
+    on the whole circle about centre of radius [m], its start (lam = 0) at angle [rad] about the
+    centre from +x."""
+    q1 = 'limited="false"' if q_range is None else f'range="{float(q_range[0])!r} {float(q_range[1])!r}"'
+    xml = (LAYOUTS / "robots" / "planar_2r.xml").read_text().replace('range="-0.5235987755982988 3.665191429188092"', q1)
+    if q2_range is not None:
+        xml = xml.replace('range="0 2.5132741228718345"', f'range="{float(q2_range[0])!r} {float(q2_range[1])!r}"')
+    (tmp_path / "arm.xml").write_text(xml)
     conveyor = (f'[conveyor]\npath = "arc"\ncentre = [{float(centre[0])!r}, {float(centre[1])!r}, 0.0]\naxis = [0.0, 0.0, 1.0]\n'
                 f'start = [{float(np.cos(angle))!r}, {float(np.sin(angle))!r}, 0.0]\nradius = {float(radius)!r}\nspeed = 0.1\n')
     text = PAPER[: PAPER.index("[conveyor]")] + conveyor + '[ik]\nseed = [-0.5, 1.2]\n'
@@ -136,6 +140,29 @@ def test_a_circle_round_which_a_joint_gains_a_turn_is_one_lap(tmp_path):
     for x0, x1 in dtl:
         th = np.unwrap(np.array([q1(x) for x in np.linspace(x0, x1, 4001)[1:-1]]))
         assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in range(-3, 4)), (x0, x1)
+
+
+def test_a_circle_round_which_an_unlimited_joint_gains_a_turn_is_tracked_through_the_seam(tmp_path):
+    """As above with q1 unlimited: the arm may track round and round, so the GTL is the whole
+    circle and DTL(0.66) one interval, the circle less the closed form's gap of eps > 1 / 0.66
+    (about (-3.394, -2.495)), from the gap's end through the seam to its start a lap on
+    (6.641 m). With q2's range a turn wide (so the split is taken round the circle), q1's lap
+    counted as a stop and cut that interval in two (0.38 and 6.26 m). q2 stays in (1.16, 2.21)
+    rad round this circle: one shift of its range [-0.3, 2 pi]. (With q2's paper range no range
+    is a turn wide and the split along the grid is used, as in every paper-arm arc test; it read
+    the same cut before that.)"""
+    lay = _q1_stop_layout(tmp_path, 0.0, q_range=None, centre=(0.3, 0.0), radius=1.2, q2_range=(-0.3, 2 * np.pi))
+    r = 1.2
+    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))  # (eps does not depend on q1)
+    g = lambda x: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), x, arm) - 1 / 0.66  # noqa: E731
+    assert g(-3.6) < 0 < g(-3.0) and g(-2.3) < 0  # (one gap, about (-3.394, -2.495))
+    g0, g1 = bisect(g, -3.6, -3.0), bisect(g, -3.0, -2.3)
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.66)
+    assert gtl == [(-np.pi * r, np.pi * r)]
+    assert len(dtl) == 1, dtl
+    # Reported from the gap's end, through the seam, to its start a lap on (lam past pi r); ends
+    # to the refinement's bisection (1e-9 m, as the tests above).
+    np.testing.assert_allclose(dtl[0], (g1, g0 + 2 * np.pi * r), atol=1e-9)
 
 
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
@@ -496,17 +523,16 @@ def test_the_search_does_not_join_through_the_seam_past_a_joint_stop(tmp_path):
     lay = _q1_stop_layout(tmp_path)
     gtl = dtl_jax.geometric_tracking_line(lay)
     assert len(gtl) == 2 and abs(max(b - a for a, b in gtl) - 2.689) < 1e-3
-    f = dtl_jax.placement_objective(lay, vary=("radius",), objective="longest")
-    ev = f([[0.5]], speed=0.1)
-    np.testing.assert_allclose(ev.longest[0], max(b - a for a, b in gtl), atol=1e-9)
-    np.testing.assert_allclose(ev.length[0], np.pi, atol=1e-9)
-    longer = max(b - a for a, b in gtl) + 0.05
-    assert f([[0.5]], window=longer).window_speed[0] == 0.0
-    assert f([[0.5]], window=longer - 0.1).window_speed[0] > 0.1
-    g = dtl_jax.placement_objective(lay, vary=("angle",), objective="longest")
-    ev = g([[0.0], [1.5], [-2.0]], speed=0.1)
+    # (One program for every call: radius and angle varied, three start angles.)
+    f = dtl_jax.placement_objective(lay, vary=("radius", "angle"), objective="longest")
+    theta = [[0.5, 0.0], [0.5, 1.5], [0.5, -2.0]]
+    ev = f(theta, speed=0.1)
     np.testing.assert_allclose(ev.longest, max(b - a for a, b in gtl), atol=1e-9)
-    np.testing.assert_allclose(ev.gradient, 0.0, atol=1e-9)
+    np.testing.assert_allclose(ev.length, np.pi, atol=1e-9)
+    np.testing.assert_allclose(ev.gradient[:, 1], 0.0, atol=1e-9)  # d longest / d angle
+    longer = max(b - a for a, b in gtl) + 0.05
+    assert np.all(f(theta, window=longer).window_speed == 0.0)
+    assert np.all(f(theta, window=longer - 0.1).window_speed > 0.1)
 
 
 @pytest.mark.xdist_group("arc-placement")
