@@ -401,7 +401,7 @@ def motion_cuts(states: PointState) -> jax.Array:
     return ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
 
 
-def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
+def range_stops(robot: Robot, states: PointState, closed=False, split_round: bool | None = None) -> RangeStops:
     """Where a tracking motion along a grid hits a joint's range end that every point's own check
     passes: a hinge moves continuously, so a range of a turn or more (say [-pi, pi]) holds every
     angle after a shift by 2 pi, but the joint cannot jump a turn mid-track; nor can one whose
@@ -426,6 +426,9 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
         robot: the arm (static).
         states: (N,) the grid's states (each point's own wrap in ``q``).
         closed: bool (traced, or False: no closed-path pass is built), from :func:`closed_grid`.
+        split_round: (static) whether a closed path's split round the circle is built: None
+            where some hinge's range is a turn wide (elsewhere it gives the split along the
+            grid, which tests/test_ik.py checks by building it anyway).
 
     Returns:
         RangeStops: the stops (never at a cut), per point the turns, per cell the side and the
@@ -443,7 +446,7 @@ def range_stops(robot: Robot, states: PointState, closed=False) -> RangeStops:
     tb = _turns_between(robot, q[-1], q[0])
     same = jnp.all(jnp.abs(q[0] + 2 * jnp.pi * tb - q[-1]) <= SEAM_Q_TOL) & (states.sign[0] * states.sign[-1] > 0)
     bounded, turn = _turn_ranges(robot)
-    if closed is False or not np.any(turn):
+    if closed is False or not (np.any(turn) if split_round is None else split_round):
         # (Off a closed path the seam joins nothing. Where no range is a turn wide, every point
         # allows at most one shift: the stops are where it changes, wherever a scan starts,
         # and a joint gaining a turn round a circle passes its range's gap, a stop on the grid.)

@@ -375,6 +375,49 @@ def test_a_range_of_a_turn_holds_every_angle_in_either_dtype(paper_layout):
             assert bool(ok) and lo <= qw[0] <= hi and abs(turns - round(turns)) < 8 * np.finfo(dtype).eps * 20, (dtype, q1, qw)
 
 
+#: q1 ranges under a turn (``ik.TURN_RANGE``): the paper's, one a hair under it (its gap 0.0094
+#: rad, which a grid step of the paths below always crosses), a narrow one.
+UNDER_A_TURN = {"paper": (-np.pi / 6, 7 * np.pi / 6), "hair": (-3.1, -3.1 + 2 * np.pi * (1 - 1.5e-3)), "narrow": (1.0, 2.0)}
+_ROUND_FNS: dict = {}
+
+
+@pytest.mark.parametrize("name", list(UNDER_A_TURN))
+@settings(max_examples=40, deadline=None)
+@given(theta0=st.floats(-6.0, 6.0), wind=st.integers(-2, 2), amp=st.floats(0.0, 4.0), k=st.integers(1, 3), phase=st.floats(0.0, 6.3),
+       cut_seed=st.integers(0, 2**31 - 1), cut_p=st.sampled_from([0.0, 0.03]))
+def test_a_whole_circles_split_round_it_is_the_split_along_it_where_no_range_is_a_turn(paper_layout, name, theta0, wind, amp, k, phase, cut_seed, cut_p):
+    """``ik.range_stops`` leaves the split round a whole circle out where no hinge's range is a
+    turn wide: each point then allows one shift at most, so built anyway (``split_round=True``)
+    it places the same stops, and its seam flag is the grid's where both ends are in the GTL.
+    Synthetic states of the paper arm round a closed grid of 200 points: q1's continuous angle
+    theta0 + 2 pi wind s + amp sin(2 pi k s + phase) over s in [0, 1] (its ends one point after
+    wind turns), each q wrapped into [lo, lo + 2 pi), out of the range past hi; some points
+    randomly not converged (cuts). (With q1's range [-3.5, 3.5], a turn wide, 41 of 100 such
+    paths have stops that differ.)"""
+    import dataclasses
+
+    lo, hi = UNDER_A_TURN[name]
+    assert hi - lo < ik.TURN_RANGE
+    if name not in _ROUND_FNS:
+        rob = dataclasses.replace(paper_layout.robot, q_lower=np.array([lo, 0.0]), q_upper=np.array([hi, 2.5]))
+        assert not ik._turn_ranges(rob)[1].any()
+        _ROUND_FNS[name] = jax.jit(lambda s: (ik.range_stops(rob, s, True, split_round=False), ik.range_stops(rob, s, True, split_round=True)))
+    N = 200
+    s = np.linspace(0.0, 1.0, N)
+    theta = theta0 + 2 * np.pi * wind * s + amp * np.sin(2 * np.pi * k * s + phase)
+    theta[-1] = theta[0] + 2 * np.pi * wind  # (the same point)
+    q1 = lo + np.mod(theta - lo, 2 * np.pi)
+    conv = np.random.default_rng(cut_seed).random(N) >= cut_p
+    conv[-1] = conv[0]
+    yes = jnp.ones(N, bool)
+    states = ik.PointState(q=jnp.asarray(np.stack([q1, np.full(N, 1.0)], axis=1)), converged=jnp.asarray(conv), in_range=jnp.asarray(q1 <= hi),
+                           regular=yes, sign=jnp.ones(N), piece=jnp.zeros(N, jnp.int32), rcond=jnp.ones(N))
+    along, round_ = _ROUND_FNS[name](states)
+    np.testing.assert_array_equal(np.asarray(round_.stop), np.asarray(along.stop))
+    ends = bool(states.valid[0] & states.valid[-1])
+    assert bool(round_.seam) == (bool(along.seam) and ends)
+
+
 @pytest.mark.parametrize("N, x64", [(4001, True), (80001, False)], ids=["float64", "float32-80001"])
 def test_range_stops_keep_the_longest_stretch_whole_and_split_greedily_from_it(paper_layout, N, x64):
     """``ik.range_stops`` on synthetic states of the paper arm with q1's range [-pi - 0.3,
