@@ -451,16 +451,21 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
         # allows at most one shift: the stops are where it changes, wherever a scan starts,
         # and a joint gaining a turn round a circle passes its range's gap, a stop on the grid.)
         return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same)
-    # Round the circle (M points, M cells; the grid's last point is its first): the points twice
-    # over, then the grid rolled to start after the first cut, or where none at the longest
-    # stretch round it (capped at a turn), and split there; its last cell (back to its start)
-    # is a stop where that stretch is not the whole turn.
+    # Round the circle (M points, M cells; the grid's last point is its first): the points K
+    # times over, then the grid rolled to start after the first cut, or where there is none at
+    # the longest stretch round and round it, and split there; its last cell (back to its start)
+    # is a stop where that stretch is not the whole turn, or a joint gains turns round it.
+    # A stretch round and round is endless where no joint with both range ends finite gains a
+    # turn per lap; else it spans at most W / 2 pi + 1 laps (W the widest such range): K laps
+    # hold it from every start in the first, so that the longest is found, not the first of
+    # those reaching a cap (capped at a lap, the first in grid order: where the seam lies).
     M = N - 1
+    K = int(np.ceil(np.max(np.where(turn, np.asarray(robot.q_upper, float) - np.asarray(robot.q_lower, float), 0.0)) / (2 * np.pi))) + 2
     cyc = jnp.asarray(closed) & same & states.valid[0] & states.valid[-1]
-    qd = jnp.concatenate([q[:M], q[:M], q[:1]])
-    cutd = jnp.concatenate([cut, cut])
+    qd = jnp.concatenate([q[:M]] * K + [q[:1]])
+    cutd = jnp.concatenate([cut] * K)
     fd = _reach(robot, qd, cutd)[3]
-    r_long = jnp.argmax(jnp.minimum(fd[:M] - jnp.arange(M), M))
+    r_long = jnp.argmax(jnp.minimum(fd[:M] - jnp.arange(M), (K - 1) * M))
     r = jnp.where(jnp.any(cut), (jnp.argmax(cut) + 1) % M, r_long)
     j = r + jnp.arange(M + 1)
     qr = qd[j]

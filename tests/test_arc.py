@@ -165,6 +165,39 @@ def test_a_circle_round_which_an_unlimited_joint_gains_a_turn_is_tracked_through
     np.testing.assert_allclose(dtl[0], (g1, g0 + 2 * np.pi * r), atol=1e-9)
 
 
+def test_a_lap_of_a_joint_gaining_a_turn_is_split_where_its_longest_stretch_round_and_round_starts(tmp_path):
+    """As above with q1's range [-2 pi, 2 pi] (two turns): round and round the circle q1's
+    continuous angle gains 2 pi a lap, and one shift holds it over at most two laps, longest from
+    where q1 = 0 (then it rises to 4 pi two laps on): the closed form's root of q1 = 0 at circle
+    angle 0.98415 rad. The lap is split there, wherever the seam is: GTL one lap from it, DTL(0.66)
+    from it to the closed form's gap and from the gap round to it, at start angles 0 and 2 (the
+    lap's stop was found as the first, in grid order, of the starts whose stretch reached a lap:
+    the seam, so DTL(0.66) read 0.38 + 6.26 m at angle 0 and 5.52 + 1.12 m at angle 2)."""
+    r = 1.2
+    lo_q, hi_q = -2 * np.pi, 2 * np.pi
+
+    def q1(phi):  # (the paper arm's elbow branch at circle angle phi)
+        p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
+        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
+
+    root = bisect(q1, 0.9, 1.1)
+    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
+    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / 0.66  # noqa: E731
+    gap = bisect(g, np.pi + 0.1, 3.6), bisect(g, 3.6, 4.6)  # (circle angles, about 3.455 and 4.204)
+    for angle in (0.0, 2.0):
+        lay = _q1_stop_layout(tmp_path, angle, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=r)
+        phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.66)
+        assert len(gtl) == 1 and abs(gtl[0][1] - gtl[0][0] - 2 * np.pi * r) < 1e-9
+        assert len(dtl) == 2, (angle, dtl)
+        # (ends to the refinement's bisection, 1e-9 rad; phases mod 2 pi)
+        np.testing.assert_allclose([phase(gtl[0][0]), phase(dtl[0][0]), phase(dtl[1][1])], root, atol=1e-9)
+        np.testing.assert_allclose([phase(dtl[0][1]), phase(dtl[1][0])], gap, atol=1e-9)
+        for x0, x1 in dtl:
+            th = np.unwrap(np.array([q1(x / r + angle) for x in np.linspace(x0, x1, 4001)[1:-1]]))
+            assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in range(-3, 4)), (angle, x0, x1)
+
+
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
                          ids=["inside", "concentric", "leaves-the-workspace"])
 def test_vbar_on_arcs_matches_the_closed_form(tmp_path, centre, radius):
