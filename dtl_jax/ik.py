@@ -460,7 +460,7 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     # hold it from every start in the first, so that the longest is found, not the first of
     # those reaching a cap (capped at a lap, the first in grid order: where the seam lies).
     M = N - 1
-    K = int(np.ceil(np.max(np.where(turn, np.asarray(robot.q_upper, float) - np.asarray(robot.q_lower, float), 0.0)) / (2 * np.pi))) + 2
+    K = min(int(np.ceil(np.max(np.where(turn, np.asarray(robot.q_upper, float) - np.asarray(robot.q_lower, float), 0.0)) / (2 * np.pi))) + 2, MAX_LAPS)
     cyc = jnp.asarray(closed) & same & states.valid[0] & states.valid[-1]
     qd = jnp.concatenate([q[:M]] * K + [q[:1]])
     cutd = jnp.concatenate([cut] * K)
@@ -489,6 +489,11 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
                       pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc)
 
 
+#: Laps of a whole circle's grid searched for its longest stretch round and round (static, to
+#: bound the program): enough where no range with both ends finite is wider than MAX_LAPS - 2
+#: turns; with a wider one stretches are measured up to MAX_LAPS - 1 laps, and of those reaching
+#: that the first in grid order is taken (where the seam lies may then move the lap's stop).
+MAX_LAPS = 8
 #: A hinge's range this wide or wider [rad], both ends finite, may hold an angle with two shifts
 #: (a turn, less the ends' rounding ``RANGE_SHIFT_TOL`` with a wide margin).
 TURN_RANGE = 2 * np.pi * (1 - 1e-3)
