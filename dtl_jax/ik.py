@@ -365,6 +365,9 @@ class RangeStops(NamedTuple):
     # motion joined end to first (a closed path's seam, the same point: one configuration, on
     # one branch, and one shift fits both; ``tracking._wrap``).
     seam: jax.Array
+    # (N - 1,) bool: neighbours in the GTL reached by different walks that are one motion
+    # (:func:`walk_junctions`; all False where the caller gave none): not cut there.
+    joined: jax.Array
 
 
 def _shifts(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -395,13 +398,30 @@ RANGE_SHIFT_TOL = 16
 SEAM_Q_TOL = 1e-3
 
 
-def motion_cuts(states: PointState) -> jax.Array:
+def motion_cuts(states: PointState, joined=None) -> jax.Array:
     """(N - 1,) bool: where grid points i and i + 1 are not one tracking motion: either is out of
-    the GTL, det J changes sign between them (a singular point) or different walks reached them."""
-    return ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] == states.piece[1:]))
+    the GTL, det J changes sign between them (a singular point) or different walks reached them
+    (unless ``joined``, (N - 1,) bool from :func:`walk_junctions`, says they are one branch)."""
+    one_walk = states.piece[:-1] == states.piece[1:]
+    if joined is not None:
+        one_walk = one_walk | joined
+    return ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & one_walk)
 
 
-def range_stops(robot: Robot, states: PointState, closed=False, split_round: bool | None = None) -> RangeStops:
+def walk_junctions(robot: Robot, line: Line, lam: jax.Array, states: PointState, slots: int) -> jax.Array:
+    """(N - 1,) bool: neighbours in the GTL with one det J sign, reached by different walks
+    (``walk_pieces``), that are on one branch: Newton from the left one's q lands on the right
+    one's, to ``SAME_CARRY`` with hinges on the circle (each point's q is its own wrap: where a
+    range is a turn wide two walks may hold one angle a turn apart). The first ``slots`` (static)
+    such neighbours are tried; any beyond count as a change of branch."""
+    touch = states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] != states.piece[1:])
+    (jk,) = jnp.nonzero(touch, size=slots, fill_value=0)
+    st_k = jax.vmap(lambda k: solve_point(robot, line, lam[k + 1], states.q[k]))(jk)
+    same = st_k.converged & (jnp.max(joint_gap(robot, st_k.q, states.q[jk + 1]), axis=-1) <= SAME_CARRY)
+    return jnp.zeros_like(touch).at[jk].set(touch[jk] & same)
+
+
+def range_stops(robot: Robot, states: PointState, closed=False, split_round: bool | None = None, joined=None) -> RangeStops:
     """Where a tracking motion along a grid hits a joint's range end that every point's own check
     passes: a hinge moves continuously, so a range of a turn or more (say [-pi, pi]) holds every
     angle after a shift by 2 pi, but the joint cannot jump a turn mid-track; nor can one whose
@@ -429,6 +449,8 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
         split_round: (static) whether a closed path's split round the circle is built: None
             where some hinge's range is a turn wide (elsewhere it gives the split along the
             grid, which tests/test_ik.py checks by building it anyway).
+        joined: (N - 1,) bool, :func:`walk_junctions`: where two walks meet on one branch the
+            motion runs on (else every change of walk is a cut).
 
     Returns:
         RangeStops: the stops (never at a cut), per point the turns, per cell the side and the
@@ -437,7 +459,8 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     """
     q = states.q
     N = q.shape[0]
-    cut = motion_cuts(states)
+    joined = jnp.zeros(N - 1, bool) if joined is None else jnp.asarray(joined)
+    cut = motion_cuts(states, joined)
     sp = _split(robot, q, cut)
     # The seam joins where the two ends are one configuration (q[0] continues q[-1]: the same
     # branch; the walks that reached them may differ, as the walk from the seed does not run
@@ -450,7 +473,7 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
         # (Off a closed path the seam joins nothing. Where no range is a turn wide, every point
         # allows at most one shift: the stops are where it changes, wherever a scan starts,
         # and a joint gaining a turn round a circle passes its range's gap, a stop on the grid.)
-        return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same)
+        return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same, joined)
     # Round the circle (M points, M cells; the grid's last point is its first): the points K
     # times over, then the grid rolled to start after the first cut, or where there is none at
     # the longest stretch round and round it, and split there; its last cell (back to its start)
@@ -486,7 +509,7 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     t_o = sr.t[pts] + jax.vmap(lambda qa, qb: _turns_between(robot, qa, qb))(qr[pts], q)
     pick = lambda x_c, x_l: jnp.where(cyc, x_c, x_l)  # noqa: E731
     return RangeStops(pick(stop_r[cells], sp.stop), pick(t_o, sp.t), pick(right_r[cells], sp.from_right),
-                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc)
+                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc, joined)
 
 
 #: Laps of a whole circle's grid searched for its longest stretch round and round (static, to

@@ -177,7 +177,8 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed, entries=False)  # compile time: see ik_along_line
     closed = _ik.closed_grid(line, lam)
-    stops = _ik.range_stops(robot, states, closed)  # (once: the refinement and the windows both split there)
+    joined = _ik.walk_junctions(robot, line, lam, states, n_iv)
+    stops = _ik.range_stops(robot, states, closed, joined=joined)  # (once: the refinement and the windows both split there)
     iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT, stops)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
@@ -211,7 +212,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
-    cell_bad = _ik.motion_cuts(states) | stops.stop  # (and a joint's range end each point passes)
+    cell_bad = _ik.motion_cuts(states, stops.joined) | stops.stop  # (and a joint's range end each point passes)
     # On a closed path a window may run through the seam (where the intervals join there): the
     # grid's points and cells twice over (its last point is its first), windows starting in the
     # first turn.

@@ -172,7 +172,8 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         speed: line speed v [m/s] for the DTL; 0 for the GTL.
         max_intervals: root slots / 2 (static): every slot is bisected, so fewer is cheaper.
         bisect_steps: bisection steps per root (static).
-        stops: ``ik.range_stops`` of these states on this grid, where the caller has them.
+        stops: ``ik.range_stops`` of these states on this grid (with their
+            ``ik.walk_junctions``), where the caller has them.
     """
     p = _predicate(states, speeds, speed)
     N = lam.shape[0]
@@ -185,19 +186,18 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # Neighbours in P reached by different walks (``ik.walk_pieces``): on one branch when Newton
     # from the left one's q lands on the right one's; else a change of branch, which the robot
     # cannot track through: the left branch's stretch ends and the right one's starts there.
+    # (``ik.walk_junctions``, from the GTL's states: the joint stops run on through one.)
+    if stops is None:
+        joined = _ik.walk_junctions(robot, line, lam, states, max_intervals)
+        stops = _ik.range_stops(robot, states, _ik.closed_grid(line, lam), joined=joined)  # (round a whole circle)
     touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
-    (jk,) = jnp.nonzero(touch, size=max_intervals, fill_value=0)
-    st_k = jax.vmap(lambda k: _ik.solve_point(robot, line, lam[k + 1], states.q[k]))(jk)
-    same = st_k.converged & (jnp.max(jnp.abs(st_k.q - states.q[jk + 1]), axis=-1) <= _ik.SAME_CARRY)
-    junction = touch.at[jk].set(touch[jk] & ~same)
+    junction = touch & ~stops.joined
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
     dip_e, lam_dip = _touching_singular_points(robot, line, lam, states, p)
     # A joint's range end that each point's own check passes (a hinge's range of a turn, or one
     # whose gap between its ends the grid stepped over): the robot cannot track through it.
     # From the GTL's states alone: every DTL splits where the GTL does (a split between two
     # points in P; one beside a point out of P is already an interval's end).
-    if stops is None:
-        stops = _ik.range_stops(robot, states, _ik.closed_grid(line, lam))  # (round a whole circle)
     stop_e = jnp.concatenate([jnp.array([False]), stops.stop & p[:-1] & p[1:], jnp.array([False])])  # (N+1,)
     split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a

@@ -157,6 +157,37 @@ STOP_CASES = {
 }
 
 
+def test_two_walks_holding_one_angle_a_turn_apart_are_one_motion(tmp_path):
+    """Where a range is a turn wide each angle near its ends has two wraps, and two walks
+    (``ik.walk_pieces``) meeting there may hold one configuration a turn apart. The paper arm,
+    q1 in [-4.2, 4.2], on the line x = -1.3 (one shift holds the whole chord: GTL (-half, half)):
+    its states from the middle on given to a second walk holding q1 - 2 pi where that is in
+    the range (as such a walk would), the GTL and DTL(0.4) are those of the one walk, to the
+    bisection (they were split at the junction, which compared the two q by plain difference,
+    and the joint stops cut at every change of walk)."""
+    import jax.numpy as jnp
+
+    from dtl_jax import speed, tracking
+
+    lay = q1_opened_layout(tmp_path, -4.2, 4.2)
+    _, args, _ = tracking._query_args(lay, tracking.GRID)
+    states, sp = speed.evaluate_line_jit(lay.robot, *args)
+    N = states.q.shape[0]
+    later = np.arange(N) > N // 2 - 64
+    q1 = np.asarray(states.q[:, 0])
+    shifted = later & (q1 - 2 * np.pi >= -4.2)
+    assert shifted[N // 2 - 63] and not shifted.all()  # (the junction at a point held a turn apart)
+    moved = states._replace(q=states.q.at[:, 0].set(jnp.where(shifted, q1 - 2 * np.pi, q1)), piece=jnp.where(later, 1, 0).astype(states.piece.dtype))
+    half = np.sqrt(4 - 1.3**2)
+    for v in (0.0, 0.4):
+        one = tracking._refine_jit(lay.robot, *args, states, sp, jnp.asarray(v)).as_list()
+        two = tracking._refine_jit(lay.robot, *args, moved, sp, jnp.asarray(v)).as_list()
+        assert len(one) == 1 and len(two) == 1, (v, one, two)
+        np.testing.assert_allclose(two, one, atol=ROOT_TOL)
+        if v == 0.0:
+            np.testing.assert_allclose(one, [(-half, half)], atol=GTL_TOL)
+
+
 @pytest.mark.parametrize("case", list(STOP_CASES))
 def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_layout, case):
     """A hinge's range of a turn or more holds every angle after a shift by 2 pi, and one a
