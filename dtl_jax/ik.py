@@ -405,7 +405,19 @@ def motion_cuts(states: PointState, joined=None) -> jax.Array:
     one_walk = states.piece[:-1] == states.piece[1:]
     if joined is not None:
         one_walk = one_walk | joined
-    return ~(states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & one_walk)
+    return ~(_one_branch_neighbours(states) & one_walk)
+
+
+def _one_branch_neighbours(states: PointState) -> jax.Array:
+    """(N - 1,) bool: grid points i and i + 1 both in the GTL with one det J sign."""
+    return states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0)
+
+
+def line_stops(robot: Robot, line: Line, lam: jax.Array, states: PointState, slots: int) -> RangeStops:
+    """:func:`range_stops` of a grid's states with its :func:`walk_junctions` (``slots`` of
+    them, static), round a whole circle (:func:`closed_grid`): what the refinement and the
+    placement search both split at."""
+    return range_stops(robot, states, closed_grid(line, lam), joined=walk_junctions(robot, line, lam, states, slots))
 
 
 def walk_junctions(robot: Robot, line: Line, lam: jax.Array, states: PointState, slots: int) -> jax.Array:
@@ -414,7 +426,7 @@ def walk_junctions(robot: Robot, line: Line, lam: jax.Array, states: PointState,
     one's, to ``SAME_CARRY`` with hinges on the circle (each point's q is its own wrap: where a
     range is a turn wide two walks may hold one angle a turn apart). The first ``slots`` (static)
     such neighbours are tried; any beyond count as a change of branch."""
-    touch = states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0) & (states.piece[:-1] != states.piece[1:])
+    touch = _one_branch_neighbours(states) & (states.piece[:-1] != states.piece[1:])
     (jk,) = jnp.nonzero(touch, size=slots, fill_value=0)
     st_k = jax.vmap(lambda k: solve_point(robot, line, lam[k + 1], states.q[k]))(jk)
     same = st_k.converged & (jnp.max(joint_gap(robot, st_k.q, states.q[jk + 1]), axis=-1) <= SAME_CARRY)

@@ -176,16 +176,14 @@ def _window_reduce(x, m, op, pad):
 def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed, entries=False)  # compile time: see ik_along_line
-    closed = _ik.closed_grid(line, lam)
-    joined = _ik.walk_junctions(robot, line, lam, states, n_iv)
-    stops = _ik.range_stops(robot, states, closed, joined=joined)  # (once: the refinement and the windows both split there)
+    stops = _ik.line_stops(robot, line, lam, states, n_iv)  # (once: the refinement and the windows both split there)
     iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT, stops)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
     # On a closed path (an arc's whole circle) an interval from the grid's first point and one to
     # its last are one stretch through the seam, as the query reports it (``tracking._wrap``):
     # the last counts the first's length too, where no joint's range end is at the seam.
-    closed = jnp.asarray(closed)
+    closed = jnp.asarray(_ik.closed_grid(line, lam))
     last = jnp.maximum(iv.count - 1, 0)
     span_tol = 1e-12 * (lam[-1] - lam[0])
     join = closed & iv.seam & (iv.count >= 2) & (iv.start[0] <= lam[0] + span_tol) & (iv.end[last] >= lam[-1] - span_tol)

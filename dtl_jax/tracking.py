@@ -172,8 +172,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         speed: line speed v [m/s] for the DTL; 0 for the GTL.
         max_intervals: root slots / 2 (static): every slot is bisected, so fewer is cheaper.
         bisect_steps: bisection steps per root (static).
-        stops: ``ik.range_stops`` of these states on this grid (with their
-            ``ik.walk_junctions``), where the caller has them.
+        stops: ``ik.line_stops`` of these states on this grid, where the caller has them.
     """
     p = _predicate(states, speeds, speed)
     N = lam.shape[0]
@@ -188,8 +187,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # cannot track through: the left branch's stretch ends and the right one's starts there.
     # (``ik.walk_junctions``, from the GTL's states: the joint stops run on through one.)
     if stops is None:
-        joined = _ik.walk_junctions(robot, line, lam, states, max_intervals)
-        stops = _ik.range_stops(robot, states, _ik.closed_grid(line, lam), joined=joined)  # (round a whole circle)
+        stops = _ik.line_stops(robot, line, lam, states, max_intervals)
     touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
     junction = touch & ~stops.joined
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
