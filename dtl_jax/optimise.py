@@ -176,7 +176,7 @@ def _window_reduce(x, m, op, pad):
 def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed, entries=False)  # compile time: see ik_along_line
-    stops = _ik.line_stops(robot, line, lam, states, n_iv)  # (once: the refinement and the windows both split there)
+    stops = _ik.line_stops(robot, line, lam, states, n_iv, sp.vbar)  # (once: the refinement and the windows both split there)
     iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT, stops)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)

@@ -187,14 +187,14 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # cannot track through: the left branch's stretch ends and the right one's starts there.
     # (``ik.walk_junctions``, from the GTL's states: the joint stops run on through one.)
     if stops is None:
-        stops = _ik.line_stops(robot, line, lam, states, max_intervals)
+        stops = _ik.line_stops(robot, line, lam, states, max_intervals, speeds.vbar)
     touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
     junction = touch & ~stops.joined
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
     dip_e, lam_dip = _touching_singular_points(robot, line, lam, states, p)
     # A joint's range end that each point's own check passes (a hinge's range of a turn, or one
     # whose gap between its ends the grid stepped over): the robot cannot track through it.
-    # From the GTL's states alone: every DTL splits where the GTL does (a split between two
+    # From the GTL's states and vbar (not the speed): every DTL splits where the GTL does (a split between two
     # points in P; one beside a point out of P is already an interval's end).
     stop_e = jnp.concatenate([jnp.array([False]), stops.stop & p[:-1] & p[1:], jnp.array([False])])  # (N+1,)
     split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)

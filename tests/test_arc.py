@@ -165,14 +165,16 @@ def test_a_circle_round_which_an_unlimited_joint_gains_a_turn_is_tracked_through
     np.testing.assert_allclose(dtl[0], (g1, g0 + 2 * np.pi * r), atol=1e-9)
 
 
-def test_a_lap_of_a_joint_gaining_a_turn_is_split_where_its_longest_stretch_round_and_round_starts(tmp_path):
+def test_a_lap_of_a_joint_gaining_a_turn_is_cut_where_vbar_is_least_so_a_dtl_piece_one_shift_holds_is_whole(tmp_path):
     """As above with q1's range [-2 pi, 2 pi] (two turns): round and round the circle q1's
-    continuous angle gains 2 pi a lap, and one shift holds it over at most two laps, longest from
-    where q1 = 0 (then it rises to 4 pi two laps on): the closed form's root of q1 = 0 at circle
-    angle 0.98415 rad. The lap is split there, wherever the seam is: GTL one lap from it, DTL(0.66)
-    from it to the closed form's gap and from the gap round to it, at start angles 0 and 2 (the
-    lap's stop was found as the first, in grid order, of the starts whose stretch reached a lap:
-    the seam, so DTL(0.66) read 0.38 + 6.26 m at angle 0 and 5.52 + 1.12 m at angle 2)."""
+    continuous angle gains 2 pi a lap, and one shift holds it over at most two laps (longest from
+    where q1 = 0), so it holds a lap from any start. The lap is cut at the grid point of least
+    vbar (the closed form's, within a grid cell: in the gap of eps > 1 / 0.66), wherever the seam
+    is: the GTL is one lap from there and DTL(0.66) one interval, from the closed form's gap's end
+    round to its start (6.641 m), each fitting one shift of the closed form's q1. (Cut where the
+    longest stretch starts, at q1 = 0, circle angle 0.98415 rad, DTL(0.66) read two pieces,
+    2.97 + 3.68 m, where one shift holds the whole; cut at the first start in grid order, the
+    seam, 0.38 + 6.26 m at angle 0 and 5.52 + 1.12 m at angle 2.)"""
     r = 1.2
     lo_q, hi_q = -2 * np.pi, 2 * np.pi
 
@@ -180,19 +182,25 @@ def test_a_lap_of_a_joint_gaining_a_turn_is_split_where_its_longest_stretch_roun
         p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
         return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
 
-    root = bisect(q1, 0.9, 1.1)
     arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
-    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / 0.66  # noqa: E731
+    eps = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm)  # noqa: E731
+    g = lambda phi: eps(phi) - 1 / 0.66  # noqa: E731
     gap = bisect(g, np.pi + 0.1, 3.6), bisect(g, 3.6, 4.6)  # (circle angles, about 3.455 and 4.204)
+    phis = np.linspace(0.0, 2 * np.pi, 20001)
+    slowest = phis[np.argmax([eps(x) for x in phis])]  # (to 3e-4 rad, well inside a grid cell)
+    assert gap[0] < slowest < gap[1]
+    cell = 2 * np.pi / (dtl_jax.tracking.GRID - 1)  # [rad] the grid's spacing round the circle
     for angle in (0.0, 2.0):
         lay = _q1_stop_layout(tmp_path, angle, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=r)
         phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.66)
         assert len(gtl) == 1 and abs(gtl[0][1] - gtl[0][0] - 2 * np.pi * r) < 1e-9
-        assert len(dtl) == 2, (angle, dtl)
+        # The least vbar among grid points: within a cell of the closed form's (plus its 3e-4 rad).
+        assert abs(phase(gtl[0][0]) - slowest) < cell + 1e-3, (angle, gtl)
+        assert len(dtl) == 1, (angle, dtl)
         # (ends to the refinement's bisection, 1e-9 rad; phases mod 2 pi)
-        np.testing.assert_allclose([phase(gtl[0][0]), phase(dtl[0][0]), phase(dtl[1][1])], root, atol=1e-9)
-        np.testing.assert_allclose([phase(dtl[0][1]), phase(dtl[1][0])], gap, atol=1e-9)
+        np.testing.assert_allclose([phase(dtl[0][0]), phase(dtl[0][1])], gap[::-1], atol=1e-9)
+        assert gtl[0][0] < dtl[0][0] < dtl[0][1] < gtl[0][1]
         for x0, x1 in dtl:
             th = np.unwrap(np.array([q1(x / r + angle) for x in np.linspace(x0, x1, 4001)[1:-1]]))
             assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in range(-3, 4)), (angle, x0, x1)
