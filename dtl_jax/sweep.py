@@ -625,10 +625,8 @@ def _region(robot, with_gtl, limits, line, feet, dirs, lams, seed, speed):
     def one(foot, b, lam):
         ln = _member(line, foot, b)
         states, sp = _speed.evaluate_line(robot, limits, ln, lam, seed)
-        # (the stops once: the DTL and the GTL split at the same places)
-        stops = _ik.line_stops(robot, ln, lam, states, _tracking.MAX_INTERVALS, sp.vbar) if with_gtl else None
-        iv = _tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, speed, stops=stops)
-        return iv, (_tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, jnp.zeros_like(speed), stops=stops) if with_gtl else None)
+        iv = _tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, speed)
+        return iv, (_tracking.refine_intervals(robot, limits, ln, lam, seed, states, sp, jnp.zeros_like(speed)) if with_gtl else None)
 
     return jax.vmap(one)(feet, dirs, lams)
 
