@@ -413,11 +413,12 @@ def _one_branch_neighbours(states: PointState) -> jax.Array:
     return states.valid[:-1] & states.valid[1:] & (states.sign[:-1] * states.sign[1:] > 0)
 
 
-def line_stops(robot: Robot, line: Line, lam: jax.Array, states: PointState, slots: int, vbar: jax.Array | None = None) -> RangeStops:
+def line_stops(robot: Robot, line: Line, lam: jax.Array, states: PointState, slots: int, hold: jax.Array | None = None) -> RangeStops:
     """:func:`range_stops` of a grid's states with its :func:`walk_junctions` (``slots`` of
-    them, static), round a whole circle (:func:`closed_grid`), a lap cut where ``vbar`` (N,)
-    [m/s] is least: what the refinement and the placement search both split at."""
-    return range_stops(robot, states, closed_grid(line, lam), joined=walk_junctions(robot, line, lam, states, slots), vbar=vbar)
+    them, static), round a whole circle (:func:`closed_grid`), for the intervals of ``hold``
+    ((N,) bool: a DTL's points; None: the GTL's): what the refinement and the placement search
+    both split at."""
+    return range_stops(robot, states, closed_grid(line, lam), joined=walk_junctions(robot, line, lam, states, slots), hold=hold)
 
 
 def walk_junctions(robot: Robot, line: Line, lam: jax.Array, states: PointState, slots: int) -> jax.Array:
@@ -433,7 +434,7 @@ def walk_junctions(robot: Robot, line: Line, lam: jax.Array, states: PointState,
     return jnp.zeros_like(touch).at[jk].set(touch[jk] & same)
 
 
-def range_stops(robot: Robot, states: PointState, closed=False, split_round: bool | None = None, joined=None, vbar=None) -> RangeStops:
+def range_stops(robot: Robot, states: PointState, closed=False, split_round: bool | None = None, joined=None, hold=None) -> RangeStops:
     """Where a tracking motion along a grid hits a joint's range end that every point's own check
     passes: a hinge moves continuously, so a range of a turn or more (say [-pi, pi]) holds every
     angle after a shift by 2 pi, but the joint cannot jump a turn mid-track; nor can one whose
@@ -449,13 +450,11 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     the two ends are one configuration, the grid is taken round: from a cut, or where there is
     none from the circle's longest stretch, so that where the seam lies changes nothing; a joint
     with both range ends finite that gains a turn round it stops there (one lap), one with an
-    unlimited end laps on. Where one shift holds a lap from many starts, the lap is cut at the
-    grid point of least ``vbar`` it may start after, so that every DTL(v) with v above the
-    circle's least vbar has its gap there and each of its pieces whole (cut where a stretch
-    starts, a piece one shift holds could be split). (Only where some hinge's range is a turn wide, ``TURN_RANGE``:
+    unlimited end laps on. (Only where some hinge's range is a turn wide, ``TURN_RANGE``:
     elsewhere each point allows one shift at most, and the split along the grid is the same.) A
-    function of the GTL's states (and vbar) alone, not of the speed asked for, so that the GTL,
-    every DTL (whose intervals lie in the GTL's) and the search's windows split at the same places.
+    function of the GTL's states and the points held (``hold``): a DTL's pieces are each split by
+    themselves, so that one that one shift holds stays whole where the GTL's canonical split (or a
+    whole circle's lap) would cut it; such a piece then lies in no one GTL interval.
 
     Args:
         robot: the arm (static).
@@ -466,8 +465,8 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
             grid, which tests/test_ik.py checks by building it anyway).
         joined: (N - 1,) bool, :func:`walk_junctions`: where two walks meet on one branch the
             motion runs on (else every change of walk is a cut).
-        vbar: (N,) [m/s] the points' max line speed (``speed.point_speed``), where a lap is cut
-            (None: where the longest stretch round and round starts).
+        hold: (N,) bool, the points of the intervals split (a DTL's predicate, within the
+            GTL; None: the GTL's): a cell with a point out of it is a cut.
 
     Returns:
         RangeStops: the stops (never at a cut), per point the turns, per cell the side and the
@@ -478,6 +477,10 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     N = q.shape[0]
     joined = jnp.zeros(N - 1, bool) if joined is None else jnp.asarray(joined)
     cut = motion_cuts(states, joined)
+    held = states.valid
+    if hold is not None:  # (a DTL's pieces are each split by themselves)
+        held = held & jnp.asarray(hold)
+        cut = cut | ~(held[:-1] & held[1:])
     sp = _split(robot, q, cut)
     # The seam joins where the two ends are one configuration (q[0] continues q[-1]: the same
     # branch; the walks that reached them may differ, as the walk from the seed does not run
@@ -501,20 +504,11 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     # those reaching a cap (capped at a lap, the first in grid order: where the seam lies).
     M = N - 1
     K = min(int(np.ceil(np.max(np.where(turn, np.asarray(robot.q_upper, float) - np.asarray(robot.q_lower, float), 0.0)) / (2 * np.pi))) + 2, MAX_LAPS)
-    cyc = jnp.asarray(closed) & same & states.valid[0] & states.valid[-1]
+    cyc = jnp.asarray(closed) & same & held[0] & held[-1]
     qd = jnp.concatenate([q[:M]] * K + [q[:1]])
     cutd = jnp.concatenate([cut] * K)
     fd = _reach(robot, qd, cutd)[3]
-    reach = fd[:M] - jnp.arange(M)
-    r_long = jnp.argmax(jnp.minimum(reach, (K - 1) * M))
-    if vbar is not None:
-        # A lap from r (one shift holding it, reach >= M) is cut in the cell before r, at point
-        # r - 1 (walked back from r nothing fails in it): there, where vbar is least. (inf, at
-        # eps = 0, capped so that such a start still beats one that holds no lap.)
-        v_cut = jnp.roll(jnp.asarray(vbar)[:M], 1)
-        full = reach >= M
-        score = jnp.where(full, jnp.minimum(v_cut, jnp.finfo(v_cut.dtype).max), jnp.inf)
-        r_long = jnp.where(jnp.any(full), jnp.argmin(score), r_long)
+    r_long = jnp.argmax(jnp.minimum(fd[:M] - jnp.arange(M), (K - 1) * M))
     r = jnp.where(jnp.any(cut), (jnp.argmax(cut) + 1) % M, r_long)
     j = r + jnp.arange(M + 1)
     qr = qd[j]

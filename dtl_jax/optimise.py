@@ -176,7 +176,12 @@ def _window_reduce(x, m, op, pad):
 def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     """Primal of :func:`line_measures`, with what its tangent rule needs."""
     states, sp = _speed.evaluate_line(robot, limits, line, lam, seed, entries=False)  # compile time: see ik_along_line
-    stops = _ik.line_stops(robot, line, lam, states, n_iv, sp.vbar)  # (once: the refinement and the windows both split there)
+    # The DTL's pieces are split each by itself (``ik.range_stops``' hold); the windows, which
+    # may span its gaps, where the GTL is. (The junctions once, for both.)
+    joined = _ik.walk_junctions(robot, line, lam, states, n_iv)
+    closed_g = _ik.closed_grid(line, lam)
+    stops = _ik.range_stops(robot, states, closed_g, joined=joined, hold=_tracking._predicate(states, sp, speed))
+    stops_g = _ik.range_stops(robot, states, closed_g, joined=joined)
     iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT, stops)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
@@ -210,7 +215,7 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # that speed.
     vb = jnp.where(states.valid, sp.vbar, 0.0)
     vlo = jnp.where(states.valid, sp.vmin, jnp.inf)
-    cell_bad = _ik.motion_cuts(states, stops.joined) | stops.stop  # (and a joint's range end each point passes)
+    cell_bad = _ik.motion_cuts(states, joined) | stops_g.stop  # (and a joint's range end each point passes)
     # On a closed path a window may run through the seam (where the intervals join there): the
     # grid's points and cells twice over (its last point is its first), windows starting in the
     # first turn.

@@ -172,7 +172,7 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
         speed: line speed v [m/s] for the DTL; 0 for the GTL.
         max_intervals: root slots / 2 (static): every slot is bisected, so fewer is cheaper.
         bisect_steps: bisection steps per root (static).
-        stops: ``ik.line_stops`` of these states on this grid, where the caller has them.
+        stops: ``ik.line_stops`` of these states on this grid for P, where the caller has them.
     """
     p = _predicate(states, speeds, speed)
     N = lam.shape[0]
@@ -187,15 +187,15 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     # cannot track through: the left branch's stretch ends and the right one's starts there.
     # (``ik.walk_junctions``, from the GTL's states: the joint stops run on through one.)
     if stops is None:
-        stops = _ik.line_stops(robot, line, lam, states, max_intervals, speeds.vbar)
+        stops = _ik.line_stops(robot, line, lam, states, max_intervals, p)
     touch = p[:-1] & p[1:] & (states.piece[:-1] != states.piece[1:]) & ~flip
     junction = touch & ~stops.joined
     flip_e = jnp.concatenate([jnp.array([False]), flip, jnp.array([False])])  # (N+1,)
     dip_e, lam_dip = _touching_singular_points(robot, line, lam, states, p)
     # A joint's range end that each point's own check passes (a hinge's range of a turn, or one
     # whose gap between its ends the grid stepped over): the robot cannot track through it.
-    # From the GTL's states and vbar (not the speed): every DTL splits where the GTL does (a split between two
-    # points in P; one beside a point out of P is already an interval's end).
+    # From the states and P (``ik.range_stops``' hold): each of P's pieces is split by itself,
+    # only where no one shift holds it (never beside a point out of P: an interval's end there).
     stop_e = jnp.concatenate([jnp.array([False]), stops.stop & p[:-1] & p[1:], jnp.array([False])])  # (N+1,)
     split = flip_e | dip_e | stop_e | jnp.concatenate([jnp.array([False]), junction, jnp.array([False])])  # (N+1,)
     # Two root slots per gap, in lam order: slot 0 for a change or a split's end, slot 1 for a
@@ -408,8 +408,7 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
         else:
             needed = any(a >= np.pi * r for ivs in out for a, _ in ivs)
         gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0).as_list() if needed else []
-        seam = bool(refined[0].seam)  # the same for every speed: from the states alone
-        out = [arc_numbers(ivs, lo, hi, r, gtl, seam) for ivs in out]
+        out = [arc_numbers(ivs, lo, hi, r, gtl, bool(iv.seam)) for ivs, iv in zip(out, refined)]
     return out
 
 
@@ -444,8 +443,9 @@ def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[
 
     ``gtl`` is the GTL on [lo, hi] (as ``ivs`` are, before this): where it runs across the seam,
     an interval of ``ivs`` in its piece from lo is reported past pi r (+ 2 pi r) as that stretch
-    is, so that every DTL interval lies within the GTL interval that holds it, in its numbers
-    (a profile or figure over that stretch shows it where it is)."""
+    is, so that a DTL interval within a GTL interval lies within it in its numbers (a profile or
+    figure over that stretch shows it where it is; one that one shift holds through the GTL's
+    cut, ``ik.range_stops``' hold, lies in no one GTL interval)."""
     tol = 1e-12 * (hi - lo)
     crosses = lambda x: seam and len(x) >= 2 and x[0][0] <= lo + tol and x[-1][1] >= hi - tol  # noqa: E731
     if crosses(ivs):

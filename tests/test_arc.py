@@ -123,9 +123,10 @@ def test_a_whole_circle_is_split_at_a_joint_stop_wherever_its_seam_is(tmp_path, 
 def test_a_circle_round_which_a_joint_gains_a_turn_is_one_lap(tmp_path):
     """The paper arm on the circle about (0.3, 0) of r = 1.2 (the base inside it): q1 gains a turn
     per lap, and its range [1.1626, 7.7457] (a turn and 0.3 rad) holds one lap with one shift but
-    not more. The GTL is one lap (2 pi r) and DTL(0.66) two intervals within it, each fitting one
-    shift of the closed form's q1 (one interval of 6.64 m through the lap's start fitted none,
-    and ran past the GTL, a review found)."""
+    not more. The GTL is one lap (2 pi r) and DTL(0.66) two intervals meeting at a joint stop,
+    the circle less the closed form's gap, each fitting one shift of the closed form's q1 (one
+    interval of 6.64 m through the lap's start fitted none, a review found). The DTL's piece is
+    split by itself, not where the GTL's lap is cut: its stop lies elsewhere."""
     lo_q, hi_q = 1.1625568131471917, 7.745742120326778
     lay = _q1_stop_layout(tmp_path, 0.0, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=1.2)
     r = 1.2
@@ -134,9 +135,14 @@ def test_a_circle_round_which_a_joint_gains_a_turn_is_one_lap(tmp_path):
         p = _arc((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), lam)[0]
         return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
 
+    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))  # (eps does not depend on q1)
+    g = lambda x: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), x, arm) - 1 / 0.66  # noqa: E731
+    gap = bisect(g, -3.6, -3.0), bisect(g, -3.0, -2.3)
     gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.66)
     assert len(gtl) == 1 and abs(gtl[0][1] - gtl[0][0] - 2 * np.pi * r) < 1e-9
-    assert len(dtl) == 2 and all(gtl[0][0] - 1e-12 <= a < b <= gtl[0][1] + 1e-12 for a, b in dtl)
+    assert len(dtl) == 2 and dtl[0][1] == dtl[1][0], dtl
+    # (ends to the refinement's bisection, 1e-9 m)
+    np.testing.assert_allclose([dtl[0][0], dtl[1][1] - 2 * np.pi * r], gap[::-1], atol=1e-9)
     for x0, x1 in dtl:
         th = np.unwrap(np.array([q1(x) for x in np.linspace(x0, x1, 4001)[1:-1]]))
         assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in range(-3, 4)), (x0, x1)
@@ -165,16 +171,15 @@ def test_a_circle_round_which_an_unlimited_joint_gains_a_turn_is_tracked_through
     np.testing.assert_allclose(dtl[0], (g1, g0 + 2 * np.pi * r), atol=1e-9)
 
 
-def test_a_lap_of_a_joint_gaining_a_turn_is_cut_where_vbar_is_least_so_a_dtl_piece_one_shift_holds_is_whole(tmp_path):
+def test_a_lap_of_a_joint_gaining_a_turn_is_cut_where_its_longest_stretch_starts_and_a_dtl_piece_one_shift_holds_is_whole(tmp_path):
     """As above with q1's range [-2 pi, 2 pi] (two turns): round and round the circle q1's
-    continuous angle gains 2 pi a lap, and one shift holds it over at most two laps (longest from
-    where q1 = 0), so it holds a lap from any start. The lap is cut at the grid point of least
-    vbar (the closed form's, within a grid cell: in the gap of eps > 1 / 0.66), wherever the seam
-    is: the GTL is one lap from there and DTL(0.66) one interval, from the closed form's gap's end
-    round to its start (6.641 m), each fitting one shift of the closed form's q1. (Cut where the
-    longest stretch starts, at q1 = 0, circle angle 0.98415 rad, DTL(0.66) read two pieces,
-    2.97 + 3.68 m, where one shift holds the whole; cut at the first start in grid order, the
-    seam, 0.38 + 6.26 m at angle 0 and 5.52 + 1.12 m at angle 2.)"""
+    continuous angle gains 2 pi a lap, and one shift holds it over at most two laps, longest from
+    where q1 = 0 (then it rises to 4 pi two laps on): the closed form's root of q1 = 0 at circle
+    angle 0.98415 rad. The GTL is one lap from there, wherever the seam is. DTL(0.66) is one
+    interval, from the closed form's gap's end round to its start (6.641 m), through the GTL's
+    cut: a DTL piece is split by itself, and one shift of the closed form's q1 holds it. (Split
+    where the GTL is, DTL(0.66) read 2.97 + 3.68 m; with the lap cut at the seam, 0.38 + 6.26 m at
+    start angle 0 and 5.52 + 1.12 m at 2.)"""
     r = 1.2
     lo_q, hi_q = -2 * np.pi, 2 * np.pi
 
@@ -182,28 +187,55 @@ def test_a_lap_of_a_joint_gaining_a_turn_is_cut_where_vbar_is_least_so_a_dtl_pie
         p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
         return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
 
+    root = bisect(q1, 0.9, 1.1)
     arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
-    eps = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm)  # noqa: E731
-    g = lambda phi: eps(phi) - 1 / 0.66  # noqa: E731
+    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / 0.66  # noqa: E731
     gap = bisect(g, np.pi + 0.1, 3.6), bisect(g, 3.6, 4.6)  # (circle angles, about 3.455 and 4.204)
-    phis = np.linspace(0.0, 2 * np.pi, 20001)
-    slowest = phis[np.argmax([eps(x) for x in phis])]  # (to 3e-4 rad, well inside a grid cell)
-    assert gap[0] < slowest < gap[1]
-    cell = 2 * np.pi / (dtl_jax.tracking.GRID - 1)  # [rad] the grid's spacing round the circle
     for angle in (0.0, 2.0):
         lay = _q1_stop_layout(tmp_path, angle, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=r)
         phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
         gtl, dtl = dtl_jax.tracking.tracking_lines(lay, 0.66)
         assert len(gtl) == 1 and abs(gtl[0][1] - gtl[0][0] - 2 * np.pi * r) < 1e-9
-        # The least vbar among grid points: within a cell of the closed form's (plus its 3e-4 rad).
-        assert abs(phase(gtl[0][0]) - slowest) < cell + 1e-3, (angle, gtl)
         assert len(dtl) == 1, (angle, dtl)
         # (ends to the refinement's bisection, 1e-9 rad; phases mod 2 pi)
+        np.testing.assert_allclose(phase(gtl[0][0]), root, atol=1e-9)
         np.testing.assert_allclose([phase(dtl[0][0]), phase(dtl[0][1])], gap[::-1], atol=1e-9)
-        assert gtl[0][0] < dtl[0][0] < dtl[0][1] < gtl[0][1]
+        assert dtl_jax.dtl_length(lay, speed=0.66) == pytest.approx(r * (2 * np.pi - (gap[1] - gap[0])), abs=1e-8)
         for x0, x1 in dtl:
             th = np.unwrap(np.array([q1(x / r + angle) for x in np.linspace(x0, x1, 4001)[1:-1]]))
             assert any(np.all((th + 2 * np.pi * k >= lo_q) & (th + 2 * np.pi * k <= hi_q)) for k in range(-3, 4)), (angle, x0, x1)
+
+
+def test_a_dtl_piece_one_shift_holds_is_whole_across_the_gtls_lap_cut(tmp_path):
+    """q1's range [0.6835, 0.6835 + 2 pi + 1] on the circle about (0.3, 0) of r = 1.2 (q1 gains
+    a turn per lap): the GTL is one lap, cut at a range end; DTL(0.75) is the circle less the
+    closed form's gap of eps > 1 / 0.75, one piece of 4.696385 m that one shift (k = 1) of the
+    closed form's q1 holds, run through the GTL's cut: one interval at every start angle. (Split
+    where the GTL is, it read 1.160108 + 3.536277 m; with the lap cut at the grid point of least
+    vbar, a review found a 3.7-6.2 mm sliver and the rest, or one interval, as the angle turned.)"""
+    r, v = 1.2, 0.75
+    lo_q, hi_q = 0.6835, 0.6835 + 2 * np.pi + 1.0
+
+    def q1(phi):
+        p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
+        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
+
+    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
+    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / v  # noqa: E731
+    gap = bisect(g, 2.7, 3.0), bisect(g, 5.1, 5.4)  # (circle angles: eps > 1 / v between)
+    assert g(4.0) > 0 and g(1.0) < 0
+    th = np.unwrap([q1(x) for x in np.linspace(gap[1], gap[0] + 2 * np.pi, 20001)])
+    assert np.all(th + 2 * np.pi >= lo_q) and np.all(th + 2 * np.pi <= hi_q)  # shift 1 holds the piece
+    for angle in (0.0, 1.5, -2.5):
+        lay = _q1_stop_layout(tmp_path, angle, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=r)
+        phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
+        gtl, dtl = dtl_jax.tracking.tracking_lines(lay, v)
+        assert len(gtl) == 1 and abs(gtl[0][1] - gtl[0][0] - 2 * np.pi * r) < 1e-9
+        assert len(dtl) == 1, (angle, dtl)
+        # (ends to the refinement's bisection, 1e-9 rad; phases mod 2 pi)
+        np.testing.assert_allclose([phase(dtl[0][0]), phase(dtl[0][1])], gap[::-1], atol=1e-9)
+        # The GTL's cut (a range end) lies inside the piece, round the circle from its start.
+        assert 1e-3 < np.mod(phase(gtl[0][0]) - gap[1], 2 * np.pi) < gap[0] + 2 * np.pi - gap[1] - 1e-3, (angle, gtl, dtl)
 
 
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
