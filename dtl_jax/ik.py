@@ -368,6 +368,10 @@ class RangeStops(NamedTuple):
     # (N - 1,) bool: neighbours in the GTL reached by different walks that are one motion
     # (:func:`walk_junctions`; all False where the caller gave none): not cut there.
     joined: jax.Array
+    # (N - 1, n): at a cut in cell i, the shifts of the interval starting at point i + 1 (those of
+    # the one ending at point i are walk_lo/walk_hi's): an end in the cut's cell stays in them.
+    rise_lo: jax.Array
+    rise_hi: jax.Array
 
 
 def _shifts(robot: Robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -493,7 +497,7 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
         # (Off a closed path the seam joins nothing. Where no range is a turn wide, every point
         # allows at most one shift: the stops are where it changes, wherever a scan starts,
         # and a joint gaining a turn round a circle passes its range's gap, a stop on the grid.)
-        return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same, joined)
+        return RangeStops(sp.stop, sp.t, sp.from_right, sp.walk_lo, sp.walk_hi, same, joined, sp.own_lo[1:], sp.own_hi[1:])
     # Round the circle (M points, M cells; the grid's last point is its first): the points K
     # times over, then the grid rolled to start after the first cut, or where there is none at
     # the longest stretch round and round it, and split there; its last cell (back to its start)
@@ -528,8 +532,12 @@ def range_stops(robot: Robot, states: PointState, closed=False, split_round: boo
     pts = jnp.concatenate([cells, ((M - r) % M)[None]])
     t_o = sr.t[pts] + jax.vmap(lambda qa, qb: _turns_between(robot, qa, qb))(qr[pts], q)
     pick = lambda x_c, x_l: jnp.where(cyc, x_c, x_l)  # noqa: E731
+    # (the interval from rolled point M, the last, is the one from its first: the rolled start)
+    rise_lo_r = jnp.concatenate([sr.own_lo[1:M], sr.own_lo[:1]])
+    rise_hi_r = jnp.concatenate([sr.own_hi[1:M], sr.own_hi[:1]])
     return RangeStops(pick(stop_r[cells], sp.stop), pick(t_o, sp.t), pick(right_r[cells], sp.from_right),
-                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc, joined)
+                      pick(lo_r[cells], sp.walk_lo), pick(hi_r[cells], sp.walk_hi), cyc, joined,
+                      pick(rise_lo_r[cells], sp.own_lo[1:]), pick(rise_hi_r[cells], sp.own_hi[1:]))
 
 
 #: Laps of a whole circle's grid searched for its longest stretch round and round (static, to
@@ -572,6 +580,8 @@ class _Split(NamedTuple):
     f: jax.Array  # (N,) each point's forward reach
     f_lo: jax.Array  # (N, n) shifts accumulated forward at each point
     f_hi: jax.Array
+    own_lo: jax.Array  # (N, n) at a run's first point, the shifts of the interval starting there
+    own_hi: jax.Array
 
 
 def _reach(robot: Robot, q: jax.Array, cut: jax.Array):
@@ -663,7 +673,11 @@ def _split(robot: Robot, q: jax.Array, cut: jax.Array) -> _Split:
     before = (cell == s_c - 1)[:, None]
     walk_lo = jnp.where(before, f_lo[f_s], jnp.where(from_right[:, None], b_lo[1:], f_lo[:-1]))
     walk_hi = jnp.where(before, f_hi[f_s], jnp.where(from_right[:, None], b_hi[1:], f_hi[:-1]))
-    return _Split(stop, t, from_right, walk_lo, walk_hi, f, f_lo, f_hi)
+    # A run's first point j (<= s): its interval is the longest stretch where j = s, else the
+    # backward pass's (accumulated from its right end back to j).
+    own_lo = jnp.where((s == idx)[:, None], f_lo[f], b_lo)
+    own_hi = jnp.where((s == idx)[:, None], f_hi[f], b_hi)
+    return _Split(stop, t, from_right, walk_lo, walk_hi, f, f_lo, f_hi, own_lo, own_hi)
 
 
 def within_shifts(robot: Robot, q_ref: jax.Array, t_ref: jax.Array, k_lo: jax.Array, k_hi: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -211,20 +211,22 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     true_i = jnp.where(rising, hi_i, lo_i)  # the grid point where P holds
     at_edge = ((idx == 0) | (idx == N)) & ~is_split  # P holds at the grid's end: the interval ends there
 
-    def bisect(a_true, b_false, q_true):
+    def bisect(a_true, b_false, q_true, t_true, k_lo, k_hi, held):
         s_true = _ik.point_state(robot, line, a_true, q_true).sign
 
         def step(_, c):
-            a, b, q = c
+            a, b, q, t = c
             mid = 0.5 * (a + b)
             st = _ik.solve_point(robot, line, mid, q)
             sp = _speed.point_speed(robot, limits, line, mid, st, seed)
             # On the true end's branch: det J's sign changed means a singular point crossed
-            # (at a change of branch the other side's branch may go on past it, regular).
-            ok = _predicate(st, sp, speed) & (st.sign == s_true)
-            return jnp.where(ok, mid, a), jnp.where(ok, b, mid), jnp.where(ok & st.converged, st.q, q)
+            # (at a change of branch the other side's branch may go on past it, regular). Where
+            # ``held``, also within the interval's shifts: a joint's range end before P's end.
+            fits, t_mid = _ik.within_shifts(robot, q, t, k_lo, k_hi, st.q)
+            ok = _predicate(st, sp, speed) & (st.sign == s_true) & (fits | ~held)
+            return jnp.where(ok, mid, a), jnp.where(ok, b, mid), jnp.where(ok & st.converged, st.q, q), jnp.where(ok & st.converged, t_mid, t)
 
-        a, b, _ = jax.lax.fori_loop(0, bisect_steps, step, (a_true, b_false, q_true))
+        a, b, _, _ = jax.lax.fori_loop(0, bisect_steps, step, (a_true, b_false, q_true, t_true))
         return 0.5 * (a + b)
 
     def singular_point(a, b, q, s, t, k_lo, k_hi):
@@ -252,7 +254,13 @@ def refine_intervals(robot: Robot, limits: _speed.Limits, line: _ik.Line, lam: j
     w0, w1 = jnp.where(right, hi_i, lo_i), jnp.where(right, lo_i, hi_i)
     lam_sing = jax.vmap(singular_point)(lam[w0], lam[w1], states.q[w0], states.sign[w0], stops.turns[w0], stops.walk_lo[cell], stops.walk_hi[cell])
     b = jnp.where(flip_e[idx] | stop_e[idx], lam_sing, jnp.where(dip_e[idx], lam_dip[idx], b))
-    root = jax.vmap(bisect)(a, b, states.q[true_i])
+    # Where P changes in a cell (no split), its interval's shifts hold up to the end too: a joint
+    # reaching its range end between the last point in P and P's end ends it there (the sliver
+    # past it, another shift's, narrower than the cell, is left out).
+    held = ~is_split & ~at_edge
+    k_lo = jnp.where(rising[:, None], stops.rise_lo[cell], stops.walk_lo[cell])
+    k_hi = jnp.where(rising[:, None], stops.rise_hi[cell], stops.walk_hi[cell])
+    root = jax.vmap(bisect)(a, b, states.q[true_i], stops.turns[true_i], k_lo, k_hi, held)
     root = jnp.where(at_edge, lam[true_i], root)
     start = root[0::2]
     end = root[1::2]

@@ -356,3 +356,45 @@ def test_scara_gtl_is_the_seeds_elbow_alone_on_straight_lines():
                 prof = dtl_jax.speed_profile(lay, lam)
                 np.testing.assert_array_equal(prof.in_gtl, (prof.lam > ref[0][0]) & (prof.lam < ref[0][1]))
                 assert np.all(prof.q[prof.in_gtl, 1] > 0)
+
+
+def test_a_joint_range_end_in_a_dtl_pieces_last_cell_ends_it(tmp_path):
+    """The paper arm on x = -1.3 with q1 in [-hi, hi], hi just under the closed form's q1 at
+    DTL(0.7)'s start f_lo (3.367993 rad; a range wider than a turn): shift 0 fails until q1 falls
+    to hi, 0.090 mm into the DTL, and shift -1 (q1 >= 2 pi - hi) further on, so the DTL starts
+    where q1 = hi (the sliver before it, shift -1's, narrower than a grid cell, is left out). Its
+    end is found in the cell where P changes, bisected within its interval's shifts (a review
+    found DTL (-1.170007, 1.059607) m, which no shift holds). With the range end 3.59 mm in (on
+    the search's 512-point grid, in the cell where P changes) the search's longest interval is
+    the query's (it read 2.229614 m, the whole DTL, where the query's is 2.226020), its gradient
+    in the offset the central differences'."""
+    from conftest import central_differences
+    from twolink_reference import bisect
+
+    v = 0.7
+
+    def q1(lam):  # (the elbow branch on x = -1.3, as tests/twolink_reference.py's q1_level_on_x_line)
+        return np.pi - np.arctan(lam / 1.3) - 0.5 * np.arccos(np.clip((1.3**2 + lam**2 - 2.0) / 2.0, -1, 1))
+
+    (f_lo, f_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, v)
+    hi = float(q1(f_lo) - 1e-4)
+    end = bisect(lambda x: q1(x) - hi, f_lo, 0.0)
+    assert 0 < end - f_lo < 1e-4  # (0.090 mm)
+    lay = q1_opened_layout(tmp_path, -hi, hi)
+    dtl = dtl_jax.dynamic_tracking_line(lay, v)
+    assert len(dtl) == 1
+    np.testing.assert_allclose(dtl[0], (end, f_hi), atol=1e-9)  # (bisection to 1e-9 m)
+    th = q1(np.linspace(*dtl[0], 20001)[1:-1])
+    assert np.all(np.abs(th) <= hi + 1e-12)  # shift 0 holds it
+    hi = float(q1(f_lo) - 4e-3)
+    end = bisect(lambda x: q1(x) - hi, f_lo, 0.0)
+    (tmp_path / "b").mkdir()
+    lay = q1_opened_layout(tmp_path / "b", -hi, hi)
+    longest = max(b - a for a, b in dtl_jax.dynamic_tracking_line(lay, v))
+    assert longest == pytest.approx(f_hi - end, abs=1e-9)
+    f = dtl_jax.placement_objective(lay, vary=["offset"], bounds={"offset": (-1.5, -1.1)}, objective="longest")
+    g, (fd,), ev, _ = central_differences(f, np.array([[-1.3]]), (1e-5,), speed=v)
+    # (the search bisects its roots 32 times on a 512-point grid: to ~1e-12 m)
+    assert float(ev.objective[0]) == pytest.approx(longest, abs=1e-9)
+    # central differences at h = 1e-5 m: O(h^2) error on a smooth length, ~1e-6 relative here
+    np.testing.assert_allclose(g[0, 0], fd[0, 0], rtol=1e-5)
