@@ -1,7 +1,7 @@
 """Properties over random conveyor lines for a planar arm (the paper's two-link) and a SCARA
 (the shipped Cobra 600 model), by hypothesis: eps >= 0 and never NaN, DTLs sorted, disjoint,
-nested in the GTL and in each other, mirrored by reversing b, zero-length lines, and vbar scaling
-with the limits.
+nested in the GTL and in each other, mirrored by reversing b, zero-length lines, vbar scaling
+with the limits, and DTL pieces split only where no one shift of a turn-wide range holds them.
 
 Lines are drawn around the arm, many of them missing its workspace (an empty GTL and DTL, not an
 error). The robots stay fixed, so every example runs the already compiled functions.
@@ -116,3 +116,44 @@ def test_vbar_scales_with_the_limits(d, psi, k):
     np.testing.assert_array_equal(a.in_gtl, b.in_gtl)
     np.testing.assert_allclose(b.vbar[a.in_gtl], k * a.vbar[a.in_gtl], rtol=SCALE_RTOL)
     np.testing.assert_array_equal(a.binding, b.binding)
+
+
+#: q1's range for the joint-stop property: wider than a turn, and the chords' q1 (up to ~4.1 rad
+#: down to ~1.6) needs shift -1 above 3.5 rad and shift 0 below 2 pi - 3.5 (2.78 rad).
+STOP_Q1 = 3.5
+
+
+@SETTINGS
+@given(d=st.floats(0.5, 1.95), v=st.floats(0.25, 1.2))
+@example(d=1.3, v=0.4).via("split: no one shift holds DTL(0.4)")
+@example(d=1.3, v=0.7).via("one interval: shift 0 holds DTL(0.7)")
+def test_each_dtl_piece_is_split_only_where_no_one_shift_of_a_turn_wide_range_holds_it(tmp_path_factory, d, v):
+    """The paper arm with q1 in [-3.5, 3.5] on the line x = -d along y, against the closed form's
+    continuous q1 (elbow branch, tests/twolink_reference.py): every DTL(v) interval is held by one
+    shift of q1; two that touch are not (else they would be one); and together they are the closed
+    form's DTL with q1 unlimited (each interval within one of its, its total short by at most the
+    slivers past a range end inside a grid cell, one cell per interval)."""
+    from conftest import q1_opened_layout
+    from twolink_reference import TwoLink, dtl_reference
+
+    def q1(lam):
+        return np.pi - np.arctan(lam / d) - 0.5 * np.arccos(np.clip((d**2 + lam**2 - 2.0) / 2.0, -1, 1))
+
+    def shifts(a, b):  # the shifts k of q1's range holding q1 over [a, b]
+        th = q1(np.linspace(a, b, 4001))
+        return {k for k in (-2, -1, 0, 1) if np.all(np.abs(th + 2 * np.pi * k) <= STOP_Q1 + 1e-9)}
+
+    lay = q1_opened_layout(tmp_path_factory.mktemp("q1"), -STOP_Q1, STOP_Q1).with_conveyor(offset=-d)
+    dtl = dtl_jax.dynamic_tracking_line(lay, v)
+    assert all(np.isfinite([x for iv in dtl for x in iv])) and all(a < b for a, b in dtl), dtl
+    ref = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), d, v)
+    for a, b in dtl:
+        # (ends to the refinement's bisection, ~1e-13 m: shrunk by 1e-9 m for the check)
+        assert shifts(a + 1e-9, b - 1e-9), (d, v, a, b)
+    for (a1, b1), (a2, b2) in zip(dtl, dtl[1:]):  # sorted, disjoint; touching only at a stop
+        assert b1 <= a2 and (b1 < a2 or not shifts(a1 + 1e-9, b2 - 1e-9)), (d, v, dtl)
+    assert _inside(dtl, ref, tol=1e-9)
+    lo, hi = dtl_jax.tracking.search_range(lay)
+    cell = (hi - lo) / (dtl_jax.tracking.GRID - 1)
+    short = sum(b - a for a, b in ref) - sum(b - a for a, b in dtl)
+    assert -1e-9 <= short <= cell * len(dtl) + 1e-9, (d, v, dtl, ref)

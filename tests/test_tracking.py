@@ -212,11 +212,10 @@ def test_a_joint_stop_that_every_point_passes_splits_the_line(tmp_path, paper_la
             assert d_lo < cut[0] - 0.05 and cut[1] + 0.05 < d_hi  # the split lies inside the DTL (by 0.069 m or more)
             np.testing.assert_allclose(gtl, [(-half, cut[0]), (cut[1], half)], atol=GTL_TOL)
             np.testing.assert_allclose(dtl, [(d_lo, cut[0]), (cut[1], d_hi)], atol=ROOT_TOL)
-            # DTL(0.7) splits where the GTL does, also where its own start (q1 = 3.37 rad) fits
-            # either shift of [-3.5, 3.5] (the stops are a function of the GTL's states: a DTL
-            # interval lies in one GTL interval; a review found it ran across the split). On
-            # [-3.5, 3.5] the GTL's longest interval, kept whole, holds all of it (2.23 m; split
-            # left-greedy at q1 = 2 pi - 3.5, its longest piece was 1.64 m).
+            # DTL(0.7) (its start at q1 = 3.37 rad) is split by itself, only where no one shift
+            # holds it (``ik.range_stops``' hold): on [-pi, pi] at q1 = pi, as the GTL (a review
+            # found an earlier DTL ran across that split); on [-3.5, 3.5] shift 0 holds all of it
+            # (2.23 m; split left-greedy at q1 = 2 pi - 3.5, its longest piece was 1.64 m).
             (f_lo, f_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, 0.7)
             want = [(f_lo, cut[0]), (cut[1], f_hi)] if f_lo < cut[0] else [(f_lo, f_hi)]
             assert (len(want) == 1) == ("3.5" in case)
