@@ -238,6 +238,36 @@ def test_a_dtl_piece_one_shift_holds_is_whole_across_the_gtls_lap_cut(tmp_path):
         assert 1e-3 < np.mod(phase(gtl[0][0]) - gap[1], 2 * np.pi) < gap[0] + 2 * np.pi - gap[1] - 1e-3, (angle, gtl, dtl)
 
 
+def test_a_range_end_in_the_cell_where_a_circles_dtl_piece_starts_ends_it_there(tmp_path):
+    """As above (v = 0.75) with q1's range [lo, lo + 2 pi + 1], lo the closed form's continuous q1
+    0.1 mm into the DTL piece (its least, at the piece's start; the range holds the rest): the
+    piece starts where q1 = lo, in the cell where P changes, bisected within its shifts (the
+    0.1 mm sliver before it is left out), at start angles 0 and -2 (there the grid's first cut is
+    that cell: round the circle, the rolled grid's last cell, ``ik.RangeStops.rise_lo``)."""
+    r, v = 1.2, 0.75
+
+    def q1(phi):
+        p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
+        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
+
+    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
+    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / v  # noqa: E731
+    gap = bisect(g, 2.7, 3.0), bisect(g, 5.1, 5.4)  # (circle angles: eps > 1 / v between)
+    ph = np.linspace(gap[1], gap[0] + 2 * np.pi, 40001)
+    th = np.unwrap([q1(x) for x in ph])
+    assert np.argmin(th) == 0 and np.ptp(th) < 2 * np.pi + 1 - 1e-3  # least at the start; the range holds the rest
+    start = gap[1] + 1e-4 / r
+    lo = float(q1(start) - 2 * np.pi * np.round((q1(start) - th[0]) / (2 * np.pi)))  # (on th's branch of turns)
+    for angle in (0.0, -2.0):
+        (tmp_path / str(angle)).mkdir()
+        lay = _q1_stop_layout(tmp_path / str(angle), angle, q_range=(lo, lo + 2 * np.pi + 1.0), centre=(0.3, 0.0), radius=r)
+        phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
+        dtl = dtl_jax.dynamic_tracking_line(lay, v)
+        assert len(dtl) == 1, (angle, dtl)
+        # (ends to the refinement's bisection, 1e-9 rad; phases mod 2 pi)
+        np.testing.assert_allclose([phase(dtl[0][0]), phase(dtl[0][1])], [start, gap[0]], atol=1e-9)
+
+
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
                          ids=["inside", "concentric", "leaves-the-workspace"])
 def test_vbar_on_arcs_matches_the_closed_form(tmp_path, centre, radius):
