@@ -179,16 +179,16 @@ def _evaluate(robot, n_iv, limits, seed, lam, speed, window_k, line):
     # The DTL's pieces are split each by itself (``ik.range_stops``' hold); the windows, which
     # may span its gaps, where the GTL is. (The junctions once, for both.)
     joined = _ik.walk_junctions(robot, line, lam, states, n_iv)
-    closed_g = _ik.closed_grid(line, lam)
-    stops = _ik.range_stops(robot, states, closed_g, joined=joined, hold=_tracking._predicate(states, sp, speed))
-    stops_g = _ik.range_stops(robot, states, closed_g, joined=joined)
+    closed = _ik.closed_grid(line, lam)
+    stops = _ik.range_stops(robot, states, closed, joined=joined, hold=_tracking._predicate(states, sp, speed))
+    stops_g = _ik.range_stops(robot, states, closed, joined=joined)
     iv = _tracking.refine_intervals(robot, limits, line, lam, seed, states, sp, speed, n_iv, SEARCH_BISECT, stops)
     k = jnp.arange(n_iv)
     lengths = jnp.where(k < iv.count, iv.end - iv.start, 0.0)
     # On a closed path (an arc's whole circle) an interval from the grid's first point and one to
     # its last are one stretch through the seam, as the query reports it (``tracking._wrap``):
     # the last counts the first's length too, where no joint's range end is at the seam.
-    closed = jnp.asarray(_ik.closed_grid(line, lam))
+    closed = jnp.asarray(closed)
     last = jnp.maximum(iv.count - 1, 0)
     span_tol = 1e-12 * (lam[-1] - lam[0])
     join = closed & iv.seam & (iv.count >= 2) & (iv.start[0] <= lam[0] + span_tol) & (iv.end[last] >= lam[-1] - span_tol)
