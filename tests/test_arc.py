@@ -83,6 +83,30 @@ def _q1_stop_layout(tmp_path, angle=0.0, q_range=Q1_STOP_RANGE, centre=(1.2, 0.0
     return dtl_jax.load_layout(tmp_path / "l.toml")
 
 
+#: The circle about (0.3, 0) of radius 1.2 [m] (the base inside it: q1 gains a turn per lap) of
+#: the lap tests below, and the paper arm with q1 unlimited for its eps (eps does not depend on q1).
+LAP_R = 1.2
+LAP_ARM = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
+
+
+def _lap_q1(phi):
+    """The closed form's q1 [rad] (elbow branch, in (-pi, pi]) at circle angle phi of the lap circle."""
+    p = np.array([0.3, 0.0]) + LAP_R * np.array([np.cos(phi), np.sin(phi)])
+    return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
+
+
+def _lap_eps(phi):
+    """The closed form's eps [s/m] at circle angle phi of the lap circle (start +x)."""
+    return _eps_ref((0.3, 0.0, 0.0), LAP_R, (1.0, 0.0, 0.0), LAP_R * phi, LAP_ARM)
+
+
+def _lap_gap(v, start, end):
+    """The circle angles (a, b) between which eps > 1 / v, a bisected in the bracket ``start``,
+    b in ``end`` (pairs of circle angles)."""
+    g = lambda phi: _lap_eps(phi) - 1 / v  # noqa: E731
+    return bisect(g, *start), bisect(g, *end)
+
+
 @pytest.mark.parametrize("angle", [0.0, 1.5, -2.0])
 def test_a_whole_circle_is_split_at_a_joint_stop_wherever_its_seam_is(tmp_path, angle):
     """The paper arm with q1's range [-1.4 - 2 pi, -0.5] (wider than a turn, too narrow for the
@@ -180,17 +204,11 @@ def test_a_lap_of_a_joint_gaining_a_turn_is_cut_where_its_longest_stretch_starts
     cut: a DTL piece is split by itself, and one shift of the closed form's q1 holds it. (Split
     where the GTL is, DTL(0.66) read 2.97 + 3.68 m; with the lap cut at the seam, 0.38 + 6.26 m at
     start angle 0 and 5.52 + 1.12 m at 2.)"""
-    r = 1.2
+    r = LAP_R
     lo_q, hi_q = -2 * np.pi, 2 * np.pi
-
-    def q1(phi):  # (the paper arm's elbow branch at circle angle phi)
-        p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
-        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
-
+    q1 = _lap_q1
     root = bisect(q1, 0.9, 1.1)
-    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
-    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / 0.66  # noqa: E731
-    gap = bisect(g, np.pi + 0.1, 3.6), bisect(g, 3.6, 4.6)  # (circle angles, about 3.455 and 4.204)
+    gap = _lap_gap(0.66, (np.pi + 0.1, 3.6), (3.6, 4.6))  # (about 3.455 and 4.204)
     for angle in (0.0, 2.0):
         lay = _q1_stop_layout(tmp_path, angle, q_range=(lo_q, hi_q), centre=(0.3, 0.0), radius=r)
         phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
@@ -213,17 +231,11 @@ def test_a_dtl_piece_one_shift_holds_is_whole_across_the_gtls_lap_cut(tmp_path):
     closed form's q1 holds, run through the GTL's cut: one interval at every start angle. (Split
     where the GTL is, it read 1.160108 + 3.536277 m; with the lap cut at the grid point of least
     vbar, a review found a 3.7-6.2 mm sliver and the rest, or one interval, as the angle turned.)"""
-    r, v = 1.2, 0.75
+    r, v = LAP_R, 0.75
     lo_q, hi_q = 0.6835, 0.6835 + 2 * np.pi + 1.0
-
-    def q1(phi):
-        p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
-        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
-
-    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
-    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / v  # noqa: E731
-    gap = bisect(g, 2.7, 3.0), bisect(g, 5.1, 5.4)  # (circle angles: eps > 1 / v between)
-    assert g(4.0) > 0 and g(1.0) < 0
+    q1 = _lap_q1
+    gap = _lap_gap(v, (2.7, 3.0), (5.1, 5.4))
+    assert _lap_eps(4.0) > 1 / v > _lap_eps(1.0)  # (one gap)
     th = np.unwrap([q1(x) for x in np.linspace(gap[1], gap[0] + 2 * np.pi, 20001)])
     assert np.all(th + 2 * np.pi >= lo_q) and np.all(th + 2 * np.pi <= hi_q)  # shift 1 holds the piece
     for angle in (0.0, 1.5, -2.5):
@@ -244,15 +256,9 @@ def test_a_range_end_in_the_cell_where_a_circles_dtl_piece_starts_ends_it_there(
     piece starts where q1 = lo, in the cell where P changes, bisected within its shifts (the
     0.1 mm sliver before it is left out), at start angles 0 and -2 (there the grid's first cut is
     that cell: round the circle, the rolled grid's last cell, ``ik.RangeStops.rise_lo``)."""
-    r, v = 1.2, 0.75
-
-    def q1(phi):
-        p = np.array([0.3, 0.0]) + r * np.array([np.cos(phi), np.sin(phi)])
-        return np.arctan2(p[1], p[0]) - np.arccos(np.linalg.norm(p) / 2)
-
-    arm = TwoLink(q_lo=(-np.pi, 0.0), q_hi=(np.pi, ARM.q_hi[1]))
-    g = lambda phi: _eps_ref((0.3, 0.0, 0.0), r, (1.0, 0.0, 0.0), r * phi, arm) - 1 / v  # noqa: E731
-    gap = bisect(g, 2.7, 3.0), bisect(g, 5.1, 5.4)  # (circle angles: eps > 1 / v between)
+    r, v = LAP_R, 0.75
+    q1 = _lap_q1
+    gap = _lap_gap(v, (2.7, 3.0), (5.1, 5.4))
     ph = np.linspace(gap[1], gap[0] + 2 * np.pi, 40001)
     th = np.unwrap([q1(x) for x in ph])
     assert np.argmin(th) == 0 and np.ptp(th) < 2 * np.pi + 1 - 1e-3  # least at the start; the range holds the rest
