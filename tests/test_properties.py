@@ -134,10 +134,10 @@ def test_each_dtl_piece_is_split_only_where_no_one_shift_of_a_turn_wide_range_ho
     form's DTL with q1 unlimited (each interval within one of its, its total short by at most the
     slivers past a range end inside a grid cell, one cell per interval)."""
     from conftest import q1_opened_layout
-    from twolink_reference import TwoLink, dtl_reference
+    from twolink_reference import TwoLink, dtl_reference, q1_on_x_line
 
     def q1(lam):
-        return np.pi - np.arctan(lam / d) - 0.5 * np.arccos(np.clip((d**2 + lam**2 - 2.0) / 2.0, -1, 1))
+        return q1_on_x_line(lam, d)
 
     def shifts(a, b):  # the shifts k of q1's range holding q1 over [a, b]
         th = q1(np.linspace(a, b, 4001))

@@ -5,7 +5,7 @@ import pytest
 
 import dtl_jax
 from conftest import LAYOUTS, SCARA_END_TOL, q1_opened_layout, rrr_layout, scara_gtl
-from twolink_reference import TwoLink, dtl_reference, gtl_reference, q1_level_on_x_line
+from twolink_reference import TwoLink, dtl_reference, gtl_reference, q1_level_on_x_line, q1_on_x_line
 
 REF = TwoLink()
 
@@ -372,8 +372,7 @@ def test_a_joint_range_end_in_a_dtl_pieces_last_cell_ends_it(tmp_path):
 
     v = 0.7
 
-    def q1(lam):  # (the elbow branch on x = -1.3, as tests/twolink_reference.py's q1_level_on_x_line)
-        return np.pi - np.arctan(lam / 1.3) - 0.5 * np.arccos(np.clip((1.3**2 + lam**2 - 2.0) / 2.0, -1, 1))
+    q1 = q1_on_x_line  # (the elbow branch on x = -1.3)
 
     (f_lo, f_hi), = dtl_reference(TwoLink(q_lo=(-10.0, 0.0), q_hi=(10.0, 4 * np.pi / 5)), 1.3, v)
     hi = float(q1(f_lo) - 1e-4)

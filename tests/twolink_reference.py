@@ -160,13 +160,18 @@ def gtl_reference(arm: TwoLink, d: float, spacing: float = 1e-3):
     return list(zip(roots[0::2], roots[1::2]))
 
 
+def q1_on_x_line(lam, d: float = 1.3):
+    """For l1 = l2 = 1 on the line x = -d along y (elbow q2 >= 0): the continuous q1(lam) =
+    atan2(lam, -d) - q2 / 2 [rad] (atan2 unwrapped past pi), at lam [m] (a float or an array)."""
+    return np.pi - np.arctan(lam / d) - 0.5 * np.arccos(np.clip((d**2 + lam**2 - 2.0) / 2.0, -1, 1))
+
+
 def q1_level_on_x_line(level: float, d: float = 1.3) -> float:
-    """For l1 = l2 = 1 on the line x = -d along y (elbow q2 >= 0): the lam in [-sqrt(4 - d^2), 0]
-    where the continuous q1(lam) = atan2(lam, -d) - q2 / 2 (atan2 unwrapped past pi) equals
-    level, by bisection; q1 falls from about 4.0 rad at the chord's left end to pi at lam = 0."""
+    """The lam in [-sqrt(4 - d^2), 0] where :func:`q1_on_x_line` equals level, by bisection; q1
+    falls from about 4.0 rad at the chord's left end to pi at lam = 0."""
 
     def q1(lam):
-        return np.pi - np.arctan(lam / d) - 0.5 * np.arccos(np.clip((d**2 + lam**2 - 2.0) / 2.0, -1, 1))
+        return q1_on_x_line(lam, d)
 
     a, b = -np.sqrt(4 - d**2), 0.0
     assert q1(a) > level > q1(b)
