@@ -720,8 +720,8 @@ def tracking_region(layout: Layout, offsets, speed: float, *, grid: int = _track
     as_lists = lambda x: [[(float(a), float(b)) for a, b in zip(np.asarray(x.start)[i, : c], np.asarray(x.end)[i, : c])] for i, c in enumerate(np.asarray(x.count))]  # noqa: E731
     intervals = as_lists(iv)
     if windows is not None:  # an arc: in the numbers tracking reports (one interval through the seam)
-        gtls = as_lists(gtl) if gtl is not None else intervals
-        intervals = [_tracking.arc_numbers(ivs, a, b, r, g, bool(j)) for ivs, r, g, a, b, j in zip(intervals, offsets, gtls, *windows, np.asarray(iv.seam))]
+        gtls, gtl_seams = (as_lists(gtl), np.asarray(gtl.seam)) if gtl is not None else (intervals, np.asarray(iv.seam))
+        intervals = [_tracking.arc_numbers(ivs, a, b, r, g, bool(j), bool(k)) for ivs, r, g, a, b, j, k in zip(intervals, offsets, gtls, *windows, np.asarray(iv.seam), gtl_seams)]
     length = np.asarray(jax.vmap(_tracking.Intervals.length)(iv))
     area = float(np.trapezoid(length, offsets)) if offsets.size > 1 else 0.0
     return TrackingRegion(speed=float(speed), offsets=offsets, intervals=intervals, length=length, area=area)

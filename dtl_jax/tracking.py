@@ -415,8 +415,9 @@ def _line_intervals(layout: Layout, speeds: tuple[float, ...], grid: int) -> lis
             needed = bool(states.valid[0]) and bool(states.valid[-1])
         else:
             needed = any(a >= np.pi * r for ivs in out for a, _ in ivs)
-        gtl = out[speeds.index(0.0)] if 0.0 in speeds else refine(0.0).as_list() if needed else []
-        out = [arc_numbers(ivs, lo, hi, r, gtl, bool(iv.seam)) for ivs, iv in zip(out, refined)]
+        g = refined[speeds.index(0.0)] if 0.0 in speeds else refine(0.0) if needed else None
+        gtl, gtl_seam = (g.as_list(), bool(g.seam)) if g is not None else ([], False)
+        out = [arc_numbers(ivs, lo, hi, r, gtl, bool(iv.seam), gtl_seam) for ivs, iv in zip(out, refined)]
     return out
 
 
@@ -426,11 +427,12 @@ def whole_circle(lo, hi, radius) -> bool:
     return bool(hi - lo >= 2 * np.pi * radius * (1 - 1e-12))
 
 
-def arc_numbers(ivs: list[tuple[float, float]], lo: float, hi: float, radius: float, gtl: list[tuple[float, float]], seam: bool = True) -> list[tuple[float, float]]:
+def arc_numbers(ivs: list[tuple[float, float]], lo: float, hi: float, radius: float, gtl: list[tuple[float, float]], seam: bool, gtl_seam: bool) -> list[tuple[float, float]]:
     """An arc's intervals found on its search range (lo, hi) [m] in the numbers they are
-    reported in (``gtl``: the GTL on the same grid; ``seam``: ``Intervals.seam``): :func:`_wrap`
-    on a whole circle, else :func:`_fold`."""
-    return _wrap(ivs, lo, hi, gtl, seam) if whole_circle(lo, hi, radius) else _fold(ivs, radius, gtl)
+    reported in (``gtl``: the GTL on the same grid; ``seam`` and ``gtl_seam``: the
+    ``Intervals.seam`` of ``ivs`` and of the GTL, each its own): :func:`_wrap` on a whole circle,
+    else :func:`_fold`."""
+    return _wrap(ivs, lo, hi, gtl, seam, gtl_seam) if whole_circle(lo, hi, radius) else _fold(ivs, radius, gtl)
 
 
 def _fold(ivs: list[tuple[float, float]], radius: float, gtl: list[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -443,25 +445,26 @@ def _fold(ivs: list[tuple[float, float]], radius: float, gtl: list[tuple[float, 
     return sorted((a - 2 * top, b - 2 * top) if a >= top and not a < through else (a, b) for a, b in ivs)
 
 
-def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]], seam: bool = True) -> list[tuple[float, float]]:
+def _wrap(ivs: list[tuple[float, float]], lo: float, hi: float, gtl: list[tuple[float, float]], seam: bool, gtl_seam: bool) -> list[tuple[float, float]]:
     """On a closed path (an arc's full circle, lam in [lo, hi] = [-pi r, pi r]): a stretch that
     ends at hi and one that starts at lo are one stretch across lam = pi r, reported as
     (its start, the other's end + 2 pi r), last, unless ``seam`` is False (a joint reaches its
     range end there: ``ik.range_stops``): then they stay two. The whole circle stays (lo, hi).
 
-    ``gtl`` is the GTL on [lo, hi] (as ``ivs`` are, before this): where it runs across the seam,
-    an interval of ``ivs`` in its piece from lo is reported past pi r (+ 2 pi r) as that stretch
-    is, so that a DTL interval within a GTL interval lies within it in its numbers (a profile or
-    figure over that stretch shows it where it is; one that one shift holds through the GTL's
-    cut, ``ik.range_stops``' hold, lies in no one GTL interval)."""
+    ``gtl`` is the GTL on [lo, hi] (as ``ivs`` are, before this): where it runs across the seam
+    (``gtl_seam``, its own flag: a DTL that misses the seam has its seam cut, ``ik.range_stops``'
+    hold, where the GTL's may be joined), an interval of ``ivs`` in its piece from lo is reported
+    past pi r (+ 2 pi r) as that stretch is, so that a DTL interval within a GTL interval lies
+    within it in its numbers (a profile or figure over that stretch shows it where it is; one
+    that one shift holds through the GTL's cut lies in no one GTL interval)."""
     tol = 1e-12 * (hi - lo)
-    crosses = lambda x: seam and len(x) >= 2 and x[0][0] <= lo + tol and x[-1][1] >= hi - tol  # noqa: E731
-    if crosses(ivs):
+    crosses = lambda x, joined: joined and len(x) >= 2 and x[0][0] <= lo + tol and x[-1][1] >= hi - tol  # noqa: E731
+    if crosses(ivs, seam):
         ivs = ivs[1:-1] + [(ivs[-1][0], ivs[0][1] + (hi - lo))]
-    if crosses(gtl):
+    if crosses(gtl, gtl_seam):
         end = gtl[0][1] + tol  # the GTL's piece from lo: [lo, end]
         ivs = sorted((a + (hi - lo), b + (hi - lo)) if b <= end else (a, b) for a, b in ivs)
-    return ivs
+    return [(float(a), float(b)) for a, b in ivs]
 
 
 def _check_speed(v, given) -> float:

@@ -274,6 +274,33 @@ def test_a_range_end_in_the_cell_where_a_circles_dtl_piece_starts_ends_it_there(
         np.testing.assert_allclose([phase(dtl[0][0]), phase(dtl[0][1])], [start, gap[0]], atol=1e-9)
 
 
+
+def test_a_dtl_piece_before_the_gtls_lap_cut_is_in_the_gtls_numbers_where_the_dtl_misses_the_seam(tmp_path):
+    """As above (v = 0.75) with q1's range [lo, lo + 2 pi + 1], lo the closed form's q1 0.1 rad
+    into the gap of eps > 1 / v, so the GTL's lap is cut there, and the seam 0.5 rad into the gap:
+    going round from the seam, the DTL's one piece lies before the GTL's cut, in the GTL's piece
+    joined across the seam. It is reported in the GTL's numbers, within its one interval, by the
+    query and by tracking_region. (Joined by the DTL's own seam flag, cut where the DTL misses
+    the seam, the GTL read (3.2899, 10.8297) m and the DTL (-1.5265, 3.1699) m outside it: a
+    review found the same on a 6R on a turntable.)"""
+    r, v = LAP_R, 0.75
+    gap = _lap_gap(v, (2.7, 3.0), (5.1, 5.4))
+    cut, angle = gap[0] + 0.1, gap[0] + 0.5 - np.pi  # (the seam is at angle + pi)
+    th = np.unwrap([_lap_q1(x) for x in np.linspace(cut, cut + 2 * np.pi, 40001)])
+    assert np.argmin(th) == 0 and np.ptp(th) < 2 * np.pi + 1 - 1e-3  # one shift holds a lap from the cut
+    lay = _q1_stop_layout(tmp_path, angle, q_range=(float(th[0]), float(th[0]) + 2 * np.pi + 1.0), centre=(0.3, 0.0), radius=r)
+    phase = lambda lam: np.mod(lam / r + angle, 2 * np.pi)  # noqa: E731
+    gtl, dtl = dtl_jax.tracking.tracking_lines(lay, v)
+    (g0, g1), = gtl
+    (d0, d1), = dtl
+    # (ends to the refinement's bisection, 1e-9 rad; phases mod 2 pi)
+    np.testing.assert_allclose([phase(g0), g1 - g0], [cut, 2 * np.pi * r], atol=1e-9)
+    np.testing.assert_allclose([phase(d0), phase(d1)], gap[::-1], atol=1e-9)
+    assert g0 < d0 < d1 < g1, (gtl, dtl)
+    assert dtl_jax.dynamic_tracking_line(lay, v) == dtl
+    reg = dtl_jax.tracking_region(lay, [r - 0.1, r], v)
+    np.testing.assert_allclose(reg.intervals[1], dtl, atol=1e-9)
+
 @pytest.mark.parametrize("centre, radius", [((0.3, 1.2, 0.0), 0.5), ((0.0, 0.0, 0.0), 1.5), ((1.5, 0.0, 0.0), 1.0)],
                          ids=["inside", "concentric", "leaves-the-workspace"])
 def test_vbar_on_arcs_matches_the_closed_form(tmp_path, centre, radius):
